@@ -1,0 +1,137 @@
+"""The Creeper network controller (paper §4.2, eqs. 5-13), batched over a population.
+
+One feed-forward network per individual: the inputs feed one hidden layer, the hidden layer feeds one
+output neuron per muscle. Every neuron (hidden and output) has, in its genes, a weight per input and
+five parameters: the choice of transfer function, θ, a, s and the clock frequency f. A neuron
+
+1. takes the weighted sum of its inputs divided by the sum of the weights' magnitudes (§4.2),
+2. applies the transfer function its genes choose among eqs. 9-13,
+3. clips the result to [-1, 1] (eq. 6).
+
+Genes are 16-bit codes (see genome.py); the layout of one genome is
+
+    hidden weights (H, I) | hidden parameters (H, 5) | output weights (M, H) | output parameters (M, 5)
+
+each block flattened in C order, the parameters of a neuron in the order (function, θ, a, s, f).
+
+Every transfer function is finite for every gene value and every finite input. The paper leaves the
+edge cases open; these are the choices made here:
+
+- eq. 10, 1 - (θ+1)^(2x(a+1)): the power is computed as exp(e·ln b) with the base b = θ+1 (in [0, 2])
+  kept at least 2^-20 and the exponent e·ln b clipped to ±30, so a zero base with a negative exponent
+  gives a large finite value (clipped to -1 by eq. 6) instead of infinity. θ ≥ -1 always, so the base
+  is never negative.
+- eq. 11: the cases are read in order, so for θ < 0 (where x > s+θ and x < s-θ overlap) the first
+  case wins and the neuron is a plain step at s+θ with no dead band.
+- eq. 12 equals a·tanh((6+3θ)(x+s)·ln2/2) exactly; tanh cannot overflow, unlike 2^-(...).
+- eq. 13, a·cos(0.63·t·f + sπ) + θ: with f in [-1, 1] literally, the fastest clock would have a period
+  of 10 s, far slower than a stride, so the f gene is scaled by CLOCK_SCALE (periods down to 1/CLOCK_SCALE
+  of that). t is simulated time in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .genome import decode
+
+N_FUNCTIONS = 5
+"""Transfer functions, in gene order: eqs. 9, 10, 11, 12, 13."""
+N_PARAMS = 5
+"""Per-neuron parameter genes: function choice, θ, a, s, f."""
+CLOCK_SCALE = 10.0
+"""Multiplier of the f gene in eq. 13: |f| <= 10 makes periods from 1 s up."""
+DEFAULT_HIDDEN = 8
+
+_MIN_BASE = 2.0 ** -20
+_MAX_LOG = 30.0
+_HALF_LN2 = 0.5 * math.log(2.0)
+
+
+def n_inputs(model) -> int:
+    """Inputs of a model's network: filtered length and delta length per muscle, touch per point."""
+    return 2 * model.n_muscles + model.n_points
+
+
+def n_outputs(model) -> int:
+    return model.n_muscles
+
+
+def genome_length(n_in: int, n_hidden: int, n_out: int) -> int:
+    return n_hidden * (n_in + N_PARAMS) + n_out * (n_hidden + N_PARAMS)
+
+
+def function_choice(codes: np.ndarray) -> np.ndarray:
+    """Map 16-bit codes evenly onto the 5 transfer functions (0 = eq. 9 ... 4 = eq. 13)."""
+    return (codes.astype(np.int64) * N_FUNCTIONS) >> 16
+
+
+class _Layer:
+    """K neurons per individual reading J inputs; arrays carry the population axis first."""
+
+    def __init__(self, weight_codes: np.ndarray, param_codes: np.ndarray):
+        w = decode(weight_codes)                                  # (N, K, J)
+        total = np.sum(np.abs(w), axis=-1, keepdims=True)
+        # Scaling by the summed magnitudes once here is the §4.2 normalisation; a zero sum cannot
+        # come from 16-bit codes (0 is not a code point) but would mean "no input", hence 0.
+        self.weights = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+        self.kind = function_choice(param_codes[..., 0])          # (N, K)
+        p = decode(param_codes[..., 1:])
+        self.theta, self.a, self.s, f = (p[..., i] for i in range(4))
+        self.omega = 0.63 * CLOCK_SCALE * f
+        self.phase = math.pi * self.s
+        self.log_base = np.log(np.maximum(self.theta + 1.0, _MIN_BASE))
+        self.gain = (6.0 + 3.0 * self.theta) * _HALF_LN2
+
+    def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
+        u = np.sum(x[:, None, :] * self.weights, axis=-1)
+        theta, a, s = self.theta, self.a, self.s
+        f9 = 2.0 * u * a + s
+        f10 = 1.0 - np.exp(np.clip(2.0 * u * (a + 1.0) * self.log_base, -_MAX_LOG, _MAX_LOG))
+        f11 = np.where(u > s + theta, 1.0, np.where(u < s - theta, -1.0, 0.0))
+        f12 = a * np.tanh(self.gain * (u + s))
+        f13 = a * np.cos(self.omega * time_s + self.phase) + theta
+        return np.clip(np.choose(self.kind, (f9, f10, f11, f12, f13)), -1.0, 1.0)
+
+
+class Network:
+    """N networks with the same shape, one per row of `genes` (N, G) uint16."""
+
+    def __init__(self, genes, n_in: int, n_hidden: int, n_out: int):
+        genes = np.asarray(genes)
+        if genes.ndim == 1:
+            genes = genes[None, :]
+        length = genome_length(n_in, n_hidden, n_out)
+        if genes.ndim != 2 or genes.shape[1] != length:
+            raise ValueError(f"a network with {n_in} inputs, {n_hidden} hidden and {n_out} outputs "
+                             f"needs {length} genes per individual, got shape {genes.shape}")
+        if genes.dtype != np.uint16:
+            raise ValueError(f"genes must be uint16 codes, got {genes.dtype}")
+        self.n_in, self.n_hidden, self.n_out = n_in, n_hidden, n_out
+        n = len(genes)
+        cut = np.cumsum([n_hidden * n_in, n_hidden * N_PARAMS, n_out * n_hidden])
+        w1, p1, w2, p2 = np.split(genes, cut, axis=1)
+        self.hidden = _Layer(w1.reshape(n, n_hidden, n_in), p1.reshape(n, n_hidden, N_PARAMS))
+        self.output = _Layer(w2.reshape(n, n_out, n_hidden), p2.reshape(n, n_out, N_PARAMS))
+
+    @property
+    def n(self) -> int:
+        return len(self.hidden.kind)
+
+    def forward(self, inputs, time_s: float) -> np.ndarray:
+        """(N, I) inputs at simulated time `time_s` -> (N, M) outputs in [-1, 1]."""
+        x = np.asarray(inputs, dtype=np.float64)
+        if x.shape != (self.n, self.n_in):
+            raise ValueError(f"expected inputs of shape {(self.n, self.n_in)}, got {x.shape}")
+        return self.output(self.hidden(x, time_s), time_s)
+
+
+def network_for(model, genes, n_hidden: int = DEFAULT_HIDDEN) -> Network:
+    return Network(genes, n_inputs(model), n_hidden, n_outputs(model))
+
+
+def random_genes(rng: np.random.Generator, n: int, length: int) -> np.ndarray:
+    """A random population: every code uniform over the 16-bit range."""
+    return rng.integers(0, 1 << 16, size=(n, length), dtype=np.uint16)

@@ -1,0 +1,214 @@
+"""Genomes: the 16-bit code of a value in [-1, 1] (paper §5.2, K = 16) and the genome file.
+
+A genome file is JSON (never pickle):
+
+    {"format": "creeper-genome", "version": 1,
+     "model": {"name", "points", "lines", "muscles", "hash"},   # the model it was evolved for
+     "hidden": H, "genes": [codes], "fitness": f, "generation": g,
+     "settings": {"physics": {...}, "control": {...}, "terrain": {...},
+                  "energy_weight": w_e, "seconds": s, ...}}      # enough to replay the run
+
+`evolve` writes it as DIR/best.json; the add-on stores the same object in the .blend.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fileio import JsonFileError, read_json, write_json_atomic
+from .model import format_model
+
+CODE_MAX = (1 << 16) - 1
+FORMAT = "creeper-genome"
+VERSION = 1
+MAX_HIDDEN = 4096
+
+
+def decode(codes) -> np.ndarray:
+    """16-bit codes -> values in [-1, 1]: 0 -> -1, 65535 -> 1, evenly spaced."""
+    return np.asarray(codes, dtype=np.float64) * (2.0 / CODE_MAX) - 1.0
+
+
+def encode(values) -> np.ndarray:
+    """Values in [-1, 1] -> the nearest 16-bit codes (values outside are clipped)."""
+    v = np.clip(np.asarray(values, dtype=np.float64), -1.0, 1.0)
+    return np.rint((v + 1.0) * (CODE_MAX / 2.0)).astype(np.uint16)
+
+
+class GenomeError(ValueError):
+    """A genome file or object that cannot drive the given model; str() says why."""
+
+
+def model_hash(model) -> str:
+    """Identity of a model's exact geometry and structure (its text form, name included)."""
+    return "sha256:" + hashlib.sha256(format_model(model).encode("utf-8")).hexdigest()
+
+
+def model_info(model) -> dict:
+    return {"name": model.name, **model.fingerprint(), "hash": model_hash(model)}
+
+
+def _describe(info: dict) -> str:
+    return (f"'{info['name']}' ({info['points']} points, {info['lines']} lines, "
+            f"{info['muscles']} muscles)")
+
+
+def check_model(info: dict, model, what: str = "genome", strict: bool = False) -> list[str]:
+    """Compare the model a genome/checkpoint was made for with `model`.
+
+    Different counts mean a network of another shape: always an error. Same counts but different
+    geometry: an error when `strict` (a resumed run must be the same run), else a warning.
+    """
+    mine = model_info(model)
+    if info["hash"] == mine["hash"]:
+        return []
+    counts = ("points", "lines", "muscles")
+    if strict or any(info[k] != mine[k] for k in counts):
+        raise GenomeError(f"this {what} was evolved for model {_describe(info)}, "
+                          f"not for {_describe(mine)}")
+    return [f"warning: this {what} was evolved for model {_describe(info)}; '{mine['name']}' has "
+            "the same numbers of points, lines and muscles but differs in shape or settings, "
+            "so the gait may not replay as evolved"]
+
+
+@dataclass(eq=False)
+class Genome:
+    """One evolved (or random) network and everything needed to replay it."""
+
+    model: dict
+    hidden: int
+    genes: np.ndarray
+    fitness: float | None = None
+    generation: int = 0
+    settings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list, compare=False)
+
+    @property
+    def n_inputs(self) -> int:
+        return 2 * self.model["muscles"] + self.model["points"]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.model["muscles"]
+
+    def controller(self, n: int = 1):
+        """A Network running this genome for a batch of `n` identical individuals."""
+        from .controller import Network
+        return Network(np.tile(self.genes, (n, 1)), self.n_inputs, self.hidden, self.n_outputs)
+
+    @property
+    def physics(self):
+        from .simulate import PhysicsParams
+        return PhysicsParams.from_dict(self.settings.get("physics", {}))
+
+    @property
+    def control(self):
+        from .simulate import ControlParams
+        return ControlParams.from_dict(self.settings.get("control", {}))
+
+    @property
+    def terrain_params(self):
+        from .terrain import TerrainParams
+        return TerrainParams.from_dict(self.settings.get("terrain", {}))
+
+    @property
+    def energy_weight(self) -> float:
+        return float(self.settings.get("energy_weight", 0.0))
+
+    @property
+    def seconds(self) -> float:
+        return float(self.settings.get("seconds", 30.0))
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, "version": VERSION, "model": dict(self.model),
+                "hidden": self.hidden, "genes": self.genes.tolist(),
+                "fitness": self.fitness, "generation": self.generation,
+                "settings": self.settings}
+
+
+def make_genome(model, genes, hidden: int, fitness=None, generation: int = 0,
+                settings: dict | None = None) -> Genome:
+    from .controller import genome_length, n_inputs, n_outputs
+    genes = np.asarray(genes, dtype=np.uint16).reshape(-1)
+    expected = genome_length(n_inputs(model), hidden, n_outputs(model))
+    if len(genes) != expected:
+        raise GenomeError(f"{len(genes)} genes given, the network needs {expected}")
+    return Genome(model=model_info(model), hidden=int(hidden), genes=genes,
+                  fitness=None if fitness is None else float(fitness),
+                  generation=int(generation), settings=dict(settings or {}))
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _need(cond, where, message):
+    if not cond:
+        raise GenomeError(f"{where}: {message}")
+
+
+def genes_from_list(values, where: str, expected: int | None = None) -> np.ndarray:
+    """Validate a JSON list of 16-bit codes (shared with checkpoints)."""
+    _need(isinstance(values, list), where, "genes must be a list of whole numbers")
+    if expected is not None:
+        _need(len(values) == expected, where,
+              f"{len(values)} genes, but the network needs {expected} (truncated or edited?)")
+    bad = next((i for i, v in enumerate(values) if not (_is_int(v) and 0 <= v <= CODE_MAX)), None)
+    _need(bad is None, where, f"gene {bad} is {values[bad]!r}, not a code from 0 to {CODE_MAX}"
+          if bad is not None else "")
+    return np.array(values, dtype=np.uint16)
+
+
+def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
+    """Validate a genome object (as read from JSON); with `model`, check that it fits."""
+    from .controller import genome_length
+    _need(isinstance(d, dict) and d.get("format") == FORMAT, where,
+          f"not a Creeper genome (expected \"format\": \"{FORMAT}\")")
+    _need(d.get("version") == VERSION, where,
+          f"genome version {d.get('version')!r} is not supported (this Creeper reads {VERSION})")
+    info = d.get("model")
+    _need(isinstance(info, dict), where, "\"model\" must be an object")
+    _need(isinstance(info.get("name"), str) and isinstance(info.get("hash"), str), where,
+          "\"model\" needs a name and a hash")
+    for k in ("points", "lines", "muscles"):
+        _need(_is_int(info.get(k)) and info[k] >= 0, where, f"model.{k} must be a whole number")
+    hidden = d.get("hidden")
+    _need(_is_int(hidden) and 1 <= hidden <= MAX_HIDDEN, where,
+          f"\"hidden\" must be a whole number from 1 to {MAX_HIDDEN}")
+    fitness = d.get("fitness")
+    _need(fitness is None or (isinstance(fitness, (int, float)) and not isinstance(fitness, bool)
+                              and math.isfinite(fitness)), where, "\"fitness\" must be a number")
+    generation = d.get("generation", 0)
+    _need(_is_int(generation) and generation >= 0, where,
+          "\"generation\" must be a whole number")
+    settings = d.get("settings", {})
+    _need(isinstance(settings, dict), where, "\"settings\" must be an object")
+    expected = genome_length(2 * info["muscles"] + info["points"], hidden, info["muscles"])
+    genes = genes_from_list(d.get("genes"), where, expected)
+    genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
+                    hidden=hidden, genes=genes,
+                    fitness=None if fitness is None else float(fitness),
+                    generation=generation, settings=settings)
+    if model is not None:
+        try:
+            genome.warnings = check_model(genome.model, model)
+        except GenomeError as e:
+            raise GenomeError(f"{where}: {e}") from None
+    return genome
+
+
+def load_genome(path, model=None) -> Genome:
+    try:
+        d = read_json(path, "genome")
+    except JsonFileError as e:
+        raise GenomeError(str(e)) from None
+    return genome_from_dict(d, model, where=os.fspath(path))
+
+
+def save_genome(genome: Genome, path) -> None:
+    write_json_atomic(path, genome.to_dict())
