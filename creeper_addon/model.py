@@ -1,0 +1,328 @@
+"""Creeper models: points and lines, the model text format (DESIGN.md §3) and its validation.
+
+A model is plain data. Points are indexed from 0 in the order they are given; a fixed point has an
+infinite mass. Lines whose length a controller drives are muscles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+DEFAULT_MASS = 1.0
+DEFAULT_RIGIDITY = 0.5
+"""Rigidity r of eq. 3 when a line gives none; eq. 3 is stable for one line up to r < 4 and for a
+point shared by k lines roughly up to r < 4/k, so 0.5 suits joints of up to about six lines."""
+MAX_RIGIDITY = 1.0
+
+
+class ModelError(Exception):
+    """A model that cannot be simulated.
+
+    `message` names the problem in the engine's terms (points and lines by index); `points` and
+    `lines` list the offending elements so an editor can select them; `where` is a prefix such as
+    "biped.txt:12" that `str()` puts in front of the message.
+    """
+
+    def __init__(self, message: str, *, where: str = "", points=(), lines=()):
+        super().__init__(message)
+        self.message = message
+        self.where = where
+        self.points = tuple(int(p) for p in points)
+        self.lines = tuple(int(i) for i in lines)
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.message}" if self.where else self.message
+
+
+@dataclass
+class Model:
+    """A creature: `points` (P, 2) metres with x forward and y up, `mass` (P,) kg (inf = fixed),
+    `lines` (L, 2) point indices, `rigidity` (L,) the r of eq. 3, `muscle` (L,) bool."""
+
+    name: str
+    points: np.ndarray
+    lines: np.ndarray
+    mass: np.ndarray = None
+    rigidity: np.ndarray = None
+    muscle: np.ndarray = None
+    point_lineno: tuple = field(default=(), compare=False, repr=False)
+    line_lineno: tuple = field(default=(), compare=False, repr=False)
+    source: str = field(default="", compare=False, repr=False)
+
+    def __post_init__(self):
+        self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 2)
+        self.lines = np.asarray(self.lines, dtype=np.int64).reshape(-1, 2)
+        n_points, n_lines = len(self.points), len(self.lines)
+        self.mass = _column(self.mass, n_points, DEFAULT_MASS, np.float64)
+        self.rigidity = _column(self.rigidity, n_lines, DEFAULT_RIGIDITY, np.float64)
+        self.muscle = _column(self.muscle, n_lines, False, bool)
+
+    def __eq__(self, other):
+        if not isinstance(other, Model):
+            return NotImplemented
+        return self.name == other.name and all(
+            a.shape == b.shape and np.array_equal(a, b)
+            for a, b in zip(self._arrays(), other._arrays())
+        )
+
+    def _arrays(self):
+        return self.points, self.lines, self.mass, self.rigidity, self.muscle
+
+    @property
+    def n_points(self) -> int:
+        return len(self.points)
+
+    @property
+    def n_lines(self) -> int:
+        return len(self.lines)
+
+    @property
+    def n_muscles(self) -> int:
+        return int(self.muscle.sum())
+
+    @property
+    def fixed(self) -> np.ndarray:
+        return np.isinf(self.mass)
+
+    @property
+    def rest_length(self) -> np.ndarray:
+        """Drawn length of every line, metres."""
+        d = self.points[self.lines[:, 1]] - self.points[self.lines[:, 0]]
+        return np.hypot(d[:, 0], d[:, 1])
+
+    @property
+    def body_length(self) -> float:
+        """Extent of the drawn model along x, metres: the unit of "body lengths"."""
+        return float(np.ptp(self.points[:, 0])) if self.n_points else 0.0
+
+    def summary(self) -> str:
+        fixed = int(self.fixed.sum())
+        text = (f"{self.name}: {self.n_points} points, {self.n_lines} lines, "
+                f"{self.n_muscles} muscles")
+        return text + (f", {fixed} fixed" if fixed else "")
+
+    def fingerprint(self) -> dict:
+        """What a genome must match to drive this model: its network's shape depends on these."""
+        return {"points": self.n_points, "lines": self.n_lines, "muscles": self.n_muscles}
+
+
+def _column(values, n, default, dtype):
+    if values is None:
+        return np.full(n, default, dtype=dtype)
+    return np.asarray(values, dtype=dtype).reshape(n)
+
+
+# --- the text format -------------------------------------------------------------------------
+
+_ARITY = {"name": (1, None), "point": (2, 3), "line": (2, 3), "muscle": (2, 3)}
+
+
+def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]:
+    """Read the model text format; return the validated model and its warnings.
+
+    Raises ModelError whose `str()` is "FILE:LINE: message".
+    """
+    name = None
+    points, masses, point_lineno = [], [], []
+    lines, rigidity, muscle, line_lineno = [], [], [], []
+    last_lineno = 0
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        last_lineno = lineno
+        words = raw.split("#", 1)[0].split()
+        if not words:
+            continue
+        where = f"{filename}:{lineno}"
+        keyword, args = words[0], words[1:]
+        if keyword not in _ARITY:
+            raise ModelError(f"unknown keyword {keyword!r} (expected name, point, line or muscle)",
+                             where=where)
+        low, high = _ARITY[keyword]
+        if len(args) < low or (high is not None and len(args) > high):
+            expected = {"name": "name <text>", "point": "point <x> <y> [mass | fixed]",
+                        "line": "line <i> <j> [rigidity]",
+                        "muscle": "muscle <i> <j> [rigidity]"}[keyword]
+            raise ModelError(f"{keyword} takes {_arity_text(low, high)}, got {len(args)}: "
+                             f"expected {expected!r}", where=where)
+        if keyword == "name":
+            name = " ".join(args)
+        elif keyword == "point":
+            x, y = _number(args[0], "x", where), _number(args[1], "y", where)
+            mass = DEFAULT_MASS
+            if len(args) == 3:
+                mass = math.inf if args[2] == "fixed" else _number(args[2], "mass", where)
+            points.append((x, y))
+            masses.append(mass)
+            point_lineno.append(lineno)
+        else:
+            i, j = _index(args[0], where), _index(args[1], where)
+            lines.append((i, j))
+            rigidity.append(_number(args[2], "rigidity", where) if len(args) == 3
+                            else DEFAULT_RIGIDITY)
+            muscle.append(keyword == "muscle")
+            line_lineno.append(lineno)
+    model = Model(name=name or _stem(filename), points=np.array(points).reshape(-1, 2),
+                  lines=np.array(lines, dtype=np.int64).reshape(-1, 2), mass=masses,
+                  rigidity=rigidity, muscle=muscle, point_lineno=tuple(point_lineno),
+                  line_lineno=tuple(line_lineno), source=filename)
+    warnings = validate_model(model, end_lineno=last_lineno)
+    return model, warnings
+
+
+def read_model(path) -> tuple[Model, list[str]]:
+    """Read and validate a model file; unreadable files raise ModelError too."""
+    path = str(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ModelError(f"cannot read model: {getattr(e, 'strerror', None) or e}", where=path)
+    return parse_model(text, path)
+
+
+def format_model(model: Model) -> str:
+    """The model as text; `parse_model(format_model(m))` equals `m` exactly (floats use repr)."""
+    out = [f"name {model.name}"]
+    for (x, y), mass in zip(model.points.tolist(), model.mass.tolist()):
+        extra = "" if mass == DEFAULT_MASS else (" fixed" if math.isinf(mass) else f" {mass!r}")
+        out.append(f"point {x!r} {y!r}{extra}")
+    for (i, j), r, is_muscle in zip(model.lines.tolist(), model.rigidity.tolist(),
+                                    model.muscle.tolist()):
+        extra = "" if r == DEFAULT_RIGIDITY else f" {r!r}"
+        out.append(f"{'muscle' if is_muscle else 'line'} {i} {j}{extra}")
+    return "\n".join(out) + "\n"
+
+
+def write_model(model: Model, path) -> None:
+    from .fileio import write_text_atomic
+    write_text_atomic(path, format_model(model))
+
+
+def _arity_text(low, high):
+    if high is None:
+        return f"at least {low} value" + ("s" if low > 1 else "")
+    if low == high:
+        return f"{low} values"
+    return f"{low} to {high} values"
+
+
+def _number(word: str, what: str, where: str) -> float:
+    try:
+        value = float(word)
+    except ValueError:
+        raise ModelError(f"{what} {word!r} is not a number", where=where) from None
+    if not math.isfinite(value):
+        raise ModelError(f"{what} {word!r} is not a finite number", where=where)
+    return value
+
+
+def _index(word: str, where: str) -> int:
+    try:
+        return int(word)
+    except ValueError:
+        raise ModelError(f"point index {word!r} is not a whole number", where=where) from None
+
+
+def _stem(filename: str) -> str:
+    base = filename.replace("\\", "/").rsplit("/", 1)[-1]
+    return base.rsplit(".", 1)[0] or "creature"
+
+
+# --- validation ------------------------------------------------------------------------------
+
+def validate_model(model: Model, end_lineno: int = 0) -> list[str]:
+    """Check that the model can be simulated; raise ModelError or return warnings.
+
+    Works for models from any source: when the model came from text, errors carry "FILE:LINE".
+    """
+    def where_point(p):
+        return _where(model, model.point_lineno, p)
+
+    def where_line(k):
+        return _where(model, model.line_lineno, k)
+
+    end = f"{model.source}:{end_lineno or 1}" if model.source else ""
+    if model.n_points == 0:
+        raise ModelError("the model has no points", where=end)
+    for p, (xy, mass) in enumerate(zip(model.points, model.mass)):
+        if not np.all(np.isfinite(xy)):
+            raise ModelError(f"point {p} has a coordinate that is not a finite number",
+                             where=where_point(p), points=[p])
+        if not (mass > 0) or math.isnan(mass):
+            raise ModelError(f"point {p} has mass {mass:g}; a mass must be positive "
+                             "(or 'fixed')", where=where_point(p), points=[p])
+    if model.n_lines == 0:
+        raise ModelError("the model has no lines", where=end)
+    seen = {}
+    for k, (i, j) in enumerate(model.lines.tolist()):
+        for end_index in (i, j):
+            if not 0 <= end_index < model.n_points:
+                raise ModelError(f"line {k} refers to point {end_index}, but the points are "
+                                 f"numbered 0 to {model.n_points - 1}", where=where_line(k),
+                                 lines=[k])
+        if i == j:
+            raise ModelError(f"line {k} goes from point {i} to itself", where=where_line(k),
+                             points=[i], lines=[k])
+        key = (min(i, j), max(i, j))
+        if key in seen:
+            raise ModelError(f"line {k} duplicates line {seen[key]} (points {i} and {j})",
+                             where=where_line(k), points=[i, j], lines=[seen[key], k])
+        seen[key] = k
+        r = model.rigidity[k]
+        if not (0 < r <= MAX_RIGIDITY):
+            raise ModelError(f"line {k} has rigidity {r:g}; rigidity must be in (0, "
+                             f"{MAX_RIGIDITY:g}]", where=where_line(k), lines=[k])
+    zero = np.flatnonzero(model.rest_length <= 1e-9)
+    if len(zero):
+        k = int(zero[0])
+        i, j = model.lines[k].tolist()
+        raise ModelError(f"line {k} between points {i} and {j} has zero length",
+                         where=where_line(k), points=[i, j], lines=[k])
+    pieces = connected_pieces(model)
+    if len(pieces) > 1:
+        stray = pieces[1]
+        raise ModelError(f"the model is in {len(pieces)} disconnected pieces; points "
+                         f"{_list_text(stray)} are not connected to point 0",
+                         where=where_point(stray[0]), points=stray)
+    if np.all(model.fixed):
+        raise ModelError("every point is fixed: nothing can move", where=end,
+                         points=range(model.n_points))
+    warnings = []
+    if model.n_muscles == 0:
+        warnings.append(_join(end, "warning: the model has no muscles, so it cannot walk"))
+    return warnings
+
+
+def connected_pieces(model: Model) -> list[list[int]]:
+    """Points grouped by connectivity through lines, the piece holding point 0 first."""
+    parent = list(range(model.n_points))
+
+    def root(p):
+        while parent[p] != p:
+            parent[p] = parent[parent[p]]
+            p = parent[p]
+        return p
+
+    for i, j in model.lines.tolist():
+        parent[root(i)] = root(j)
+    pieces = {}
+    for p in range(model.n_points):
+        pieces.setdefault(root(p), []).append(p)
+    return sorted(pieces.values(), key=lambda piece: piece[0])
+
+
+def _where(model, linenos, index):
+    if model.source and index < len(linenos):
+        return f"{model.source}:{linenos[index]}"
+    return ""
+
+
+def _join(where, message):
+    return f"{where}: {message}" if where else message
+
+
+def _list_text(indices, limit=8):
+    shown = ", ".join(str(i) for i in indices[:limit])
+    return shown + (f" and {len(indices) - limit} more" if len(indices) > limit else "")

@@ -1,0 +1,221 @@
+"""Ground for the creatures: a polyline with increasing x (DESIGN.md §4), flat, loaded, or random.
+
+Random terrain is smooth value noise drawn from a few named parameters and a seed (paper §5.2: "the
+shape of the terrain is parameterized and is randomly generated for each individual").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from .fileio import JsonFileError, read_json
+
+TERRAIN_START = -20.0
+"""metres: the ground begins this far behind the origin (creatures may walk backwards)."""
+TERRAIN_END = 420.0
+"""metres: beyond any walker's reach in 30 s (14 m/s is far past a sprinting human)."""
+TERRAIN_SPACING = 0.25
+"""metres between the points of a generated terrain."""
+FLAT_START = (-1.0, 2.0)
+"""metres: random terrain blends in from level ground over this x range, so every trial starts
+standing on flat ground at the drawn pose."""
+
+
+class TerrainError(ValueError):
+    """A terrain that cannot be used; str() names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class TerrainParams:
+    """The parameters random terrain is drawn from."""
+
+    bump_height: float = 0.05
+    """metres: typical height of the bumps (standard deviation of the big-scale noise)."""
+    bump_length: float = 1.0
+    """metres: typical distance between bumps (the big-scale noise's knot spacing)."""
+    roughness: float = 0.3
+    """0–1: share of small-scale detail (knots a quarter of bump_length apart) in the height."""
+    slope: float = 0.0
+    """degrees: overall incline, uphill positive."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TerrainParams":
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: float(v) for k, v in d.items() if k in known})
+
+    def check(self) -> None:
+        if not (math.isfinite(self.bump_height) and self.bump_height >= 0):
+            raise TerrainError(f"bump height {self.bump_height} must be a number >= 0 m")
+        if not (math.isfinite(self.bump_length) and self.bump_length >= 0.1):
+            raise TerrainError(f"bump length {self.bump_length} must be at least 0.1 m")
+        if not (0 <= self.roughness <= 1):
+            raise TerrainError(f"roughness {self.roughness} must be between 0 and 1")
+        if not (-45 < self.slope < 45):
+            raise TerrainError(f"slope {self.slope} must be between -45 and 45 degrees")
+
+
+class Terrain:
+    """A polyline ground: `points` (K, 2) metres with strictly increasing x."""
+
+    def __init__(self, points, source: str = "terrain"):
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+            raise TerrainError(f"{source}: a terrain needs at least two [x, y] points")
+        if not np.all(np.isfinite(pts)):
+            k = int(np.flatnonzero(~np.all(np.isfinite(pts), axis=1))[0])
+            raise TerrainError(f"{source}: point {k} is not a pair of finite numbers")
+        bad = np.flatnonzero(np.diff(pts[:, 0]) <= 0)
+        if len(bad):
+            k = int(bad[0]) + 1
+            raise TerrainError(f"{source}: x must increase, but point {k} (x = {pts[k, 0]:g}) "
+                               f"does not lie right of point {k - 1} (x = {pts[k - 1, 0]:g})")
+        self.points = pts
+        self.source = source
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.points[:, 0]
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.points[:, 1]
+
+    def height_at(self, x):
+        """Ground height under x (metres); the end segments continue level beyond the ends."""
+        return np.interp(x, self.x, self.y)
+
+    def to_json(self) -> dict:
+        return {"points": self.points.tolist()}
+
+
+def flat_terrain() -> Terrain:
+    """The line y = 0, as a polyline long enough for any walk."""
+    return Terrain([[TERRAIN_START, 0.0], [TERRAIN_END, 0.0]], source="flat")
+
+
+def random_terrain(params: TerrainParams, seed: int) -> Terrain:
+    """Terrain drawn from `params`; the same seed always gives the same ground."""
+    params.check()
+    rng = np.random.default_rng(np.random.SeedSequence([0x7e4a, int(seed) & 0xFFFFFFFFFFFFFFFF]))
+    x = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
+    big = _value_noise(x, params.bump_length, rng)
+    small = _value_noise(x, params.bump_length / 4, rng)
+    r = params.roughness
+    height = params.bump_height * (math.sqrt(1 - r * r) * big + r * small)
+    ramp = np.clip((x - FLAT_START[0]) / (FLAT_START[1] - FLAT_START[0]), 0.0, 1.0)
+    height *= ramp * ramp * (3 - 2 * ramp)
+    height += math.tan(math.radians(params.slope)) * np.maximum(x, 0.0)
+    return Terrain(np.column_stack([x, height - height[np.searchsorted(x, 0.0)]]),
+                   source=f"random terrain (seed {seed})")
+
+
+def _value_noise(x, knot_spacing, rng):
+    """Unit-variance random heights at knots `knot_spacing` apart, joined by cosine easing."""
+    start = x[0]
+    n_knots = int(math.ceil((x[-1] - start) / knot_spacing)) + 2
+    knots = rng.standard_normal(n_knots)
+    s = (x - start) / knot_spacing
+    k = np.floor(s).astype(np.int64)
+    f = s - k
+    w = 0.5 - 0.5 * np.cos(np.pi * f)
+    return knots[k] * (1 - w) + knots[k + 1] * w
+
+
+def load_terrain(path) -> Terrain:
+    """A terrain JSON file {"points": [[x, y], ...]} with increasing x."""
+    path = str(path)
+    try:
+        data = read_json(path, "terrain")
+    except JsonFileError as e:
+        raise TerrainError(str(e)) from None
+    points = data.get("points")
+    if not isinstance(points, list) or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(v, (int, float))
+                                                        and not isinstance(v, bool) for v in p)
+            for p in points):
+        raise TerrainError(f'{path}: expected {{"points": [[x, y], ...]}} with numbers')
+    return Terrain(points, source=path)
+
+
+def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParams()) -> Terrain:
+    """The command line's --terrain: "flat", "rough" (random from params and seed) or a FILE."""
+    if spec == "flat":
+        return flat_terrain()
+    if spec == "rough":
+        return random_terrain(params, seed)
+    return load_terrain(spec)
+
+
+class TerrainBatch:
+    """One terrain per individual, packed for constant-time lookups inside a batched step.
+
+    Every terrain is split into cells `cell` metres wide on a shared grid; per cell we keep the
+    first segment that reaches into it and the highest ground in it (the bounding box of §3.1's
+    test). All lookups are gathers on flat arrays.
+    """
+
+    def __init__(self, terrains: list[Terrain]):
+        self.n = len(terrains)
+        n_pts = max(len(t.points) for t in terrains)
+        self.x0 = min(float(t.x[0]) for t in terrains)
+        x1 = max(float(t.x[-1]) for t in terrains)
+        min_dx = min(float(np.min(np.diff(t.x))) for t in terrains)
+        self.cell = max(min(TERRAIN_SPACING, min_dx), (x1 - self.x0) / 2_000_000)
+        self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
+        # Pad every polyline to the same length with level points beyond its end.
+        xs = np.empty((self.n, n_pts + 1))
+        ys = np.empty((self.n, n_pts + 1))
+        cell_edges = self.x0 + self.cell * np.arange(self.n_cells + 1)
+        first = np.empty((self.n, self.n_cells), dtype=np.int64)
+        top = np.empty((self.n, self.n_cells))
+        per_cell = 1
+        for n, t in enumerate(terrains):
+            k = len(t.points)
+            pad = n_pts + 1 - k
+            xs[n, :k] = t.x
+            ys[n, :k] = t.y
+            xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, pad + 1)
+            ys[n, k:] = t.y[-1]
+            seg = np.clip(np.searchsorted(xs[n], cell_edges, side="right") - 1, 0, n_pts - 1)
+            first[n] = seg[:-1] + n * (n_pts + 1)
+            per_cell = max(per_cell, int(np.max(seg[1:] - seg[:-1])) + 1)
+            # Highest ground over each cell: the segment ends inside it and its two edges.
+            edge_h = np.interp(cell_edges, xs[n], ys[n])
+            top_cell = np.maximum(edge_h[:-1], edge_h[1:])
+            inside = np.searchsorted(cell_edges, xs[n, :k], side="right") - 1
+            ok = (inside >= 0) & (inside < self.n_cells)
+            np.maximum.at(top_cell, inside[ok], ys[n, :k][ok])
+            top[n] = top_cell
+        self.stride = n_pts + 1
+        self.xs = xs.ravel()
+        self.ys = ys.ravel()
+        self.first_segment = first.ravel()
+        self.cell_top = top.ravel()
+        self.segments_per_cell = per_cell
+        self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
+
+    def cell_of(self, x):
+        return np.clip(((x - self.x0) / self.cell).astype(np.int64), 0, self.n_cells - 1)
+
+    def segment_of(self, x, flat_cell):
+        """Flat index of the segment under each x, given its flat cell index."""
+        seg = self.first_segment[flat_cell]
+        for _ in range(self.segments_per_cell - 1):
+            seg += self.xs[seg + 1] < x
+        return seg
+
+    def height_at(self, x):
+        """Ground height (N, P) under positions x (N, P)."""
+        flat_cell = self.cell_of(x) + self.base_cell
+        return self._height_on(self.segment_of(x, flat_cell), x)
+
+    def _height_on(self, seg, x):
+        ax, ay = self.xs[seg], self.ys[seg]
+        bx, by = self.xs[seg + 1], self.ys[seg + 1]
+        return ay + (by - ay) * (x - ax) / (bx - ax)
