@@ -1,0 +1,521 @@
+"""creeper.bake: the creature's best gait as keyframed armature animation (DESIGN.md §6).
+
+The engine simulates; this module only turns its trajectory into Blender data: an armature with one
+bone per line, keyed on every frame; the drawn mesh bound to it; the ground it walked on; a render
+body (the stick figure has no faces, so nothing of it would show in a render); and, as options, a
+follow camera and a light.
+
+The rig is exact, not approximate: every bone is unparented and keyed with location, rotation
+(about the axis normal to the drawing plane) and stretch along its length, so its deformation takes
+its drawn head to point i's simulated position and its drawn tail to point j's. Each vertex is
+weighted fully to one bone it is an end of, so it lands on its simulated point at every key.
+
+Every object and datablock a bake creates carries the custom property BAKE_OF pointing at its
+creature: re-baking removes exactly those, plus the creature's Armature modifier and the vertex
+groups named after the bones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import bpy
+import numpy as np
+from mathutils import Euler, Matrix, Vector
+
+from ..creeper_addon.genome import GenomeError, genome_from_dict
+from ..creeper_addon.simulate import simulate_trajectory
+from ..creeper_addon.terrain import Terrain, TerrainError, flat_terrain, random_terrain
+from .mesh_model import MUSCLE, MeshModelError, model_from_object
+
+BAKE_OF = "creeper_bake_of"
+MODIFIER = "Creeper Bake"
+_DATA_KINDS = ("objects", "armatures", "meshes", "cameras", "lights", "actions", "node_groups",
+               "materials")
+"""bpy.data collections a bake creates datablocks in."""
+
+GROUND_BINS = 4000
+"""Most points of a ground profile taken from an object (its top surface, binned along X)."""
+CAMERA_PITCH = math.radians(12.0)
+"""The follow camera looks down this much, so the ground's top shows."""
+CAMERA_SMOOTHING = 1.0
+"""seconds: the follow camera tracks the creature's centre averaged over this window."""
+
+
+class BakeError(Exception):
+    """Input the bake cannot use; the message is what the user reads."""
+
+
+def bone_names(model) -> list[str]:
+    """One bone per line, named after its two points."""
+    return [f"p{i}-p{j}" for i, j in model.lines.tolist()]
+
+
+# --- what to simulate ------------------------------------------------------------------------
+
+def stored_genome(creature, model):
+    """The creature's best genome (final, or best so far) as stored by creeper.evolve."""
+    text = creature.creeper.best_genome if hasattr(creature, "creeper") else ""
+    if not text.strip():
+        raise BakeError(f"{creature.name} has no evolved gait yet: run Evolve Gait first")
+    try:
+        genome = genome_from_dict(json.loads(text), model, where=f"{creature.name}'s best genome")
+    except json.JSONDecodeError as e:
+        raise BakeError(f"{creature.name}'s stored genome is not valid JSON ({e})") from None
+    except GenomeError as e:
+        raise BakeError(str(e)) from None
+    return genome
+
+
+def ground_profile(ground, creature, depsgraph) -> Terrain:
+    """The top surface along X of a mesh or curve object, in the creature's drawing plane.
+
+    The evaluated geometry (modifiers applied, curves as their mesh) is taken to the creature's
+    local space; its vertices are binned along local X and the highest Z of each bin kept.
+    """
+    if ground.type not in {'MESH', 'CURVE'}:
+        raise BakeError(f"ground object {ground.name} is a {ground.type.lower()}; "
+                        "choose a mesh or a curve")
+    evaluated = ground.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        co = np.empty(len(mesh.vertices) * 3, dtype=np.float64)
+        mesh.vertices.foreach_get("co", co)
+    finally:
+        evaluated.to_mesh_clear()
+    co = co.reshape(-1, 3)
+    to_creature = np.array(creature.matrix_world.inverted() @ ground.matrix_world)
+    local = co @ to_creature[:3, :3].T + to_creature[:3, 3]
+    x, z = local[:, 0], local[:, 2]
+    if len(x) < 2 or np.ptp(x) <= 1e-6:
+        raise BakeError(f"ground object {ground.name} has no extent along {creature.name}'s "
+                        "X axis, so it has no profile to walk on")
+    n_bins = min(GROUND_BINS, len(x))
+    bins = np.minimum(((x - x.min()) / np.ptp(x) * n_bins).astype(np.int64), n_bins - 1)
+    # Highest vertex per bin: sort by (bin, z) and keep each bin's last.
+    order = np.lexsort((z, bins))
+    last = np.flatnonzero(np.diff(bins[order], append=n_bins))
+    top = order[last]
+    points = np.column_stack([x[top], z[top]])
+    points = points[np.argsort(points[:, 0], kind="stable")]
+    keep = np.concatenate([[True], np.diff(points[:, 0]) > 1e-9])
+    return Terrain(points[keep], source=f"ground object {ground.name}")
+
+
+def bake_terrain(settings, genome, creature, depsgraph) -> Terrain:
+    if settings.ground == 'FLAT':
+        return flat_terrain()
+    if settings.ground == 'SEED':
+        try:
+            return random_terrain(genome.terrain_params, settings.terrain_seed)
+        except TerrainError as e:
+            raise BakeError(f"{creature.name}'s terrain settings: {e}") from None
+    if settings.ground_object is None:
+        raise BakeError("ground is set to an object, but no ground object is chosen")
+    if settings.ground_object == creature:
+        raise BakeError(f"{creature.name} cannot be its own ground")
+    try:
+        return ground_profile(settings.ground_object, creature, depsgraph)
+    except TerrainError as e:
+        raise BakeError(str(e)) from None
+
+
+def bake_span(settings, scene) -> tuple[int, int, float]:
+    """(first frame, frame count, frames per second): the scene's frame rate, and its frame range
+    or the chosen seconds from the chosen start frame."""
+    fps = scene.render.fps / scene.render.fps_base
+    if settings.length == 'SCENE':
+        start, count = scene.frame_start, scene.frame_end - scene.frame_start + 1
+    else:
+        start, count = settings.start_frame, int(math.floor(settings.seconds * fps + 1e-9)) + 1
+    if count < 2:
+        raise BakeError("the bake needs at least two frames: lengthen it")
+    return start, count, fps
+
+
+def simulate(creature, settings, scene, depsgraph) -> dict:
+    """Validate everything and run the engine; nothing in the scene changes here."""
+    try:
+        model, warnings = model_from_object(creature)
+    except MeshModelError as e:
+        raise BakeError(str(e)) from None
+    genome = stored_genome(creature, model)
+    terrain = bake_terrain(settings, genome, creature, depsgraph)
+    start, count, fps = bake_span(settings, scene)
+    physics, control = genome.physics, genome.control
+    try:
+        physics.check()
+        control.check()
+    except ValueError as e:
+        raise BakeError(f"{creature.name}'s stored settings: {e}") from None
+    # One step more than the frames need, so rounding to whole steps never loses the last frame.
+    seconds = (count - 1) / fps + physics.dt
+    trajectory = simulate_trajectory(model, genome.controller(1), terrain, seconds, fps,
+                                     physics, control)
+    frames = np.asarray(trajectory["frames"], dtype=np.float64)[:count]
+    return {"model": model, "warnings": genome.warnings + warnings, "start": start, "fps": fps,
+            "frames": frames.reshape(len(frames), model.n_points, 2),
+            "terrain": np.asarray(trajectory["terrain"], dtype=np.float64),
+            "distance": trajectory["distance"]}
+
+
+# --- removing a previous bake ----------------------------------------------------------------
+
+def bake_ids(creature) -> list:
+    """Every datablock an earlier bake of `creature` created."""
+    found = []
+    for kind in _DATA_KINDS:
+        found += [block for block in getattr(bpy.data, kind) if block.get(BAKE_OF) == creature]
+    return found
+
+
+def remove_bake(creature) -> None:
+    """Undo what a bake did to the creature and delete what it created; nothing else."""
+    created = bake_ids(creature)
+    names = set()
+    for block in created:
+        if isinstance(block, bpy.types.Armature):
+            names.update(bone.name for bone in block.bones)
+    for modifier in list(creature.modifiers):
+        if modifier.type == 'ARMATURE' and modifier.object in created:
+            creature.modifiers.remove(modifier)
+    for group in list(creature.vertex_groups):
+        if group.name in names:
+            creature.vertex_groups.remove(group)
+    bpy.data.batch_remove(created)
+
+
+# --- keys ------------------------------------------------------------------------------------
+
+def fcurves_for(owner, name: str):
+    """A new action on `owner` and the collection its F-curves go in.
+
+    Blender 4.2-4.3 keep F-curves on the action; 4.4 introduced slotted actions, where they live in
+    a channelbag per slot on a keyframe strip, and 5.0 removed `action.fcurves`.
+    """
+    action = bpy.data.actions.new(name)
+    owner.animation_data_create()
+    if bpy.app.version < (4, 4, 0):
+        owner.animation_data.action = action
+        return action, action.fcurves
+    slot = action.slots.new(id_type='OBJECT', name=owner.name)
+    owner.animation_data.action = action
+    owner.animation_data.action_slot = slot
+    strip = action.layers.new("Creeper").strips.new(type='KEYFRAME')
+    return action, strip.channelbag(slot, ensure=True).fcurves
+
+
+def key_channels(fcurves, channels, frames) -> None:
+    """One linear key per frame on each (data path, index, values (F,)) channel."""
+    co = np.empty((len(frames), 2), dtype=np.float32)
+    co[:, 0] = frames
+    linear = np.full(len(frames), _LINEAR, dtype=np.int32)
+    for path, index, values in channels:
+        fcurve = fcurves.new(path, index=index)
+        points = fcurve.keyframe_points
+        points.add(len(frames))
+        co[:, 1] = values
+        points.foreach_set("co", co.ravel())
+        points.foreach_set("interpolation", linear)
+        fcurve.update()
+
+
+_LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
+
+
+def _tag(block, creature):
+    block[BAKE_OF] = creature
+    return block
+
+
+def _link(obj, creature):
+    collections = creature.users_collection or (bpy.context.scene.collection,)
+    collections[0].objects.link(obj)
+    return obj
+
+
+def _xz(points_2d, y=0.0):
+    """Model (x, y) to the creature's local (x, y, z): the drawing plane is local XZ."""
+    out = np.full(points_2d.shape[:-1] + (3,), y, dtype=np.float64)
+    out[..., 0], out[..., 2] = points_2d[..., 0], points_2d[..., 1]
+    return out
+
+
+# --- the rig ---------------------------------------------------------------------------------
+
+def build_rig(context, creature, model, frames, start):
+    """The armature, keyed on every frame, and the creature bound to it."""
+    names = bone_names(model)
+    lines = model.lines
+    data = _tag(bpy.data.armatures.new(f"{creature.name} Gait"), creature)
+    data.display_type = 'STICK'
+    rig = _link(_tag(bpy.data.objects.new(f"{creature.name} Gait", data), creature), creature)
+    rig.matrix_world = creature.matrix_world
+    rig.show_in_front = True
+
+    rest_points = _xz(model.points)
+    view_layer = context.view_layer
+    view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode='EDIT')
+    for name, (i, j) in zip(names, lines.tolist()):
+        bone = data.edit_bones.new(name)
+        bone.head, bone.tail = rest_points[i], rest_points[j]
+        bone.align_roll((0.0, -1.0, 0.0))
+    bpy.ops.object.mode_set(mode='OBJECT')
+
+    rest = np.array([np.array(data.bones[name].matrix_local) for name in names])
+    rotation, head_rest = rest[:, :3, :3], rest[:, :3, 3]
+    head = _xz(frames[:, lines[:, 0]])
+    direction = frames[:, lines[:, 1]] - frames[:, lines[:, 0]]
+    drawn = model.points[lines[:, 1]] - model.points[lines[:, 0]]
+    # A rotation by theta about +Y turns the XZ-plane angle atan2(z, x) by -theta.
+    theta = np.unwrap(np.arctan2(drawn[:, 1], drawn[:, 0])
+                      - np.arctan2(direction[..., 1], direction[..., 0]), axis=0)
+    stretch = np.hypot(direction[..., 0], direction[..., 1]) / np.hypot(drawn[:, 0], drawn[:, 1])
+    # Pose channels are in the bone's rest frame: location R^T (head - head_rest), and the
+    # rotation axis +Y seen from the bone, which is R^T (0, 1, 0), row 1 of R.
+    location = np.einsum("bji,fbj->fbi", rotation, head - head_rest)
+    quaternion = np.empty(theta.shape + (4,))
+    quaternion[..., 0] = np.cos(theta / 2)
+    quaternion[..., 1:] = np.sin(theta / 2)[..., None] * rotation[:, 1, :]
+
+    action, fcurves = fcurves_for(rig, f"{creature.name} Gait")
+    _tag(action, creature)
+    channels = []
+    for b, name in enumerate(names):
+        bone = f'pose.bones["{name}"]'
+        channels += [(f"{bone}.location", k, location[:, b, k]) for k in range(3)]
+        channels += [(f"{bone}.rotation_quaternion", k, quaternion[:, b, k]) for k in range(4)]
+        channels.append((f"{bone}.scale", 1, stretch[:, b]))
+    key_channels(fcurves, channels, start + np.arange(len(frames)))
+
+    # Each vertex follows, fully, the first bone it is an end of.
+    points, first = np.unique(lines.ravel(), return_index=True)
+    owner = np.full(model.n_points, -1)
+    owner[points] = first // 2
+    for b, name in enumerate(names):
+        group = creature.vertex_groups.new(name=name)
+        members = np.flatnonzero(owner == b).tolist()
+        if members:
+            group.add(members, 1.0, 'REPLACE')
+    # First in the stack: whatever the animator added after it sees the moving stick figure.
+    modifier = creature.modifiers.new(MODIFIER, 'ARMATURE')
+    modifier.object = rig
+    creature.modifiers.move(len(creature.modifiers) - 1, 0)
+    return rig
+
+
+# --- ground, render body, camera, light ------------------------------------------------------
+
+def creature_size(model) -> float:
+    """metres: the drawn figure's larger extent, the unit everything around it is scaled by."""
+    return max(float(np.ptp(model.points, axis=0).max()), 0.1)
+
+
+def build_ground(creature, terrain_points, x_range, size):
+    """A solid-looking strip along the walked stretch of the terrain, in the creature's frame."""
+    low, high = x_range
+    inside = terrain_points[(terrain_points[:, 0] > low) & (terrain_points[:, 0] < high)]
+    ends = np.column_stack([[low, high], np.interp([low, high], terrain_points[:, 0],
+                                                   terrain_points[:, 1])])
+    profile = np.vstack([ends[:1], inside, ends[1:]])
+    k = len(profile)
+    half_depth, bottom = max(1.0, size), profile[:, 1].min() - max(0.5, size)
+    front = _xz(profile, -half_depth)
+    back = _xz(profile, half_depth)
+    base = front.copy()
+    base[:, 2] = bottom
+    vertices = np.vstack([front, back, base])
+    a = np.arange(k - 1)
+    top = np.column_stack([a, a + 1, k + a + 1, k + a])
+    skirt = np.column_stack([2 * k + a, 2 * k + a + 1, a + 1, a])
+    mesh = _tag(bpy.data.meshes.new(f"{creature.name} Ground"), creature)
+    mesh.from_pydata(vertices.tolist(), [], np.vstack([top, skirt]).tolist())
+    mesh.materials.append(_material(creature, "Ground", (0.30, 0.42, 0.22, 1.0)))
+    ground = _link(_tag(bpy.data.objects.new(f"{creature.name} Ground", mesh), creature), creature)
+    ground.matrix_world = creature.matrix_world
+    return ground
+
+
+def _material(creature, what, color):
+    material = _tag(bpy.data.materials.new(f"{creature.name} {what}"), creature)
+    material.diffuse_color = color
+    material.use_nodes = True
+    shader = material.node_tree.nodes.get("Principled BSDF")
+    if shader is not None:
+        shader.inputs["Base Color"].default_value = color
+    return material
+
+
+def build_body(creature, rig, radius):
+    """A render-only object sharing the creature's mesh and rig: tubes along the deformed edges
+    (muscles red), balls at the vertices. The creature itself stays a bare stick figure."""
+    tree = _tag(bpy.data.node_groups.new(f"{creature.name} Body", 'GeometryNodeTree'), creature)
+    tree.interface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
+    tree.interface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    nodes, links = tree.nodes, tree.links
+    stick = nodes.new("NodeGroupInput")
+    to_curve = nodes.new("GeometryNodeMeshToCurve")
+    circle = nodes.new("GeometryNodeCurvePrimitiveCircle")
+    circle.inputs["Resolution"].default_value = 8
+    circle.inputs["Radius"].default_value = radius
+    tubes = nodes.new("GeometryNodeCurveToMesh")
+    ball = nodes.new("GeometryNodeMeshUVSphere")
+    ball.inputs["Segments"].default_value = 12
+    ball.inputs["Rings"].default_value = 6
+    ball.inputs["Radius"].default_value = 1.6 * radius
+    joints = nodes.new("GeometryNodeInstanceOnPoints")
+    real = nodes.new("GeometryNodeRealizeInstances")
+    join = nodes.new("GeometryNodeJoinGeometry")
+    paint = nodes.new("GeometryNodeSetMaterial")
+    paint.inputs["Material"].default_value = _material(creature, "Body", (0.85, 0.55, 0.15, 1.0))
+    muscle = nodes.new("GeometryNodeInputNamedAttribute")
+    muscle.data_type = 'BOOLEAN'
+    muscle.inputs["Name"].default_value = MUSCLE
+    red = nodes.new("GeometryNodeSetMaterial")
+    red.inputs["Material"].default_value = _material(creature, "Muscle", (0.75, 0.06, 0.04, 1.0))
+    out = nodes.new("NodeGroupOutput")
+    links.new(stick.outputs["Geometry"], to_curve.inputs["Mesh"])
+    links.new(to_curve.outputs["Curve"], tubes.inputs["Curve"])
+    links.new(circle.outputs["Curve"], tubes.inputs["Profile Curve"])
+    links.new(stick.outputs["Geometry"], joints.inputs["Points"])
+    links.new(ball.outputs["Mesh"], joints.inputs["Instance"])
+    links.new(joints.outputs["Instances"], real.inputs["Geometry"])
+    links.new(tubes.outputs["Mesh"], join.inputs["Geometry"])
+    links.new(real.outputs["Geometry"], join.inputs["Geometry"])
+    links.new(join.outputs["Geometry"], paint.inputs["Geometry"])
+    links.new(paint.outputs["Geometry"], red.inputs["Geometry"])
+    links.new(muscle.outputs["Attribute"], red.inputs["Selection"])
+    links.new(red.outputs["Geometry"], out.inputs["Geometry"])
+    body = _link(_tag(bpy.data.objects.new(f"{creature.name} Body", creature.data), creature),
+                 creature)
+    body.matrix_world = creature.matrix_world
+    body.modifiers.new(MODIFIER, 'ARMATURE').object = rig
+    body.modifiers.new("Creeper Body", 'NODES').node_group = tree
+    body.hide_select = True
+    return body
+
+
+def _moving_average(values, window):
+    """Centred moving average along axis 0, the ends padded with their values."""
+    if window < 2:
+        return values
+    pad = window // 2
+    padded = np.concatenate([np.repeat(values[:1], pad, 0), values,
+                             np.repeat(values[-1:], window - 1 - pad, 0)])
+    cumulative = np.cumsum(np.concatenate([np.zeros_like(values[:1]), padded]), axis=0)
+    return (cumulative[window:] - cumulative[:-window]) / window
+
+
+def build_camera(context, creature, frames, fps, start, size):
+    """A camera that follows the creature's smoothed centre from the front (local -Y)."""
+    data = _tag(bpy.data.cameras.new(f"{creature.name} Camera"), creature)
+    data.lens = 50.0
+    width = 3.0 * size
+    half_angle = math.atan(0.5 * data.sensor_width / data.lens)
+    distance = 0.5 * width / math.tan(half_angle)
+    data.clip_end = max(100.0, 10.0 * distance)
+    camera = _link(_tag(bpy.data.objects.new(f"{creature.name} Camera", data), creature),
+                   creature)
+    centre = _moving_average(frames.mean(axis=1), max(1, int(round(CAMERA_SMOOTHING * fps))))
+    local = _xz(centre)
+    local[:, 1] -= distance * math.cos(CAMERA_PITCH)
+    local[:, 2] += distance * math.sin(CAMERA_PITCH)
+    world = np.asarray(creature.matrix_world)
+    path = local @ world[:3, :3].T + world[:3, 3]
+    turn = creature.matrix_world.to_quaternion()
+    camera.rotation_euler = (turn @ Euler((math.pi / 2 - CAMERA_PITCH, 0.0, 0.0)).to_quaternion()
+                             ).to_euler()
+    camera.location = Vector(path[0])
+    action, fcurves = fcurves_for(camera, f"{creature.name} Camera")
+    _tag(action, creature)
+    key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
+                 start + np.arange(len(frames)))
+    context.scene.camera = camera
+    return camera
+
+
+def build_light(creature, frames, size):
+    """A sun from the camera's side and above, so the front of the figure is lit."""
+    data = _tag(bpy.data.lights.new(f"{creature.name} Sun", 'SUN'), creature)
+    data.energy = 3.0
+    light = _link(_tag(bpy.data.objects.new(f"{creature.name} Sun", data), creature), creature)
+    turn = creature.matrix_world.to_quaternion()
+    light.rotation_euler = (turn @ Euler((math.radians(50.0), 0.0, math.radians(25.0))
+                                         ).to_quaternion()).to_euler()
+    light.location = creature.matrix_world @ Vector(_xz(frames[0].mean(axis=0)) + (0, 0, 3 * size))
+    return light
+
+
+def bake(context, creature, settings) -> dict:
+    """Simulate and build the bake of `creature`; raises BakeError before changing anything."""
+    began = time.perf_counter()
+    run = simulate(creature, settings, context.scene, context.evaluated_depsgraph_get())
+    simulated = time.perf_counter()
+    if context.mode != 'OBJECT':
+        bpy.ops.object.mode_set(mode='OBJECT')
+    selected = list(context.selected_objects)
+    for obj in selected:
+        obj.select_set(False)
+    remove_bake(creature)
+
+    model, frames, start, fps = run["model"], run["frames"], run["start"], run["fps"]
+    size = creature_size(model)
+    rig = build_rig(context, creature, model, frames, start)
+    if settings.ground != 'OBJECT':
+        reach = (3.0 if settings.camera else 1.0) * size
+        build_ground(creature, run["terrain"],
+                     (frames[..., 0].min() - reach, frames[..., 0].max() + reach), size)
+    build_body(creature, rig, 0.015 * size)
+    if settings.camera:
+        build_camera(context, creature, frames, fps, start, size)
+    if settings.light:
+        build_light(creature, frames, size)
+
+    scene = context.scene
+    scene.frame_start, scene.frame_end = start, start + len(frames) - 1
+    scene.frame_set(start)
+    for obj in selected:
+        if obj.name in context.view_layer.objects:
+            obj.select_set(True)
+    creature.select_set(True)
+    context.view_layer.objects.active = creature
+    run["seconds"] = {"simulate": simulated - began, "build": time.perf_counter() - simulated}
+    return run
+
+
+class CREEPER_OT_bake(bpy.types.Operator):
+    """Simulate the creature's best gait and bake it as keyframed armature animation"""
+
+    bl_idname = "creeper.bake"
+    bl_label = "Bake Gait"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type != 'MESH':
+            cls.poll_message_set("Select the creature's mesh")
+            return False
+        return True
+
+    def execute(self, context):
+        creature = context.active_object
+        try:
+            run = bake(context, creature, creature.creeper_bake)
+        except BakeError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        for warning in run["warnings"]:
+            self.report({'WARNING'}, warning)
+        count = len(run["frames"])
+        self.report({'INFO'}, (
+            f"Baked {creature.name}: frames {run['start']}-{run['start'] + count - 1}, "
+            f"{run['distance']:.2f} m forward (simulated in {run['seconds']['simulate']:.1f} s, "
+            f"built in {run['seconds']['build']:.2f} s)"))
+        return {'FINISHED'}
+
+
+CLASSES = (CREEPER_OT_bake,)

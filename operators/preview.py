@@ -1,0 +1,3 @@
+"""Placeholder: filled in by helper B."""
+
+CLASSES = ()

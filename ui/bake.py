@@ -1,0 +1,73 @@
+"""The Bake panel and the per-creature bake settings (`Object.creeper_bake`), saved in the .blend."""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+
+
+class CREEPER_PG_bake(bpy.types.PropertyGroup):
+    length: EnumProperty(
+        name="Length",
+        items=(('SECONDS', "Seconds", "Bake the chosen number of seconds from the start frame"),
+               ('SCENE', "Scene Range", "Bake the scene's frame range")),
+        default='SECONDS')
+    seconds: FloatProperty(name="Seconds", description="Simulated time to bake",
+                           default=10.0, min=0.1, soft_max=120.0, unit='TIME_ABSOLUTE')
+    start_frame: IntProperty(name="Start Frame", description="Frame of the first key",
+                             default=1)
+    ground: EnumProperty(
+        name="Ground",
+        items=(('SEED', "Random Terrain", "Terrain drawn from the evolution's terrain settings "
+                "and the seed"),
+               ('FLAT', "Flat", "Level ground at the creature's local Z = 0"),
+               ('OBJECT', "Object", "The top surface, along the creature's X axis, of a mesh or "
+                "curve object")),
+        default='SEED')
+    terrain_seed: IntProperty(name="Seed", description="Which random terrain", default=0, min=0)
+    ground_object: PointerProperty(name="Ground Object", type=bpy.types.Object,
+                                   description="Mesh or curve whose top surface is the ground")
+    camera: BoolProperty(name="Follow Camera", default=True,
+                         description="Add a camera that keeps the creature framed, and make it "
+                         "the scene camera")
+    light: BoolProperty(name="Light", default=True, description="Add a sun lighting the creature")
+
+
+class CREEPER_PT_bake(bpy.types.Panel):
+    bl_label = "Bake"
+    bl_idname = "CREEPER_PT_bake"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Creeper"
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == 'MESH'
+
+    def draw(self, context):
+        settings = context.active_object.creeper_bake
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(settings, "length")
+        if settings.length == 'SECONDS':
+            layout.prop(settings, "seconds")
+            layout.prop(settings, "start_frame")
+        layout.prop(settings, "ground")
+        if settings.ground == 'SEED':
+            layout.prop(settings, "terrain_seed")
+        elif settings.ground == 'OBJECT':
+            layout.prop(settings, "ground_object")
+        layout.prop(settings, "camera")
+        layout.prop(settings, "light")
+        layout.operator("creeper.bake", icon='ARMATURE_DATA')
+        layout.operator("creeper.preview", icon='PLAY')
+
+
+CLASSES = (CREEPER_PG_bake, CREEPER_PT_bake)
+
+
+def register_properties():
+    bpy.types.Object.creeper_bake = PointerProperty(type=CREEPER_PG_bake)
+
+
+def unregister_properties():
+    del bpy.types.Object.creeper_bake
