@@ -1,0 +1,169 @@
+"""`python -m creeper_addon validate|simulate|evolve|bench` (DESIGN.md §4).
+
+Exit codes: 0 done, 2 bad input (a one-line message on stderr, never a traceback), 130 stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 130
+
+
+class BadInput(Exception):
+    """A problem with what the user gave us; str() is the whole message."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        raise BadInput(f"{self.prog}: {message}")
+
+
+def _finite(kind, low=None, low_open=False):
+    def convert(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(value) or (low is not None and (value <= low if low_open
+                                                            else value < low)):
+            bound = f"{'>' if low_open else '>='} {low:g}" if low is not None else "finite"
+            raise argparse.ArgumentTypeError(f"{kind} must be a number {bound}, not {text!r}")
+        return value
+    return convert
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import evolve
+    parser = _Parser(prog="python -m creeper_addon",
+                     description="Creeper: evolve neural gaits for 2D creatures of points and lines.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("validate", help="check a model file and summarise it")
+    p.add_argument("model", metavar="MODEL")
+
+    p = sub.add_parser("simulate", help="the paper's simulation mode: run one network, no learning")
+    p.add_argument("model", metavar="MODEL")
+    p.add_argument("--genome", metavar="FILE", help="best.json from evolve (default: a random "
+                   "network from --seed)")
+    p.add_argument("--seconds", type=_finite("seconds", 0, True), default=10.0)
+    p.add_argument("--fps", type=_finite("fps", 0, True), default=30.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--terrain", default="flat", metavar="flat|rough|FILE")
+    p.add_argument("--gravity", type=_finite("gravity", 0), help="m/s² (default 9.81)")
+    p.add_argument("--drag", type=_finite("drag", 0), help="1/s (0 = off; default 0.1)")
+    p.add_argument("--self-collision", action="store_true", default=None)
+    p.add_argument("--hidden", type=int, help="hidden neurons of a random network")
+    p.add_argument("--out", metavar="TRAJ.json")
+
+    p = sub.add_parser("evolve", help="the paper's training mode: evolve a gait")
+    evolve.add_evolve_arguments(p)
+
+    p = sub.add_parser("bench", help="throughput figures")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--gait", action="store_true",
+                   help="evolve every bundled creature and tabulate how far it walks")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    return parser
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return _COMMANDS[args.command](args)
+    except BadInput as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("stopped", file=sys.stderr)
+        return EXIT_STOPPED
+
+
+def _load_model(path):
+    from .model import ModelError, read_model
+    try:
+        model, warnings = read_model(path)
+    except ModelError as e:
+        raise BadInput(str(e)) from None
+    for w in warnings:
+        print(w, file=sys.stderr)
+    return model
+
+
+def cmd_validate(args) -> int:
+    model = _load_model(args.model)
+    print(model.summary())
+    return EXIT_OK
+
+
+def cmd_simulate(args) -> int:
+    from .controller import DEFAULT_HIDDEN, genome_length, network_for, random_genes
+    from .fileio import write_json_atomic
+    from .genome import GenomeError, load_genome
+    from .physics import PhysicsParams
+    from .simulate import ControlParams, simulate_trajectory
+    from .terrain import TerrainError, TerrainParams, terrain_from_spec
+
+    model = _load_model(args.model)
+    physics, control, terrain_params, energy_weight = (PhysicsParams(), ControlParams(),
+                                                       TerrainParams(), 0.0)
+    if args.genome:
+        try:
+            genome = load_genome(args.genome, model)
+        except GenomeError as e:
+            raise BadInput(str(e)) from None
+        controller = genome.controller(1)
+        physics, control = genome.physics, genome.control
+        terrain_params, energy_weight = genome.terrain_params, genome.energy_weight
+    else:
+        hidden = DEFAULT_HIDDEN if args.hidden is None else args.hidden
+        if hidden < 1:
+            raise BadInput(f"--hidden must be at least 1, not {hidden}")
+        rng = np.random.default_rng(args.seed)
+        length = genome_length(2 * model.n_muscles + model.n_points, hidden, model.n_muscles)
+        controller = network_for(model, random_genes(rng, 1, length), hidden)
+    overrides = {k: v for k, v in (("gravity", args.gravity), ("drag", args.drag),
+                                   ("self_collision", args.self_collision)) if v is not None}
+    physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
+    try:
+        physics.check()
+        terrain = terrain_from_spec(args.terrain, args.seed, terrain_params)
+    except (TerrainError, ValueError) as e:
+        raise BadInput(str(e)) from None
+    traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control)
+    traj["fitness"] = traj["distance"] - energy_weight * traj["energy"]
+    if args.out:
+        try:
+            write_json_atomic(args.out, traj)
+        except OSError as e:
+            raise BadInput(f"{args.out}: cannot write trajectory: {e.strerror or e}") from None
+    print(f"{model.name}: {len(traj['frames'])} frames at {args.fps:g} fps, centre of mass moved "
+          f"{traj['distance']:+.3f} m in {args.seconds:g} s"
+          + (f"; wrote {args.out}" if args.out else ""))
+    return EXIT_OK
+
+
+def cmd_evolve(args) -> int:
+    from . import evolve
+    return evolve.run_evolve_command(args)
+
+
+def cmd_bench(args) -> int:
+    if args.gait:
+        from . import gaitbench
+        return gaitbench.main(args.rest)
+    from . import bench
+    result = bench.run()
+    print(json.dumps(result) if args.json else bench.format_result(result))
+    return EXIT_OK
+
+
+_COMMANDS = {"validate": cmd_validate, "simulate": cmd_simulate, "evolve": cmd_evolve,
+             "bench": cmd_bench}

@@ -1,0 +1,174 @@
+"""Running creatures: the control loop around the physics (paper §4.2, §5.1) and trajectories.
+
+`rollout` simulates a batch of individuals, each on its own ground, with a batched controller; the
+paper's simulation mode (`simulate_trajectory`) is a rollout of one that records frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from .model import Model
+from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
+from .terrain import Terrain, TerrainBatch
+
+__all__ = ["ControlParams", "PhysicsParams", "Rollout", "rollout", "simulate_trajectory",
+           "n_inputs"]
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    rate_hz: float = 20.0
+    """control steps per simulated second: how often the network reads its sensors and acts."""
+    max_delta: float = 0.05
+    """largest change of a muscle's target length per control step, as a share of its drawn
+    length (an output of ±1)."""
+    min_ratio: float = 0.6
+    max_ratio: float = 1.4
+    """a muscle's target length is kept within these shares of its drawn length."""
+    length_filter: float = 0.5
+    """share of the newly measured muscle length taken into the filtered length each control
+    step (1 = no filtering)."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ControlParams":
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: float(v) for k, v in d.items() if k in known})
+
+    def check(self) -> None:
+        if not (0 < self.rate_hz <= 1000):
+            raise ValueError(f"control rate {self.rate_hz} Hz must be in (0, 1000]")
+        if not (0 < self.max_delta <= 1):
+            raise ValueError(f"max_delta {self.max_delta} must be in (0, 1]")
+        if not (0 < self.min_ratio <= 1 <= self.max_ratio) or self.min_ratio == self.max_ratio:
+            raise ValueError("muscle limits need 0 < min_ratio <= 1 <= max_ratio, not equal")
+        if not (0 < self.length_filter <= 1):
+            raise ValueError(f"length_filter {self.length_filter} must be in (0, 1]")
+
+
+def n_inputs(model: Model) -> int:
+    """Network inputs: filtered length and delta length of each muscle, touch of each point."""
+    return 2 * model.n_muscles + model.n_points
+
+
+@dataclass
+class Rollout:
+    distance: np.ndarray
+    """(N,) metres: forward (x) travel of the centre of mass from start to end (eq. 14)."""
+    energy: np.ndarray
+    """(N,): Σ over control steps and outputs of |Δ output| (eq. 14's energy term)."""
+    final: State
+    frames: np.ndarray | None = None
+    """(F, N, P, 2) metres: positions at each recorded frame, frame 0 = the start."""
+    touch: np.ndarray | None = None
+    """(F, N, P) bool: touch sensors at each recorded frame."""
+
+
+def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
+            physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
+            record_fps: float | None = None) -> Rollout:
+    """Simulate len(terrains) individuals for `seconds`; `controller.forward(inputs, t)` drives
+    the muscles of all of them at once (None: muscles hold their drawn length)."""
+    body = Body(model)
+    ground = TerrainBatch(terrains)
+    n = ground.n
+    plan = StepPlan(body, n, physics)
+    state = initial_state(body, ground, physics)
+    dt = physics.dt
+    n_steps = int(round(seconds / dt))
+    steps_per_control = max(1, int(round(1.0 / (control.rate_hz * dt))))
+    muscles = body.muscle_lines
+    rest = body.rest_length[muscles]
+    low, high = control.min_ratio * rest, control.max_ratio * rest
+    length_scale = (control.max_ratio - 1.0) * rest
+    delta_scale = control.max_delta * rest
+    filtered = _line_lengths(state, body, muscles)
+    previous_out = None
+    energy = np.zeros(n)
+    start_x = body.centre_of_mass_x(state.x)
+
+    recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
+    for s in range(n_steps):
+        if controller is not None and len(muscles) and s % steps_per_control == 0:
+            measured = _line_lengths(state, body, muscles)
+            new_filtered = filtered + control.length_filter * (measured - filtered)
+            inputs = np.concatenate([(new_filtered - rest) / length_scale,
+                                     (new_filtered - filtered) / delta_scale,
+                                     state.contact.astype(np.float64)], axis=1)
+            filtered = new_filtered
+            out = controller.forward(inputs, s * dt)
+            if previous_out is not None:
+                energy += np.abs(out - previous_out).sum(axis=1)
+            previous_out = out
+            target = state.target_length.copy()
+            target[:, muscles] = np.clip(target[:, muscles] + out * delta_scale, low, high)
+            state.target_length = target
+        previous = state
+        state = step(state, plan, ground, physics)
+        if recorder:
+            recorder.add(s, previous, state)
+    distance = body.centre_of_mass_x(state.x) - start_x
+    if recorder:
+        frames, touch = recorder.result()
+        return Rollout(distance, energy, state, frames, touch)
+    return Rollout(distance, energy, state)
+
+
+def _line_lengths(state: State, body: Body, lines):
+    i, j = body.line_i[lines], body.line_j[lines]
+    return np.hypot(state.x[:, j] - state.x[:, i], state.y[:, j] - state.y[:, i])
+
+
+class _Recorder:
+    """Positions at frame times k / fps, interpolated linearly between the bracketing steps."""
+
+    def __init__(self, fps, dt, n_steps, start: State):
+        self.fps, self.dt = float(fps), dt
+        n_frames = int(np.floor(n_steps * dt * self.fps + 1e-9)) + 1
+        n, p = start.x.shape
+        self.frames = np.empty((n_frames, n, p, 2))
+        self.touch = np.empty((n_frames, n, p), dtype=bool)
+        self.frames[0, ..., 0], self.frames[0, ..., 1] = start.x, start.y
+        self.touch[0] = start.contact
+        self.next = 1
+
+    def add(self, s, before: State, after: State):
+        t1 = (s + 1) * self.dt
+        while self.next < len(self.frames):
+            t = self.next / self.fps
+            if t > t1 + 1e-9:
+                break
+            w = min(max((t - s * self.dt) / self.dt, 0.0), 1.0)
+            self.frames[self.next, ..., 0] = before.x + w * (after.x - before.x)
+            self.frames[self.next, ..., 1] = before.y + w * (after.y - before.y)
+            self.touch[self.next] = after.contact if w > 0.5 else before.contact
+            self.next += 1
+
+    def result(self):
+        return self.frames[:self.next], self.touch[:self.next]
+
+
+def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: float, fps: float,
+                        physics: PhysicsParams = PhysicsParams(),
+                        control: ControlParams = ControlParams()) -> dict:
+    """The paper's simulation mode for one individual, as a TRAJ.json dict (DESIGN.md §4).
+
+    "fitness" is left None: only the caller knows the energy weight (eq. 14)."""
+    result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps)
+    frames = result.frames[:, 0].reshape(len(result.frames), -1)
+    return {
+        "fps": float(fps),
+        "dt": physics.dt,
+        "names": [f"p{k}" for k in range(model.n_points)],
+        "frames": frames.tolist(),
+        "touch": result.touch[:, 0].astype(int).tolist(),
+        "terrain": terrain.points.tolist(),
+        "distance": float(result.distance[0]),
+        "energy": float(result.energy[0]),
+        "fitness": None,
+    }

@@ -1,0 +1,196 @@
+"""Physics checked against physics nobody here wrote: free fall, a pendulum's period, momentum in free
+flight, resting contact on a slope, and the ground holding at any speed."""
+
+import math
+
+import numpy as np
+import pytest
+
+from creeper_addon.model import Model, parse_model
+from creeper_addon.physics import Body, PhysicsParams, StepPlan, initial_state, step
+from creeper_addon.simulate import ControlParams, rollout
+from creeper_addon.terrain import Terrain, TerrainBatch, TerrainParams, flat_terrain, random_terrain
+from creeper_addon.controller import genome_length, network_for, random_genes
+
+G = 9.81
+
+
+def world(model, terrains, **params):
+    params = PhysicsParams(**params)
+    body = Body(model)
+    ground = TerrainBatch(terrains)
+    return body, ground, params, StepPlan(body, ground.n, params), initial_state(body, ground, params)
+
+
+def line_lengths(state, body):
+    d = state.pos[:, :, body.line_j] - state.pos[:, :, body.line_i]
+    return np.hypot(d[0], d[1])
+
+
+def test_free_fall_matches_the_closed_form_without_drag():
+    model, _ = parse_model("point 0 0\npoint 1 0\nline 0 1\n")
+    body, ground, params, plan, state = world(model, [flat_terrain()], drag=0.0)
+    y0 = 1000.0
+    state.pos[1] = y0
+    n = 600
+    for _ in range(n):
+        state = step(state, plan, ground, params)
+    t = n * params.dt
+    expected = y0 - G * t * t / 2
+    assert np.all(np.abs(state.y / expected - 1) < 1e-9)
+    assert np.all(np.abs(state.vel[1] / (-G * t) - 1) < 1e-9)
+
+
+def test_pendulum_period_matches_two_pi_root_l_over_g():
+    angle = math.radians(5)
+    model, _ = parse_model(f"point 0 3 fixed\npoint {math.sin(angle)!r} {3 - math.cos(angle)!r} 1\n"
+                           "line 0 1 1.0\n")
+    body, ground, params, plan, state = world(model, [flat_terrain()], drag=0.0)
+    state.pos[1] = model.points[:, 1]
+    xs = []
+    for _ in range(int(20 / params.dt)):
+        state = step(state, plan, ground, params)
+        xs.append(state.x[0, 1])
+    xs = np.array(xs)
+    up = np.flatnonzero((xs[:-1] < 0) & (xs[1:] >= 0))
+    crossings = (up + 1 + xs[up] / (xs[up] - xs[up + 1])) * params.dt
+    period = np.diff(crossings).mean()
+    assert len(crossings) >= 8
+    assert period == pytest.approx(2 * math.pi * math.sqrt(1.0 / G), rel=0.01)
+    assert state.x[0, 0] == 0 and state.y[0, 0] == 3
+
+
+def spinning_square():
+    model, _ = parse_model("point 0 0\npoint 1 0 2\npoint 1 1\npoint 0 1 0.5\n"
+                           "line 0 1\nline 1 2\nline 2 3\nline 3 0\nline 0 2\nline 1 3\n")
+    return model
+
+
+def test_free_flight_conserves_momentum_and_keeps_lengths():
+    model = spinning_square()
+    body, ground, params, plan, state = world(model, [flat_terrain()], drag=0.0, gravity=0.0)
+    state.pos[1] = model.points[:, 1] + 50
+    centre = model.points.mean(axis=0)
+    omega = 3.0
+    r = model.points - centre
+    state.vel[0] = -omega * r[:, 1] + 0.7
+    state.vel[1] = omega * r[:, 0] + 0.2
+    mass = model.mass
+    p0 = (state.vel * mass).sum(axis=2)
+    rest = model.rest_length
+    worst = 0.0
+    for _ in range(int(10 / params.dt)):
+        state = step(state, plan, ground, params)
+        worst = max(worst, float(np.max(np.abs(line_lengths(state, body) / rest - 1))))
+    p1 = (state.vel * mass).sum(axis=2)
+    assert np.all(np.abs(p1 - p0) <= 1e-9 * np.abs(p0).max())
+    assert worst < 0.005
+    assert not state.contact.any()
+
+
+def test_rigid_triangle_rests_on_a_20_degree_slope():
+    slope = math.tan(math.radians(20))
+    terrain = Terrain([[-20, -20 * slope], [20, 20 * slope]])
+    model, _ = parse_model("point 0 0\npoint 0.4 0\npoint 0.2 0.3\nline 0 1\nline 1 2\nline 2 0\n")
+    body, ground, params, plan, state = world(model, [terrain])
+    for _ in range(int(2 / params.dt)):
+        state = step(state, plan, ground, params)
+    assert state.contact[0].sum() >= 2
+    settled = state.pos.copy()
+    for _ in range(int(10 / params.dt)):
+        state = step(state, plan, ground, params)
+    moved = np.hypot(*(state.pos - settled)).max()
+    assert moved < 1e-3
+
+
+@pytest.mark.parametrize("terrain", [flat_terrain(),
+                                     random_terrain(TerrainParams(bump_height=0.3, roughness=1.0), 5)],
+                         ids=["flat", "rough"])
+def test_dropped_from_500_m_never_ends_a_step_below_the_ground(terrain):
+    model, _ = parse_model("point 0.3 0\npoint 0.8 0.2\npoint 0.5 0.6\nline 0 1\nline 1 2\nline 2 0\n")
+    body, ground, params, plan, state = world(model, [terrain], drag=0.0)
+    state.pos[1] += 500
+    fastest = 0.0
+    for _ in range(int(12 / params.dt)):
+        state = step(state, plan, ground, params)
+        fastest = max(fastest, float(np.abs(state.vel).max()))
+        depth = terrain.height_at(state.x[0]) - state.y[0]
+        assert depth.max() <= 1e-9, "a point ended a step below the ground"
+    assert fastest > 95
+    assert state.contact.all()
+
+
+def random_body(rng, n_points):
+    points = rng.uniform([-0.5, 0.2], [0.5, 1.2], size=(n_points, 2))
+    lines = {(int(rng.integers(k)), k) for k in range(1, n_points)}
+    while len(lines) < 2 * n_points:
+        i, j = sorted(rng.choice(n_points, 2, replace=False).tolist())
+        lines.add((i, j))
+    lines = sorted(lines)
+    muscle = rng.random(len(lines)) < 0.4
+    return Model("random", points, np.array(lines), mass=rng.uniform(0.2, 3, n_points),
+                 muscle=muscle)
+
+
+def test_random_bodies_with_random_muscle_targets_stay_finite():
+    rng = np.random.default_rng(7)
+    terrains = [random_terrain(TerrainParams(bump_height=0.2, roughness=0.8), k) for k in range(20)]
+    for _ in range(10):
+        model = random_body(rng, int(rng.integers(4, 15)))
+        body, ground, params, plan, state = world(model, terrains)
+        muscles = body.muscle_lines
+        rest = body.rest_length[muscles]
+        for _ in range(int(60 / params.dt)):
+            target = state.target_length.copy()
+            target[:, muscles] = rest * rng.uniform(0.6, 1.4, size=(20, len(muscles)))
+            state.target_length = target
+            state = step(state, plan, ground, params)
+        assert np.all(np.isfinite(state.pos)) and np.all(np.isfinite(state.vel))
+
+
+def biped():
+    from creeper_addon.model import read_model
+    from pathlib import Path
+    return read_model(Path(__file__).parent.parent / "models" / "biped.txt")[0]
+
+
+def test_same_inputs_give_bit_identical_trajectories_whatever_the_batch():
+    model = biped()
+    length = genome_length(2 * model.n_muscles + model.n_points, 6, model.n_muscles)
+    genes = random_genes(np.random.default_rng(3), 1, length)
+    terrain = random_terrain(TerrainParams(), 11)
+
+    def run(n):
+        return rollout(model, network_for(model, np.repeat(genes, n, axis=0), 6), [terrain] * n,
+                       3.0, record_fps=30)
+
+    alone, again, batch = run(1), run(1), run(100)
+    assert np.array_equal(alone.frames, again.frames)
+    assert np.array_equal(batch.frames, np.repeat(alone.frames, 100, axis=1))
+    assert np.array_equal(batch.distance, np.repeat(alone.distance, 100))
+    assert np.array_equal(batch.energy, np.repeat(alone.energy, 100))
+
+
+def test_fixed_points_never_move():
+    model, _ = parse_model("point 0 2 fixed\npoint 0.5 2\npoint 1 2\nline 0 1\nline 1 2\n")
+    body, ground, params, plan, state = world(model, [flat_terrain()])
+    state.pos[1] = 2.0
+    for _ in range(240):
+        state = step(state, plan, ground, params)
+    assert state.x[0, 0] == 0 and state.y[0, 0] == 2
+    assert state.y[0, 2] < 2
+
+
+def test_muscle_targets_are_held_within_their_limits():
+    model = biped()
+    n = 4
+
+    class Push:
+        def forward(self, inputs, t):
+            return np.ones((n, model.n_muscles)) * (1 if t < 2 else -1)
+
+    control = ControlParams()
+    result = rollout(model, Push(), [flat_terrain()] * n, 4.0, control=control)
+    rest = model.rest_length[model.muscle]
+    target = result.final.target_length[:, model.muscle]
+    assert np.allclose(target, control.min_ratio * rest)
