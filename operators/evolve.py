@@ -1,0 +1,356 @@
+"""Evolve a gait in the background: `creeper.evolve` (also Resume) and `creeper.evolve_stop`.
+
+The engine's own command line (`evolve --json --watch-stdin`) runs in a child process started with
+Blender's Python. In a window a modal operator polls its output on a timer and never blocks; in
+background mode (`blender -b`, the bpy module) the same operator waits on the same reader until the
+run ends. After every generation the creature's properties get the best genome and the history, so
+they are saved with the .blend; the checkpoint stays in the run folder for Resume.
+"""
+
+from __future__ import annotations
+
+import atexit
+import datetime
+import os
+import re
+import secrets
+
+import bpy
+
+from ..creeper_addon import model as engine_model
+from . import graph, mesh_model
+from .evolve_process import EvolveProcess
+
+ADDON_PACKAGE = __package__.rpartition(".")[0]
+ENGINE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MODEL_FILE = "model.txt"
+CHECKPOINT_FILE = "checkpoint.json"
+TIMER_SECONDS = 0.25
+
+PRESETS = {
+    'PAPER': ("Paper", "The paper's settings: 50 individuals, 30 s per trial", {}),
+    'QUICK': ("Quick Look", "A small, short run to see whether a design can move at all",
+              {"population": 20, "generations": 20, "seconds": 10.0}),
+    'LONG': ("Long Run", "A large population over many generations, for a final gait",
+             {"population": 100, "generations": 300}),
+}
+
+
+def runs_root() -> str:
+    """Where run folders go: the extension's user folder, or (when loaded as a plain add-on or
+    module, which has no such folder) Blender's user data folder."""
+    try:
+        return bpy.utils.extension_path_user(ADDON_PACKAGE, path="runs", create=True)
+    except ValueError:
+        return bpy.utils.user_resource('DATAFILES', path=os.path.join("creeper", "runs"),
+                                       create=True)
+
+
+class Run:
+    """A live evolution of one object, with the latest numbers for the status bar."""
+
+    def __init__(self, obj, process: EvolveProcess, run_dir: str):
+        self.object_uid = obj.session_uid
+        self.object_name = obj.name
+        self.process = process
+        self.run_dir = run_dir
+        self.generation = obj.creeper.generation
+        self.generations = obj.creeper.generations_total
+        self.best = obj.creeper.best
+        self.eta = 0.0
+        self.error = ""
+
+    def find_object(self):
+        for obj in bpy.data.objects:
+            if obj.session_uid == self.object_uid:
+                return obj
+        return None
+
+
+_runs: dict[int, Run] = {}
+
+
+def active_runs() -> list[Run]:
+    return list(_runs.values())
+
+
+def run_of(obj) -> Run | None:
+    return _runs.get(obj.session_uid)
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:40] or "creature"
+
+
+def _apply(run: Run, event: dict) -> None:
+    """One event from the child into the object's saved state (shared by both modes)."""
+    kind = event.get("event")
+    if kind == "error":
+        run.error = str(event.get("message", ""))
+    obj = run.find_object()
+    if kind == "exit":
+        _runs.pop(run.object_uid, None)
+        if obj is not None:
+            _finish(run, obj.creeper, event)
+        return
+    if obj is None:
+        return
+    settings = obj.creeper
+    if kind == "start":
+        settings.status = 'RUNNING'
+    elif kind == "generation":
+        run.generation = settings.generation = int(event["generation"])
+        run.generations = settings.generations_total = int(event.get("generations",
+                                                                     run.generations))
+        run.best = settings.best = float(event["best"])
+        settings.mean = float(event["mean"])
+        settings.elapsed = float(event.get("elapsed", 0.0))
+        run.eta = settings.eta = float(event.get("eta", 0.0))
+        _load_results(obj, run.run_dir)
+    elif kind == "done":
+        settings.status = 'DONE'
+    elif kind == "stopped":
+        settings.status = 'STOPPED'
+
+
+def _load_results(obj, run_dir: str) -> None:
+    settings = obj.creeper
+    for name, prop in (("best.json", "best_genome"), ("history.json", "history")):
+        try:
+            with open(os.path.join(run_dir, name), encoding="utf-8") as f:
+                setattr(settings, prop, f.read())
+        except OSError:
+            pass
+    graph.update_graph(obj)
+
+
+def _finish(run: Run, settings, event: dict) -> None:
+    code = event["returncode"]
+    if code == 0:
+        settings.status = 'DONE'
+        settings.message = (f"Done: {settings.generation} generations, "
+                            f"best fitness {settings.best:.3f}")
+    elif code == 130 or run.process.stop_requested_at is not None and not run.error:
+        settings.status = 'STOPPED'
+        settings.message = f"Stopped after generation {settings.generation}"
+    else:
+        tail = event.get("stderr", "").strip().splitlines()
+        reason = run.error or (tail[-1] if tail else "no message")
+        settings.status = 'ERROR'
+        settings.message = f"Evolution failed (exit code {code}): {reason}"
+
+
+def _redraw_all() -> None:
+    wm = bpy.context.window_manager
+    for window in wm.windows if wm else ():
+        for area in window.screen.areas:
+            if area.type in {'VIEW_3D', 'STATUSBAR', 'IMAGE_EDITOR', 'PROPERTIES'}:
+                area.tag_redraw()
+
+
+class CREEPER_OT_evolve(bpy.types.Operator):
+    """Evolve a walking gait for the active creature in a background process"""
+    bl_idname = "creeper.evolve"
+    bl_label = "Evolve Gait"
+
+    resume: bpy.props.BoolProperty(
+        name="Resume", options={'SKIP_SAVE'},
+        description="Continue the creature's last run from its checkpoint instead of starting "
+                    "a new one")
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == 'MESH' and run_of(obj) is None
+
+    @classmethod
+    def description(cls, context, properties):
+        if properties.resume:
+            return "Continue the active creature's last run from its checkpoint"
+        return cls.__doc__
+
+    def execute(self, context):
+        obj = context.active_object
+        model = mesh_model.model_or_report(self, obj)
+        if model is None:
+            return {'CANCELLED'}
+        if model.n_muscles == 0:
+            self.report({'ERROR'}, f"{obj.name}: the mesh has no muscles; select edges in edit "
+                                   "mode and use Edge > Mark Muscle")
+            return {'CANCELLED'}
+        if run_of(obj) is not None:
+            self.report({'ERROR'}, f"{obj.name} is already evolving; stop it first")
+            return {'CANCELLED'}
+        run_dir = self._resume_dir(obj, model) if self.resume else self._new_dir(obj)
+        if run_dir is None:
+            return {'CANCELLED'}
+        settings = obj.creeper
+        model_path = os.path.join(run_dir, MODEL_FILE)
+        try:
+            engine_model.write_model(model, model_path)
+        except OSError as e:
+            self.report({'ERROR'}, f"{model_path}: cannot write: {e.strerror or e}")
+            return {'CANCELLED'}
+        args = ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
+                *settings.flags(self.resume), *(["--resume"] if self.resume else [])]
+        try:
+            process = EvolveProcess(args, ENGINE_PARENT)
+        except OSError as e:
+            self.report({'ERROR'}, f"cannot start the evolution process: {e.strerror or e}")
+            return {'CANCELLED'}
+        settings.run_dir = run_dir
+        settings.status = 'RUNNING'
+        settings.message = ""
+        if not self.resume:
+            settings.generation = 0
+            settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
+            settings.best_genome = settings.history = ""
+        settings.generations_total = settings.generations
+        self._run = _runs[obj.session_uid] = Run(obj, process, run_dir)
+        if bpy.app.background or context.window is None:
+            return self._run_to_end()
+        self._timer = context.window_manager.event_timer_add(TIMER_SECONDS, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        self.report({'INFO'}, f"{obj.name}: evolving in the background ({run_dir})")
+        return {'RUNNING_MODAL'}
+
+    def _new_dir(self, obj):
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        path = os.path.join(runs_root(), f"{_slug(obj.name)}-{stamp}-{secrets.token_hex(3)}")
+        try:
+            os.makedirs(path)
+        except OSError as e:
+            self.report({'ERROR'}, f"{path}: cannot create the run folder: {e.strerror or e}")
+            return None
+        return path
+
+    def _resume_dir(self, obj, model):
+        run_dir = obj.creeper.run_dir
+        if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
+            self.report({'ERROR'}, f"{obj.name}: no checkpoint to resume"
+                                   + (f" in {run_dir}" if run_dir else "") +
+                                   "; Evolve starts a new run")
+            return None
+        try:
+            previous, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
+        except engine_model.ModelError as e:
+            self.report({'ERROR'}, f"cannot resume: {e}")
+            return None
+        if previous.fingerprint() != model.fingerprint():
+            self.report({'ERROR'}, f"{obj.name}: the mesh no longer matches its run "
+                                   f"({mesh_model.mesh_terms(previous.summary())}); Evolve "
+                                   "starts a new run")
+            return None
+        return run_dir
+
+    def _run_to_end(self):
+        run = self._run
+        while run.object_uid in _runs:
+            for event in run.process.events(timeout=1.0):
+                _apply(run, event)
+        return self._report_end()
+
+    def _report_end(self):
+        obj = self._run.find_object()
+        if obj is None:
+            self.report({'WARNING'}, f"{self._run.object_name} was deleted during its run")
+            return {'CANCELLED'}
+        settings = obj.creeper
+        if settings.status == 'ERROR':
+            self.report({'ERROR'}, f"{self._run.object_name}: {settings.message}")
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{self._run.object_name}: {settings.message}")
+        return {'FINISHED'}
+
+    def modal(self, context, event):
+        run = self._run
+        if event.type == 'ESC' and event.value == 'PRESS':
+            run.process.stop()
+            return {'RUNNING_MODAL'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        if _runs.get(run.object_uid) is run:
+            run.process.kill_if_overdue()
+            events = run.process.events(timeout=0.0)
+            for item in events:
+                _apply(run, item)
+            if events:
+                _redraw_all()
+        if _runs.get(run.object_uid) is run:
+            return {'PASS_THROUGH'}
+        context.window_manager.event_timer_remove(self._timer)
+        _redraw_all()
+        return self._report_end()
+
+
+class CREEPER_OT_evolve_stop(bpy.types.Operator):
+    """Stop the active creature's evolution; its checkpoint stays for Resume"""
+    bl_idname = "creeper.evolve_stop"
+    bl_label = "Stop Evolution"
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and run_of(obj) is not None
+
+    def execute(self, context):
+        run_of(context.active_object).process.stop()
+        return {'FINISHED'}
+
+
+class CREEPER_OT_settings_preset(bpy.types.Operator):
+    """Set the active creature's evolution settings from a preset (seed and workers are kept)"""
+    bl_idname = "creeper.settings_preset"
+    bl_label = "Evolution Preset"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    preset: bpy.props.EnumProperty(name="Preset",
+                                   items=[(k, v[0], v[1]) for k, v in PRESETS.items()])
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == 'MESH'
+
+    def execute(self, context):
+        context.active_object.creeper.apply_preset(self.preset)
+        return {'FINISHED'}
+
+
+def stop_all() -> None:
+    """End every run and wait for the checkpoints (quitting, loading a file, disabling)."""
+    for run in active_runs():
+        run.process.stop_and_wait()
+    _runs.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_load_pre(*_args):
+    stop_all()
+
+
+@bpy.app.handlers.persistent
+def _on_load_post(*_args):
+    # A file saved during a run says RUNNING; that process is gone.
+    for obj in bpy.data.objects:
+        settings = getattr(obj, "creeper", None)
+        if settings is not None and settings.status == 'RUNNING' and run_of(obj) is None:
+            settings.status = 'INTERRUPTED'
+            settings.message = f"Interrupted after generation {settings.generation}"
+
+
+CLASSES = (CREEPER_OT_evolve, CREEPER_OT_evolve_stop, CREEPER_OT_settings_preset)
+
+
+def register_properties():
+    bpy.app.handlers.load_pre.append(_on_load_pre)
+    bpy.app.handlers.load_post.append(_on_load_post)
+    atexit.register(stop_all)
+
+
+def unregister_properties():
+    stop_all()
+    atexit.unregister(stop_all)
+    for handlers, handler in ((bpy.app.handlers.load_post, _on_load_post),
+                              (bpy.app.handlers.load_pre, _on_load_pre)):
+        if handler in handlers:
+            handlers.remove(handler)

@@ -1,0 +1,143 @@
+"""The engine's `evolve --json` as a child process, and the one reader of its output.
+
+No bpy here: this is plain process handling, shared by the modal operator (which polls without
+ever blocking) and by background mode (which waits on the same queue until the process ends).
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+STOP_GRACE_SECONDS = 20.0
+"""How long a stopped run may take to write its checkpoint before it is killed."""
+
+EOF_GRACE_SECONDS = 2.0
+"""How long after the child's exit its output may still be arriving."""
+
+_EXIT = object()
+"""Put on the queue by the stdout reader when the process closes its output."""
+
+
+class EvolveProcess:
+    """`python -m creeper_addon evolve …` with stdin and stdout piped.
+
+    stdin is never written: the child watches it (`--watch-stdin`) and stops when it closes, so
+    the child cannot outlive Blender even if Blender crashes. Threads move stdout lines into a
+    queue and keep the tail of stderr, so reading never blocks the caller.
+    """
+
+    def __init__(self, args, engine_parent: str):
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (engine_parent, env.get("PYTHONPATH", "")) if p)
+        env["PYTHONUNBUFFERED"] = "1"
+        self.args = [sys.executable, "-m", "creeper_addon", *args]
+        self.process = subprocess.Popen(
+            self.args, cwd=engine_parent, env=env, stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8",
+            errors="replace", bufsize=1)
+        self.lines: queue.Queue = queue.Queue()
+        self.stderr_tail: collections.deque = collections.deque(maxlen=40)
+        self.stop_requested_at = None
+        self._closed = False
+        self._exited_at = None
+        self._threads = [threading.Thread(target=self._read_stdout, daemon=True),
+                         threading.Thread(target=self._read_stderr, daemon=True)]
+        for thread in self._threads:
+            thread.start()
+
+    def _read_stdout(self):
+        for line in self.process.stdout:
+            self.lines.put(line)
+        self.lines.put(_EXIT)
+
+    def _read_stderr(self):
+        for line in self.process.stderr:
+            self.stderr_tail.append(line.rstrip("\n"))
+
+    def events(self, timeout: float = 0.0):
+        """The events that arrived (each a dict; a non-JSON line becomes {"event": "log"}).
+
+        timeout 0 returns at once (the modal operator); a positive timeout waits up to that long
+        for the first event (background mode). After the end, "exit" closes the list with the
+        process's return code and the tail of its stderr.
+        """
+        out = []
+        block = timeout != 0.0
+        while not self._closed:
+            try:
+                line = self.lines.get(block=block, timeout=timeout if block else None)
+            except queue.Empty:
+                if not self._exited_without_eof():
+                    break
+                line = _EXIT
+            if line is _EXIT:
+                self._closed = True
+                for thread in self._threads:
+                    thread.join(timeout=5.0)
+                out.append({"event": "exit", "returncode": self.process.wait(),
+                            "stderr": "\n".join(self.stderr_tail)})
+                break
+            out.append(_parse(line))
+            block = False
+        return out
+
+    def _exited_without_eof(self) -> bool:
+        # A worker the child left behind may hold stdout open after the child itself is gone.
+        if self.process.poll() is None:
+            return False
+        if self._exited_at is None:
+            self._exited_at = time.monotonic()
+        return time.monotonic() - self._exited_at > EOF_GRACE_SECONDS
+
+    @property
+    def finished(self) -> bool:
+        return self._closed
+
+    def stop(self) -> None:
+        """Ask the child to stop cleanly: it writes its checkpoint and exits 130."""
+        if self.stop_requested_at is None:
+            self.stop_requested_at = time.monotonic()
+        if self.process.poll() is not None:
+            return
+        try:
+            self.process.stdin.close()
+        except OSError:
+            pass
+        if os.name == "posix":
+            try:
+                self.process.send_signal(signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+
+    def kill_if_overdue(self) -> None:
+        if (self.stop_requested_at is not None and self.process.poll() is None
+                and time.monotonic() - self.stop_requested_at > STOP_GRACE_SECONDS):
+            self.process.kill()
+
+    def stop_and_wait(self, timeout: float = STOP_GRACE_SECONDS) -> None:
+        """Stop, wait for the exit, kill if it takes too long (quitting Blender, loading a file)."""
+        self.stop()
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
+def _parse(line: str) -> dict:
+    text = line.strip()
+    try:
+        event = json.loads(text)
+    except json.JSONDecodeError:
+        return {"event": "log", "text": text}
+    return event if isinstance(event, dict) and "event" in event else {"event": "log",
+                                                                       "text": text}

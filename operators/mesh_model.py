@@ -1,0 +1,209 @@
+"""A mesh object as a Creeper model and back (DESIGN.md §6). Shared by every operator.
+
+The mapping, which scripts may rely on:
+- vertex k is point k: object-local X and Z are the model's x and y (local Y is dropped; a mesh
+  that is not flat in its local XZ plane is projected, with a warning);
+- edge k is line k, in the mesh's edge order; faces only contribute their edges;
+- the boolean EDGE attribute ``creeper_muscle`` marks muscles (absent = no muscles);
+- the float POINT attribute ``creeper_mass`` is a vertex's mass in kg (absent = 1);
+- the boolean POINT attribute ``creeper_fixed`` marks fixed points (infinite mass: anchors,
+  pivots); their ``creeper_mass`` is ignored;
+- the float EDGE attribute ``creeper_rigidity`` is a line's rigidity r (absent = the engine's
+  default).
+
+Blender stores coordinates and attributes as 32-bit floats. Each value is read back as the
+shortest decimal that gives the same 32-bit float, so a model file whose numbers have up to seven
+significant digits survives import and export exactly.
+
+Errors are raised as ``MeshModelError`` with the engine's message re-worded for a mesh ("vertex 3",
+"edge 5") and the offending vertex and edge indices, ready to select.
+"""
+
+from __future__ import annotations
+
+import re
+
+import bpy
+import numpy as np
+
+from ..creeper_addon import model as engine_model
+
+MUSCLE = "creeper_muscle"
+MASS = "creeper_mass"
+FIXED = "creeper_fixed"
+RIGIDITY = "creeper_rigidity"
+
+# (name, domain, Blender data type, numpy dtype, value when the attribute is absent)
+_ATTRIBUTES = {
+    MUSCLE: ("EDGE", "BOOLEAN", bool, False),
+    MASS: ("POINT", "FLOAT", np.float32, engine_model.DEFAULT_MASS),
+    FIXED: ("POINT", "BOOLEAN", bool, False),
+    RIGIDITY: ("EDGE", "FLOAT", np.float32, engine_model.DEFAULT_RIGIDITY),
+}
+
+_FLAT_TOLERANCE = 1e-5
+"""Largest |local Y|, relative to the mesh's size, that still counts as flat (float32 noise)."""
+
+
+class MeshModelError(Exception):
+    """A mesh that is not a valid creature: `message` names the object and the vertex or edge;
+    `vertices` and `edges` are the offending indices."""
+
+    def __init__(self, message: str, vertices=(), edges=()):
+        super().__init__(message)
+        self.message = message
+        self.vertices = tuple(vertices)
+        self.edges = tuple(edges)
+
+    def __str__(self) -> str:
+        return self.message
+
+
+_MESH_WORDS = [(re.compile(r"\bthe model\b"), "the mesh"),
+               (re.compile(r"\bpoints\b"), "vertices"), (re.compile(r"\bpoint\b"), "vertex"),
+               (re.compile(r"\blines\b"), "edges"), (re.compile(r"\bline\b"), "edge"),
+               (re.compile(r"\(or 'fixed'\)"), f"(or marked fixed by {FIXED})")]
+
+
+def mesh_terms(text: str) -> str:
+    """The engine speaks of points and lines; on a mesh they are vertices and edges."""
+    for pattern, word in _MESH_WORDS:
+        text = pattern.sub(word, text)
+    return text
+
+
+def model_name(obj) -> str:
+    """The creature's name: the one it was imported with, else the object's."""
+    settings = getattr(obj, "creeper", None)
+    return (settings.model_name if settings is not None else "") or obj.name
+
+
+def model_from_object(obj) -> tuple[engine_model.Model, list[str]]:
+    """The validated engine model of a mesh object, and its warnings (already in mesh terms).
+
+    Works in edit mode too (the edit mesh is written to the object's data first). Raises
+    MeshModelError for anything that cannot be simulated.
+    """
+    if obj is None or obj.type != 'MESH':
+        what = "nothing is selected" if obj is None else f"{obj.name} is a {obj.type.lower()}"
+        raise MeshModelError(f"{what}: a Creeper creature is a mesh object")
+    if obj.mode == 'EDIT':
+        obj.update_from_editmode()
+    mesh = obj.data
+    n_vertices, n_edges = len(mesh.vertices), len(mesh.edges)
+    co = np.empty(n_vertices * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    lines = np.empty(n_edges * 2, dtype=np.int32)
+    mesh.edges.foreach_get("vertices", lines)
+    values = {name: _read_attribute(obj, name, n_vertices, n_edges) for name in _ATTRIBUTES}
+
+    warnings = []
+    if n_vertices:
+        size = max(float(np.ptp(co[:, [0, 2]], axis=0).max()), 1.0)
+        depth = float(np.abs(co[:, 1]).max())
+        if depth > _FLAT_TOLERANCE * size:
+            warnings.append(f"{obj.name}: warning: the mesh is not flat in its local XZ plane "
+                            f"(local Y reaches {depth:.3g} m); it is projected onto that plane")
+    mass = _exact(values[MASS])
+    mass[values[FIXED]] = np.inf
+    model = engine_model.Model(
+        name=model_name(obj), points=_exact(co[:, [0, 2]]), lines=lines.reshape(-1, 2),
+        mass=mass, rigidity=_exact(values[RIGIDITY]), muscle=values[MUSCLE])
+    try:
+        found = engine_model.validate_model(model)
+    except engine_model.ModelError as e:
+        raise MeshModelError(f"{obj.name}: {mesh_terms(e.message)}", e.points, e.lines) from None
+    warnings += [f"{obj.name}: {mesh_terms(w)}" for w in found]
+    return model, warnings
+
+
+def _read_attribute(obj, name, n_vertices, n_edges):
+    domain, data_type, dtype, default = _ATTRIBUTES[name]
+    n = n_vertices if domain == "POINT" else n_edges
+    attribute = obj.data.attributes.get(name)
+    if attribute is None:
+        return np.full(n, default, dtype=dtype)
+    if attribute.domain != domain or attribute.data_type != data_type:
+        raise MeshModelError(
+            f"{obj.name}: attribute {name} is {attribute.data_type.lower()} on the "
+            f"{attribute.domain.lower()} domain; Creeper needs {data_type.lower()} on "
+            f"{domain.lower()} (remove it or recreate it)")
+    values = np.empty(n, dtype=dtype)
+    attribute.data.foreach_get("value", values)
+    return values
+
+
+def _exact(values_f32) -> np.ndarray:
+    """Float32 values as the float64 of their shortest decimal (see the module's docstring)."""
+    return np.asarray(values_f32, dtype=np.float32).astype(str).astype(np.float64)
+
+
+def mesh_from_model(model: engine_model.Model, name: str) -> bpy.types.Mesh:
+    """A new mesh datablock holding `model` (the inverse of model_from_object)."""
+    mesh = bpy.data.meshes.new(name)
+    co = np.zeros((model.n_points, 3), dtype=np.float32)
+    co[:, 0], co[:, 2] = model.points[:, 0], model.points[:, 1]
+    mesh.vertices.add(model.n_points)
+    mesh.vertices.foreach_set("co", co.ravel())
+    mesh.edges.add(model.n_lines)
+    mesh.edges.foreach_set("vertices", model.lines.astype(np.int32).ravel())
+    fixed = model.fixed
+    mass = np.where(fixed, engine_model.DEFAULT_MASS, model.mass)
+    for attribute, values in ((MUSCLE, model.muscle), (MASS, mass), (FIXED, fixed),
+                              (RIGIDITY, model.rigidity)):
+        write_attribute(mesh, attribute, values)
+    mesh.update()
+    return mesh
+
+
+def write_attribute(mesh, name, values) -> None:
+    """Set one of Creeper's attributes on every element of its domain, creating it if needed."""
+    domain, data_type, dtype, _ = _ATTRIBUTES[name]
+    attribute = mesh.attributes.get(name)
+    if attribute is None:
+        attribute = mesh.attributes.new(name, data_type, domain)
+    attribute.data.foreach_set("value", np.asarray(values, dtype=dtype))
+
+
+def read_muscles(mesh) -> np.ndarray:
+    attribute = mesh.attributes.get(MUSCLE)
+    muscle = np.zeros(len(mesh.edges), dtype=bool)
+    if attribute is not None and attribute.domain == "EDGE" and attribute.data_type == "BOOLEAN":
+        attribute.data.foreach_get("value", muscle)
+    return muscle
+
+
+def select_elements(obj, vertices=(), edges=()) -> None:
+    """Select exactly the given vertices and edges (and the vertices of those edges)."""
+    mesh = obj.data
+    editing = obj.mode == 'EDIT'
+    if editing:
+        bpy.ops.object.mode_set(mode='OBJECT')
+    vertex_select = np.zeros(len(mesh.vertices), dtype=bool)
+    edge_select = np.zeros(len(mesh.edges), dtype=bool)
+    edge_select[list(edges)] = True
+    vertex_select[list(vertices)] = True
+    if len(edges):
+        ends = np.empty(len(mesh.edges) * 2, dtype=np.int32)
+        mesh.edges.foreach_get("vertices", ends)
+        vertex_select[ends.reshape(-1, 2)[edge_select].ravel()] = True
+    mesh.polygons.foreach_set("select", np.zeros(len(mesh.polygons), dtype=bool))
+    mesh.edges.foreach_set("select", edge_select)
+    mesh.vertices.foreach_set("select", vertex_select)
+    mesh.update()
+    if editing:
+        bpy.ops.object.mode_set(mode='EDIT')
+
+
+def model_or_report(operator, obj):
+    """For operators: the object's model, or None after reporting why not as an ERROR (the
+    operator then returns {'CANCELLED'}). Warnings are reported as WARNING."""
+    try:
+        model, warnings = model_from_object(obj)
+    except MeshModelError as e:
+        operator.report({'ERROR'}, e.message)
+        return None
+    for warning in warnings:
+        operator.report({'WARNING'}, warning)
+    return model

@@ -1,0 +1,155 @@
+"""The Creeper tab of the 3D viewport's sidebar: the creature, its evolution settings, the live run."""
+
+import bpy
+
+from ..creeper_addon.evolve import _clock as clock
+from ..operators import evolve, mesh_model
+
+CATEGORY = "Creeper"
+
+
+def _active_mesh(context):
+    obj = context.active_object
+    return obj if obj is not None and obj.type == 'MESH' else None
+
+
+class _Panel:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = CATEGORY
+
+
+class CREEPER_PT_creature(_Panel, bpy.types.Panel):
+    bl_label = "Creature"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = _active_mesh(context)
+        if obj is None:
+            layout.label(text="Select a mesh creature, or add one:")
+            layout.menu("CREEPER_MT_add", icon='ADD')
+            return
+        mesh = obj.data
+        muscles = int(mesh_model.read_muscles(mesh).sum())
+        layout.label(text=f"{len(mesh.vertices)} vertices, {len(mesh.edges)} edges, "
+                          f"{muscles} muscles", icon='MESH_DATA')
+        layout.prop(obj.creeper, "model_name", text="Name")
+        layout.operator("creeper.check_model", icon='CHECKMARK')
+        if context.mode == 'EDIT_MESH':
+            row = layout.row(align=True)
+            row.operator("creeper.mark_muscle")
+            row.operator("creeper.clear_muscle")
+
+
+class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
+    bl_label = "Evolve"
+
+    @classmethod
+    def poll(cls, context):
+        return _active_mesh(context) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        settings = obj.creeper
+        run = evolve.run_of(obj)
+
+        row = layout.row(align=True)
+        row.operator_menu_enum("creeper.settings_preset", "preset", text="Presets",
+                               icon='PRESET')
+        col = layout.column(align=True)
+        col.enabled = run is None
+        for name in ("population", "generations", "seconds"):
+            col.prop(settings, name)
+
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        if run is None:
+            row.operator("creeper.evolve", icon='PLAY')
+            if settings.run_dir and settings.status != 'NONE':
+                row.operator("creeper.evolve", text="Resume", icon='FILE_REFRESH').resume = True
+        else:
+            row.operator("creeper.evolve_stop", text="Stop", icon='PAUSE')
+
+        self.draw_run(layout, settings, run)
+
+    @staticmethod
+    def draw_run(layout, settings, run):
+        if settings.status == 'NONE':
+            return
+        box = layout.box()
+        total = max(settings.generations_total, 1)
+        text = f"Generation {settings.generation} / {settings.generations_total}"
+        if hasattr(layout, "progress"):
+            box.progress(factor=min(settings.generation / total, 1.0), type='BAR', text=text)
+        else:
+            box.label(text=text)
+        status = bpy.types.UILayout.enum_item_name(settings, "status", settings.status)
+        col = box.column(align=True)
+        col.label(text=f"{status}" + (f", ETA {clock(settings.eta)}" if run else ""),
+                  icon='ERROR' if settings.status == 'ERROR' else 'TIME')
+        if settings.generation:
+            col.label(text=f"Best {settings.best:.3f}   Mean {settings.mean:.3f}")
+        if settings.message and run is None:
+            for line in _wrap(settings.message, 48):
+                col.label(text=line)
+        image = settings.graph
+        if image is not None and image.preview is not None:
+            box.template_icon(icon_value=image.preview.icon_id, scale=9.0)
+        box.label(text=settings.run_dir, icon='FILE_FOLDER')
+
+
+def _wrap(text, width):
+    words, lines = text.split(), [""]
+    for word in words:
+        if lines[-1] and len(lines[-1]) + len(word) >= width:
+            lines.append("")
+        lines[-1] = f"{lines[-1]} {word}".strip()
+    return lines
+
+
+class _SettingsPanel(_Panel):
+    """A closed sub-panel of Evolve listing some settings, locked while the creature evolves."""
+    bl_parent_id = "CREEPER_PT_evolve"
+    bl_options = {'DEFAULT_CLOSED'}
+    settings = ()
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
+        col.enabled = evolve.run_of(context.active_object) is None
+        for name in self.settings:
+            col.prop(context.active_object.creeper, name)
+
+
+class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
+    bl_label = "Terrain"
+    settings = ("bump_height", "bump_length", "roughness", "slope")
+
+
+class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
+    bl_label = "Genetic Algorithm"
+    settings = ("energy_weight", "mutation", "crossover", "elites", "hidden", "seed", "workers")
+
+
+def _draw_status(self, context):
+    """Status-bar text while runs go on, so the user sees them from any workspace."""
+    for run in evolve.active_runs():
+        text = (f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
+                f"best {run.best:.2f}, ETA {clock(run.eta)}")
+        if hasattr(self.layout, "progress"):
+            self.layout.progress(factor=run.generation / max(run.generations, 1), type='RING',
+                                 text=text)
+        else:
+            self.layout.label(text=text)
+
+
+CLASSES = (CREEPER_PT_creature, CREEPER_PT_evolve, CREEPER_PT_evolve_terrain,
+           CREEPER_PT_evolve_advanced)
+
+
+def register_properties():
+    bpy.types.STATUSBAR_HT_header.append(_draw_status)
+
+
+def unregister_properties():
+    bpy.types.STATUSBAR_HT_header.remove(_draw_status)
