@@ -87,16 +87,27 @@ def model_from_object(obj) -> tuple[engine_model.Model, list[str]]:
     if obj is None or obj.type != 'MESH':
         what = "nothing is selected" if obj is None else f"{obj.name} is a {obj.type.lower()}"
         raise MeshModelError(f"{what}: a Creeper creature is a mesh object")
-    if obj.mode == 'EDIT':
-        obj.update_from_editmode()
-    mesh = obj.data
+    if obj.mode != 'EDIT':
+        return _model_from_mesh(obj, obj.data)
+    # In edit mode the attributes' values live in the edit mesh, out of Python's reach in 4.2:
+    # read a copy of the mesh data brought up to date.
+    obj.update_from_editmode()
+    mesh = obj.data.copy()
+    try:
+        return _model_from_mesh(obj, mesh)
+    finally:
+        bpy.data.meshes.remove(mesh)
+
+
+def _model_from_mesh(obj, mesh):
     n_vertices, n_edges = len(mesh.vertices), len(mesh.edges)
     co = np.empty(n_vertices * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", co)
     co = co.reshape(-1, 3)
     lines = np.empty(n_edges * 2, dtype=np.int32)
     mesh.edges.foreach_get("vertices", lines)
-    values = {name: _read_attribute(obj, name, n_vertices, n_edges) for name in _ATTRIBUTES}
+    values = {name: _read_attribute(obj, mesh, name, n_vertices, n_edges)
+              for name in _ATTRIBUTES}
 
     warnings = []
     if n_vertices:
@@ -118,10 +129,10 @@ def model_from_object(obj) -> tuple[engine_model.Model, list[str]]:
     return model, warnings
 
 
-def _read_attribute(obj, name, n_vertices, n_edges):
+def _read_attribute(obj, mesh, name, n_vertices, n_edges):
     domain, data_type, dtype, default = _ATTRIBUTES[name]
     n = n_vertices if domain == "POINT" else n_edges
-    attribute = obj.data.attributes.get(name)
+    attribute = mesh.attributes.get(name)
     if attribute is None:
         return np.full(n, default, dtype=dtype)
     if attribute.domain != domain or attribute.data_type != data_type:
@@ -167,6 +178,7 @@ def write_attribute(mesh, name, values) -> None:
 
 
 def read_muscles(mesh) -> np.ndarray:
+    """The muscle flag of every edge (object mode: in edit mode the mesh data is stale)."""
     attribute = mesh.attributes.get(MUSCLE)
     muscle = np.zeros(len(mesh.edges), dtype=bool)
     if attribute is not None and attribute.domain == "EDGE" and attribute.data_type == "BOOLEAN":

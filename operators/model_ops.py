@@ -67,12 +67,12 @@ class _SetMuscle:
                 mesh_model.write_attribute(mesh, mesh_model.MUSCLE, muscle)
                 mesh.update()
                 ensure_muscle_view(obj)
+            total = sum(int(mesh_model.read_muscles(o.data).sum()) for o in objects)
         finally:
             bpy.ops.object.mode_set(mode='EDIT')
         if not selected_any:
             self.report({'WARNING'}, "No edges selected: select the edges to change first")
             return {'CANCELLED'}
-        total = sum(int(mesh_model.read_muscles(o.data).sum()) for o in objects)
         self.report({'INFO'}, f"{changed} edge{'s' * (changed != 1)} changed; "
                               f"{total} muscle{'s' * (total != 1)} now")
         return {'FINISHED'}

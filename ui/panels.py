@@ -30,9 +30,10 @@ class CREEPER_PT_creature(_Panel, bpy.types.Panel):
             layout.menu("CREEPER_MT_add", icon='ADD')
             return
         mesh = obj.data
-        muscles = int(mesh_model.read_muscles(mesh).sum())
-        layout.label(text=f"{len(mesh.vertices)} vertices, {len(mesh.edges)} edges, "
-                          f"{muscles} muscles", icon='MESH_DATA')
+        if not mesh.is_editmode:
+            muscles = int(mesh_model.read_muscles(mesh).sum())
+            layout.label(text=f"{len(mesh.vertices)} vertices, {len(mesh.edges)} edges, "
+                              f"{muscles} muscles", icon='MESH_DATA')
         layout.prop(obj.creeper, "model_name", text="Name")
         layout.operator("creeper.check_model", icon='CHECKMARK')
         if context.mode == 'EDIT_MESH':
