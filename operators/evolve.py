@@ -82,6 +82,20 @@ def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:40] or "creature"
 
 
+def new_run_dir(obj) -> str:
+    """A new, empty run folder named after the object and the time (OSError if impossible)."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = os.path.join(runs_root(), f"{_slug(obj.name)}-{stamp}-{secrets.token_hex(3)}")
+    os.makedirs(path)
+    return path
+
+
+def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -> list[str]:
+    """The engine command line for a run of `settings` (an Object.creeper)."""
+    return ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
+            *settings.flags(resume), *(["--resume"] if resume else [])]
+
+
 def _apply(run: Run, event: dict) -> None:
     """One event from the child into the object's saved state (shared by both modes)."""
     kind = event.get("event")
@@ -191,10 +205,9 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         except OSError as e:
             self.report({'ERROR'}, f"{model_path}: cannot write: {e.strerror or e}")
             return {'CANCELLED'}
-        args = ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
-                *settings.flags(self.resume), *(["--resume"] if self.resume else [])]
         try:
-            process = EvolveProcess(args, ENGINE_PARENT)
+            process = EvolveProcess(evolve_args(model_path, run_dir, settings, self.resume),
+                                    ENGINE_PARENT)
         except OSError as e:
             self.report({'ERROR'}, f"cannot start the evolution process: {e.strerror or e}")
             return {'CANCELLED'}
@@ -215,14 +228,12 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         return {'RUNNING_MODAL'}
 
     def _new_dir(self, obj):
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        path = os.path.join(runs_root(), f"{_slug(obj.name)}-{stamp}-{secrets.token_hex(3)}")
         try:
-            os.makedirs(path)
+            return new_run_dir(obj)
         except OSError as e:
-            self.report({'ERROR'}, f"{path}: cannot create the run folder: {e.strerror or e}")
+            self.report({'ERROR'}, f"{e.filename}: cannot create the run folder: "
+                                   f"{e.strerror or e}")
             return None
-        return path
 
     def _resume_dir(self, obj, model):
         run_dir = obj.creeper.run_dir

@@ -10,14 +10,14 @@ import collections
 import json
 import os
 import queue
-import signal
 import subprocess
 import sys
 import threading
 import time
 
+TERMINATE_AFTER_SECONDS = 5.0
 STOP_GRACE_SECONDS = 20.0
-"""How long a stopped run may take to write its checkpoint before it is killed."""
+"""How long a stopped run may take to write its checkpoint before it is terminated, then killed."""
 
 EOF_GRACE_SECONDS = 2.0
 """How long after the child's exit its output may still be arriving."""
@@ -49,6 +49,7 @@ class EvolveProcess:
         self.stop_requested_at = None
         self._closed = False
         self._exited_at = None
+        self._terminated = False
         self._threads = [threading.Thread(target=self._read_stdout, daemon=True),
                          threading.Thread(target=self._read_stderr, daemon=True)]
         for thread in self._threads:
@@ -103,34 +104,32 @@ class EvolveProcess:
         return self._closed
 
     def stop(self) -> None:
-        """Ask the child to stop cleanly: it writes its checkpoint and exits 130."""
+        """Ask the child to stop cleanly: closing its stdin makes it write its checkpoint and
+        exit 130 (on every OS, unlike signals)."""
         if self.stop_requested_at is None:
             self.stop_requested_at = time.monotonic()
-        if self.process.poll() is not None:
-            return
         try:
             self.process.stdin.close()
         except OSError:
             pass
-        if os.name == "posix":
-            try:
-                self.process.send_signal(signal.SIGTERM)
-            except ProcessLookupError:
-                pass
 
     def kill_if_overdue(self) -> None:
-        if (self.stop_requested_at is not None and self.process.poll() is None
-                and time.monotonic() - self.stop_requested_at > STOP_GRACE_SECONDS):
+        """After a stop: SIGTERM if the child is slow to go, SIGKILL if it is stuck."""
+        if self.stop_requested_at is None or self.process.poll() is not None:
+            return
+        waited = time.monotonic() - self.stop_requested_at
+        if waited > STOP_GRACE_SECONDS:
             self.process.kill()
+        elif waited > TERMINATE_AFTER_SECONDS and not self._terminated:
+            self._terminated = True
+            self.process.terminate()
 
-    def stop_and_wait(self, timeout: float = STOP_GRACE_SECONDS) -> None:
-        """Stop, wait for the exit, kill if it takes too long (quitting Blender, loading a file)."""
+    def stop_and_wait(self) -> None:
+        """Stop and wait for the exit (quitting Blender, loading a file, disabling)."""
         self.stop()
-        try:
-            self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
+        while self.process.poll() is None:
+            self.kill_if_overdue()
+            time.sleep(0.05)
 
 
 def _parse(line: str) -> dict:

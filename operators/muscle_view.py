@@ -13,28 +13,19 @@ from .mesh_model import MUSCLE
 MODIFIER = "Creeper Muscles"
 NODE_GROUP = "Creeper Muscles"
 MATERIAL = "Creeper Muscle"
-RADIUS = "Radius"
+RADIUS_FRACTION = 0.006
 _RED = (0.85, 0.08, 0.05, 1.0)
 
 
-def ensure_muscle_view(obj, radius=None) -> bpy.types.Modifier:
-    """Give `obj` the muscle modifier (once); `radius` in metres, by default 1% of its size."""
+def ensure_muscle_view(obj) -> bpy.types.Modifier:
+    """Give `obj` the muscle modifier (once)."""
     modifier = obj.modifiers.get(MODIFIER)
     if modifier is None or modifier.type != 'NODES':
         modifier = obj.modifiers.new(MODIFIER, 'NODES')
         modifier.show_in_editmode = True
         modifier.show_render = False
-    group = _node_group()
-    modifier.node_group = group
-    if radius is None:
-        radius = max(max(obj.dimensions) * 0.01, 0.002)
-    modifier[_radius_identifier(group)] = float(radius)
+    modifier.node_group = _node_group()
     return modifier
-
-
-def _radius_identifier(group) -> str:
-    return next(item.identifier for item in group.interface.items_tree
-                if item.item_type == 'SOCKET' and item.in_out == 'INPUT' and item.name == RADIUS)
 
 
 def _material() -> bpy.types.Material:
@@ -52,8 +43,6 @@ def _node_group() -> bpy.types.NodeTree:
         return group
     group = bpy.data.node_groups.new(NODE_GROUP, "GeometryNodeTree")
     group.interface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
-    radius = group.interface.new_socket(RADIUS, in_out='INPUT', socket_type='NodeSocketFloat')
-    radius.default_value, radius.min_value = 0.01, 0.0
     group.interface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
 
     nodes, links = group.nodes, group.links
@@ -63,6 +52,13 @@ def _node_group() -> bpy.types.NodeTree:
     muscle.data_type = 'BOOLEAN'
     muscle.inputs["Name"].default_value = MUSCLE
     to_curve = nodes.new("GeometryNodeMeshToCurve")
+    # The tubes' radius follows the creature's size: a fraction of its bounding box diagonal.
+    bounds = nodes.new("GeometryNodeBoundBox")
+    diagonal = nodes.new("ShaderNodeVectorMath")
+    diagonal.operation = 'DISTANCE'
+    radius = nodes.new("ShaderNodeMath")
+    radius.operation = 'MULTIPLY'
+    radius.inputs[1].default_value = RADIUS_FRACTION
     profile = nodes.new("GeometryNodeCurvePrimitiveCircle")
     profile.inputs["Resolution"].default_value = 6
     to_mesh = nodes.new("GeometryNodeCurveToMesh")
@@ -72,7 +68,11 @@ def _node_group() -> bpy.types.NodeTree:
 
     links.new(group_in.outputs["Geometry"], to_curve.inputs["Mesh"])
     links.new(muscle.outputs["Attribute"], to_curve.inputs["Selection"])
-    links.new(group_in.outputs[RADIUS], profile.inputs["Radius"])
+    links.new(group_in.outputs["Geometry"], bounds.inputs["Geometry"])
+    links.new(bounds.outputs["Min"], diagonal.inputs[0])
+    links.new(bounds.outputs["Max"], diagonal.inputs[1])
+    links.new(diagonal.outputs["Value"], radius.inputs[0])
+    links.new(radius.outputs["Value"], profile.inputs["Radius"])
     links.new(to_curve.outputs["Curve"], to_mesh.inputs["Curve"])
     links.new(profile.outputs["Curve"], to_mesh.inputs["Profile Curve"])
     links.new(to_mesh.outputs["Mesh"], set_material.inputs["Geometry"])
@@ -81,5 +81,6 @@ def _node_group() -> bpy.types.NodeTree:
     links.new(join.outputs["Geometry"], group_out.inputs["Geometry"])
     for x, node in enumerate((group_in, muscle, to_curve, to_mesh, set_material, join, group_out)):
         node.location = (x * 200, 0)
-    profile.location = (400, -250)
+    for x, node in enumerate((bounds, diagonal, radius, profile)):
+        node.location = (x * 200, -250)
     return group

@@ -1,0 +1,317 @@
+"""Evolution from Blender: creeper.evolve runs the engine's `evolve --json` in a child process. In
+background mode the operator returns when the run is over, through the same reader the modal
+operator polls, so these tests drive the real path: process, JSON lines, files, properties."""
+
+import importlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import bpy
+import numpy as np
+import pytest
+
+
+def tiny(obj, generations=2, **settings):
+    """Settings for a run of about a second."""
+    values = dict(population=6, generations=generations, seconds=1.0, workers=1, seed=3)
+    values.update(settings)
+    for name, value in values.items():
+        setattr(obj.creeper, name, value)
+    return obj
+
+
+def pixels(image):
+    out = np.empty(image.size[0] * image.size[1] * 4, dtype=np.float32)
+    image.pixels.foreach_get(out)
+    return out
+
+
+@pytest.fixture
+def evolve_module(ext):
+    return ext("operators.evolve")
+
+
+def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_module):
+    obj = tiny(walker())
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    s = obj.creeper
+    assert s.status == 'DONE' and s.generation == 2 and s.generations_total == 2
+    assert s.message.startswith("Done: 2 generations")
+
+    run_dir = s.run_dir
+    assert os.path.dirname(run_dir) == evolve_module.runs_root()
+    for name in ("checkpoint.json", "history.json", "best.json", "model.txt"):
+        assert os.path.isfile(os.path.join(run_dir, name))
+    model, _ = ext("operators.mesh_model").model_from_object(obj)
+    with open(os.path.join(run_dir, "model.txt")) as f:
+        assert f.read() == ext("creeper_addon.model").format_model(model)
+
+    history = json.loads(s.history)
+    assert [len(g) for g in history["fitness"]] == [6, 6]
+    assert s.best == pytest.approx(max(history["fitness"][-1]), rel=1e-6)
+    assert s.mean == pytest.approx(np.mean(history["fitness"][-1]), rel=1e-6, abs=1e-6)
+    genome = json.loads(s.best_genome)
+    with open(os.path.join(run_dir, "best.json")) as f:
+        assert genome == json.load(f)
+    assert genome["model"]["muscles"] == 2 and genome["model"]["points"] == 5
+
+    image = s.graph
+    assert image is not None and image.packed_file is not None
+    values = pixels(image)
+    assert values.min() < 0.5 < values.max()
+    assert tuple(image.preview.image_size) == tuple(image.size)
+
+
+def test_resume_continues_the_run_and_the_graph_changes(walker):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    s = obj.creeper
+    run_dir, first = s.run_dir, json.loads(s.history)["fitness"]
+    before = pixels(s.graph)
+    s.generations = 4
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert s.run_dir == run_dir and s.status == 'DONE' and s.generation == 4
+    fitness = json.loads(s.history)["fitness"]
+    assert len(fitness) == 4 and fitness[:2] == first
+    assert not np.array_equal(pixels(s.graph), before)
+
+
+def test_resume_with_changed_settings_keeps_the_runs_own(walker):
+    """Settings that would make another run are the checkpoint's; the population stays 6."""
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    obj.creeper.population = 9
+    obj.creeper.generations = 3
+    bpy.ops.creeper.evolve(resume=True)
+    assert [len(g) for g in json.loads(obj.creeper.history)["fitness"]] == [6, 6, 6]
+
+
+def test_two_creatures_keep_separate_runs(walker):
+    first = tiny(walker("first"), seed=1)
+    second = tiny(walker("second"), seed=2, population=8)
+    bpy.context.view_layer.objects.active = first
+    bpy.ops.creeper.evolve()
+    kept = (first.creeper.run_dir, first.creeper.history, first.creeper.best_genome)
+    bpy.context.view_layer.objects.active = second
+    bpy.ops.creeper.evolve()
+    assert (first.creeper.run_dir, first.creeper.history, first.creeper.best_genome) == kept
+    assert second.creeper.run_dir != first.creeper.run_dir
+    assert [len(g) for g in json.loads(second.creeper.history)["fitness"]] == [8, 8]
+    assert first.creeper.graph != second.creeper.graph
+
+
+def test_a_creature_without_muscles_is_refused(make_mesh, mesh_state):
+    obj = make_mesh("limp", [(0, 0), (1, 0), (0, 1)], [(0, 1), (1, 2), (2, 0)])
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="limp: the mesh has no muscles"):
+        bpy.ops.creeper.evolve()
+    assert mesh_state(obj) == before
+
+
+def test_resume_without_a_run_is_refused(walker, mesh_state):
+    obj = walker()
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="walker: no checkpoint to resume"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert mesh_state(obj) == before
+
+
+def test_resume_refuses_a_mesh_that_no_longer_matches_its_run(walker):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    mesh = obj.data
+    mesh.vertices.add(1)
+    mesh.vertices[-1].co = (0.2, 0, 2)
+    mesh.edges.add(1)
+    mesh.edges[-1].vertices = (2, 5)
+    mesh.update()
+    with pytest.raises(RuntimeError, match="the mesh no longer matches its run"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert obj.creeper.status == 'DONE' and obj.creeper.generation == 2
+
+
+def test_a_failing_evolution_is_reported_with_the_engines_message(walker):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    checkpoint = os.path.join(obj.creeper.run_dir, "checkpoint.json")
+    with open(checkpoint, "w") as f:
+        f.write('{"format": "creeper-checkpoint", "vers')
+    obj.creeper.generations = 3
+    with pytest.raises(RuntimeError, match=r"walker: Evolution failed \(exit code 2\): .*"
+                                           r"checkpoint\.json"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert obj.creeper.status == 'ERROR' and "checkpoint" in obj.creeper.message
+    assert obj.creeper.generation == 2
+    with open(checkpoint) as f:
+        assert f.read() == '{"format": "creeper-checkpoint", "vers'
+
+
+def _long_run(evolve_module, obj):
+    """A run that goes on until stopped, started the way the operator starts one."""
+    tiny(obj, generations=100000)
+    run_dir = evolve_module.new_run_dir(obj)
+    path = os.path.join(run_dir, "model.txt")
+    evolve_module.engine_model.write_model(
+        evolve_module.mesh_model.model_from_object(obj)[0], path)
+    process = evolve_module.EvolveProcess(
+        evolve_module.evolve_args(path, run_dir, obj.creeper), evolve_module.ENGINE_PARENT)
+    return run_dir, process
+
+
+def test_reading_never_blocks_and_stop_keeps_a_resumable_checkpoint(walker, evolve_module):
+    obj = walker()
+    run_dir, process = _long_run(evolve_module, obj)
+    seen, slowest = [], 0.0
+    deadline = time.monotonic() + 60
+    while not any(e["event"] == "generation" for e in seen):
+        assert time.monotonic() < deadline
+        start = time.perf_counter()
+        seen += process.events(timeout=0.0)
+        slowest = max(slowest, time.perf_counter() - start)
+        time.sleep(0.01)
+    assert slowest < 0.05
+    process.stop()
+    while not process.finished:
+        assert time.monotonic() < deadline
+        seen += process.events(timeout=0.5)
+    assert seen[-1]["event"] == "exit" and seen[-1]["returncode"] == 130
+    assert [e["event"] for e in seen][-2] == "stopped"
+    assert os.path.isfile(os.path.join(run_dir, "checkpoint.json"))
+
+    done = max(e["generation"] for e in seen if e["event"] == "generation")
+    obj.creeper.run_dir = run_dir
+    obj.creeper.generations = done + 1
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert obj.creeper.generation == done + 1
+    assert len(json.loads(obj.creeper.history)["fitness"]) == done + 1
+
+
+def test_opening_another_file_stops_a_running_evolution(walker, evolve_module):
+    obj = walker()
+    run_dir, process = _long_run(evolve_module, obj)
+    run = evolve_module.Run(obj, process, run_dir)
+    evolve_module._runs[obj.session_uid] = run
+    assert not bpy.ops.creeper.evolve.poll()
+    bpy.ops.wm.read_homefile(app_template="")
+    assert evolve_module.active_runs() == []
+    assert process.process.poll() is not None
+
+
+def _gone(pid, seconds=20.0):
+    """True once `pid` has exited (a zombie waiting for a reaper counts as exited)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] in "ZX":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+FRESH_BLENDER = """
+import json, os, sys
+import bpy
+bpy.ops.preferences.addon_enable(module={package!r})
+"""
+
+
+def _fresh_blender(package, body, *args):
+    """Run `body` in a new Blender (bpy) process with the same user folders; its stdout's last
+    line is returned as JSON."""
+    # os._exit: bpy 4.2 as a module segfaults at exit once a Python class was registered.
+    script = (FRESH_BLENDER.format(package=package) + textwrap.dedent(body)
+              + "\nsys.stdout.flush()\nos._exit(0)\n")
+    result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="uses /proc and signals")
+@pytest.mark.parametrize("how", ["quit", "killed"])
+def test_blender_leaves_no_evolution_process_behind(installed, how):
+    body = f"""
+    import importlib, signal
+    evolve = importlib.import_module({installed!r} + ".operators.evolve")
+    bpy.ops.creeper.add_model(model="biped")
+    obj = bpy.context.active_object
+    for k, v in dict(population=6, generations=100000, seconds=1.0, workers=1).items():
+        setattr(obj.creeper, k, v)
+    run_dir = evolve.new_run_dir(obj)
+    path = os.path.join(run_dir, "model.txt")
+    evolve.engine_model.write_model(evolve.mesh_model.model_from_object(obj)[0], path)
+    process = evolve.EvolveProcess(evolve.evolve_args(path, run_dir, obj.creeper),
+                                   evolve.ENGINE_PARENT)
+    evolve._runs[obj.session_uid] = evolve.Run(obj, process, run_dir)
+    while not any(e["event"] == "generation" for e in process.events(timeout=1.0)):
+        pass
+    print(json.dumps(process.process.pid), flush=True)
+    if {how!r} == "killed":
+        os.kill(os.getpid(), signal.SIGKILL)
+    """
+    script = FRESH_BLENDER.format(package=installed) + textwrap.dedent(body)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            timeout=300)
+    pid = json.loads(result.stdout.strip().splitlines()[-1])
+    if how == "killed":
+        assert result.returncode == -signal.SIGKILL
+        assert _gone(pid, seconds=20.0)  # its stdin closed with Blender
+    else:
+        # bpy 4.2 as a module segfaults at exit, after Python's exit handlers, once any Python
+        # class has been registered; 5.x exits cleanly.
+        assert result.returncode in (0, -signal.SIGSEGV), result.stderr[-2000:]
+        assert _gone(pid, seconds=2.0)  # stopped and waited for before Blender went
+
+
+def test_a_saved_run_reopens_in_a_fresh_blender_and_resumes(walker, installed, tmp_path):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    s = obj.creeper
+    saved = {"run_dir": s.run_dir, "history": s.history, "best_genome": s.best_genome,
+             "generation": s.generation, "status": s.status, "population": s.population,
+             "graph": pixels(s.graph)[::97].tolist()}
+    blend = str(tmp_path / "creature.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+
+    body = """
+    import numpy as np
+    bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
+    obj = bpy.data.objects["walker"]
+    s = obj.creeper
+    image = s.graph
+    values = np.empty(image.size[0] * image.size[1] * 4, dtype=np.float32)
+    image.pixels.foreach_get(values)
+    reopened = {"run_dir": s.run_dir, "history": s.history, "best_genome": s.best_genome,
+                "generation": s.generation, "status": s.status, "population": s.population,
+                "graph": values[::97].tolist()}
+    bpy.context.view_layer.objects.active = obj
+    s.generations = 3
+    bpy.ops.creeper.evolve(resume=True)
+    print(json.dumps({"reopened": reopened, "after": [s.generation, s.status, s.run_dir,
+                                                      len(json.loads(s.history)["fitness"])]}))
+    """
+    out = _fresh_blender(installed, body, blend)
+    assert out["reopened"] == saved
+    assert out["after"] == [3, "DONE", saved["run_dir"], 3]
+
+
+def test_nothing_is_written_inside_the_extension_folder(walker, installed):
+    folder = os.path.dirname(importlib.import_module(installed).__file__)
+
+    def listing():
+        return sorted((os.path.relpath(os.path.join(d, f), folder), os.path.getmtime(
+            os.path.join(d, f))) for d, dirs, files in os.walk(folder)
+            if "__pycache__" not in d for f in files)
+
+    before = listing()
+    tiny(walker())
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    assert listing() == before
