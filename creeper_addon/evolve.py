@@ -1,0 +1,612 @@
+"""Training mode (paper §5.2): evolve a population of networks that drive a model, on all cores,
+with a checkpoint after every generation.
+
+Determinism: the population and the genetic operators draw from one PCG64 generator seeded by the
+run's seed, whose state is saved in the checkpoint; each individual's terrain comes from (seed,
+generation, index) alone. So the result does not depend on the number of workers, and a resumed run
+equals an uninterrupted one bit for bit.
+
+Files in the output folder, each written atomically after every generation:
+checkpoint.json (everything needed to resume), history.json (every individual's fitness in every
+generation), best.json (the champion of the latest generation, a genome file), fitness.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from . import ga
+from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_outputs, random_genes
+from .fileio import JsonFileError, read_json, write_bytes_atomic, write_json_atomic
+from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
+                     model_info, save_genome)
+from .model import ModelError, read_model
+from .png import encode_png, render_fitness_graph
+from .simulate import ControlParams, PhysicsParams, rollout
+from .terrain import TerrainError, TerrainParams, random_terrain
+
+CHECKPOINT_FORMAT = "creeper-checkpoint"
+HISTORY_FORMAT = "creeper-history"
+VERSION = 1
+DEFAULT_ENERGY_WEIGHT = 0.001
+"""w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; a random network
+on the biped spends 10-300 units in 30 s, so this costs a wasteful one at most ~0.3 m."""
+
+
+class SettingsError(ValueError):
+    """Settings that cannot run; str() names the setting."""
+
+
+@dataclass
+class EvolveSettings:
+    population: int = 50
+    generations: int = 100
+    seconds: float = 30.0
+    seed: int = 0
+    hidden: int = DEFAULT_HIDDEN
+    energy_weight: float = DEFAULT_ENERGY_WEIGHT
+    mu_cross: float = ga.MU_CROSS
+    mu_mut: float = ga.MU_MUT
+    elites: int = ga.ELITES
+    target_fitness: float | None = None
+    workers: int | None = None
+    """worker processes; None = every core. Never changes the result."""
+    terrain: TerrainParams = field(default_factory=TerrainParams)
+    physics: PhysicsParams = field(default_factory=PhysicsParams)
+    control: ControlParams = field(default_factory=ControlParams)
+
+    # Settings a resumed run may change: they do not alter what any generation computes.
+    RESUMABLE = ("generations", "target_fitness", "workers")
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        for k in ("terrain", "physics", "control"):
+            d[k] = d[k].to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EvolveSettings":
+        if not isinstance(d, dict):
+            raise SettingsError("settings must be an object")
+        nested = {"terrain": TerrainParams, "physics": PhysicsParams, "control": ControlParams}
+        values = {}
+        for f in fields(cls):
+            if f.name not in d:
+                continue
+            v = d[f.name]
+            try:
+                values[f.name] = nested[f.name].from_dict(v) if f.name in nested else v
+            except (TypeError, ValueError, AttributeError) as e:
+                raise SettingsError(f"settings.{f.name}: {e}") from None
+        settings = cls(**values)
+        settings.check()
+        return settings
+
+    def check(self) -> None:
+        def need(ok, message):
+            if not ok:
+                raise SettingsError(message)
+
+        def whole(name, low, high=None):
+            v = getattr(self, name)
+            need(isinstance(v, int) and not isinstance(v, bool) and v >= low
+                 and (high is None or v <= high),
+                 f"{name} must be a whole number >= {low}" + (f" and <= {high}" if high else "")
+                 + f", not {v!r}")
+
+        def number(name, low, high=math.inf):
+            v = getattr(self, name)
+            need(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                 and low <= v <= high, f"{name} must be a number from {low:g} to {high:g}, "
+                                       f"not {v!r}")
+
+        whole("population", 1, 100_000)
+        whole("generations", 0)
+        whole("seed", 0)
+        whole("hidden", 1, MAX_HIDDEN)
+        whole("elites", 0)
+        need(self.elites <= self.population,
+             f"elites ({self.elites}) cannot exceed the population ({self.population})")
+        number("seconds", 1e-3, 3600.0)
+        number("energy_weight", 0.0)
+        number("mu_cross", 0.0, 1.0)
+        number("mu_mut", 0.0, 1.0)
+        if self.target_fitness is not None:
+            number("target_fitness", -math.inf)
+        if self.workers is not None:
+            whole("workers", 1, 1024)
+        for params in (self.terrain, self.physics, self.control):
+            try:
+                params.check()
+            except (TypeError, ValueError) as e:
+                raise SettingsError(str(e)) from None
+
+    def run_identity(self) -> dict:
+        d = self.to_dict()
+        for k in self.RESUMABLE:
+            d.pop(k)
+        return d
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def terrain_seed(seed: int, generation: int, index: int) -> int:
+    """The terrain of one individual in one generation, independent of how work is split."""
+    return int(np.random.SeedSequence([seed, generation, index]).generate_state(1, np.uint64)[0])
+
+
+# --- evaluation ------------------------------------------------------------------------------
+
+class _Task:
+    """What a worker needs to evaluate any chunk: built once per process."""
+
+    def __init__(self, model, settings: EvolveSettings):
+        self.model = model
+        self.settings = settings
+
+    def evaluate(self, genes: np.ndarray, generation: int, first: int):
+        s = self.settings
+        terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
+                    for k in range(len(genes))]
+        result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
+                         s.seconds, s.physics, s.control)
+        return result.distance, result.energy
+
+
+_worker_task: _Task | None = None
+
+
+def _worker_init(model, settings_dict):
+    # Ctrl-C reaches the whole process group: the parent alone handles it and stops the pool.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    global _worker_task
+    _worker_task = _Task(model, EvolveSettings.from_dict(settings_dict))
+
+
+def _worker_evaluate(args):
+    return _worker_task.evaluate(*args)
+
+
+class Evaluator:
+    """Fitness (eq. 14) of a population: contiguous chunks, one batched rollout per worker."""
+
+    def __init__(self, model, settings: EvolveSettings, workers: int | None = None):
+        self.task = _Task(model, settings)
+        self.workers = max(1, min(workers or default_workers(), settings.population))
+        self.pool = None
+        if self.workers > 1:
+            method = "fork" if sys.platform.startswith("linux") else "spawn"
+            self.pool = multiprocessing.get_context(method).Pool(
+                self.workers, _worker_init, (model, settings.to_dict()))
+
+    def evaluate(self, genes: np.ndarray, generation: int):
+        """(fitness, distance, energy), each (N,)."""
+        chunks = np.array_split(np.arange(len(genes)), self.workers)
+        jobs = [(genes[c], generation, int(c[0])) for c in chunks if len(c)]
+        if self.pool is None:
+            parts = [self.task.evaluate(*job) for job in jobs]
+        else:
+            parts = self.pool.map(_worker_evaluate, jobs)
+        distance = np.concatenate([p[0] for p in parts])
+        energy = np.concatenate([p[1] for p in parts])
+        return distance - self.task.settings.energy_weight * energy, distance, energy
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# --- the state of a run ----------------------------------------------------------------------
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed; str() says why."""
+
+
+class Run:
+    """An evolution between generations: `genes` is the population of generation `generation`
+    (0-based, not yet evaluated), `history` the fitness of every generation before it."""
+
+    def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best):
+        self.model = model
+        self.settings = settings
+        self.generation = generation
+        self.genes = genes
+        self.rng = rng
+        self.history = history
+        self.best = best
+
+    @classmethod
+    def start(cls, model, settings: EvolveSettings) -> "Run":
+        settings.check()
+        if model.n_muscles == 0:
+            raise SettingsError(f"model '{model.name}' has no muscles, so there is nothing to evolve")
+        rng = np.random.Generator(np.random.PCG64(settings.seed))
+        length = genome_length(n_inputs(model), settings.hidden, n_outputs(model))
+        return cls(model, settings, 0, random_genes(rng, settings.population, length), rng, [],
+                   None)
+
+    def advance(self, fitness: np.ndarray) -> None:
+        """Record the fitness of the current population and breed the next one."""
+        champion = int(ga.elite_indices(fitness, 1)[0])
+        self.best = {"genes": self.genes[champion].copy(), "fitness": float(fitness[champion]),
+                     "generation": self.generation}
+        self.history.append(np.asarray(fitness, dtype=np.float64))
+        s = self.settings
+        self.genes = ga.next_generation(self.genes, fitness, self.rng, s.mu_cross, s.mu_mut,
+                                        s.elites)
+        self.generation += 1
+
+    def best_genome(self):
+        if self.best is None:
+            return None
+        return make_genome(self.model, self.best["genes"], self.settings.hidden,
+                           self.best["fitness"], self.best["generation"], self.settings.to_dict())
+
+    def checkpoint(self) -> dict:
+        best = None if self.best is None else {**self.best, "genes": self.best["genes"].tolist()}
+        return {"format": CHECKPOINT_FORMAT, "version": VERSION, "model": model_info(self.model),
+                "settings": self.settings.to_dict(), "generation": self.generation,
+                "population": self.genes.tolist(), "rng": self.rng.bit_generator.state,
+                "history": [h.tolist() for h in self.history], "best": best}
+
+    def history_dict(self) -> dict:
+        return {"format": HISTORY_FORMAT, "version": VERSION, "model": self.model.name,
+                "population": self.settings.population,
+                "fitness": [h.tolist() for h in self.history],
+                "best": [float(h.max()) for h in self.history],
+                "mean": [float(h.mean()) for h in self.history]}
+
+    @classmethod
+    def from_checkpoint(cls, d, model, where: str = "checkpoint") -> "Run":
+        def need(ok, message):
+            if not ok:
+                raise CheckpointError(f"{where}: {message}")
+
+        need(isinstance(d, dict) and d.get("format") == CHECKPOINT_FORMAT,
+             f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
+        need(d.get("version") == VERSION, f"checkpoint version {d.get('version')!r} is not "
+                                          f"supported (this Creeper reads {VERSION})")
+        info = d.get("model")
+        need(isinstance(info, dict) and all(k in info for k in
+                                            ("name", "points", "lines", "muscles", "hash")),
+             "\"model\" must describe the model")
+        try:
+            check_model(info, model, what="checkpoint", strict=True)
+            settings = EvolveSettings.from_dict(d.get("settings"))
+        except (GenomeError, SettingsError) as e:
+            raise CheckpointError(f"{where}: {e}") from None
+        generation = d.get("generation")
+        need(isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0,
+             "\"generation\" must be a whole number")
+        length = genome_length(n_inputs(model), settings.hidden, n_outputs(model))
+        population = d.get("population")
+        need(isinstance(population, list) and len(population) == settings.population,
+             f"\"population\" must list {settings.population} genomes")
+        try:
+            genes = np.stack([genes_from_list(g, f"{where}: genome {k}", length)
+                              for k, g in enumerate(population)])
+        except GenomeError as e:
+            raise CheckpointError(str(e)) from None
+        history = d.get("history")
+        need(isinstance(history, list) and len(history) == generation,
+             f"\"history\" must hold one list per generation ({generation})")
+        for k, h in enumerate(history):
+            need(isinstance(h, list) and len(h) == settings.population
+                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in h),
+                 f"history of generation {k} must list {settings.population} numbers")
+        rng = np.random.Generator(np.random.PCG64())
+        try:
+            rng.bit_generator.state = d.get("rng")
+        except (TypeError, ValueError, KeyError) as e:
+            raise CheckpointError(f"{where}: bad random generator state ({e})") from None
+        best = d.get("best")
+        if generation:
+            need(isinstance(best, dict), "\"best\" is missing")
+            try:
+                best = {"genes": genes_from_list(best.get("genes"), f"{where}: best", length),
+                        "fitness": float(best["fitness"]), "generation": int(best["generation"])}
+            except (GenomeError, KeyError, TypeError, ValueError) as e:
+                raise CheckpointError(f"{where}: bad \"best\" ({e})") from None
+        else:
+            best = None
+        return cls(model, settings, generation, genes, rng,
+                   [np.array(h, dtype=np.float64) for h in history], best)
+
+
+def load_checkpoint(path, model) -> Run:
+    try:
+        d = read_json(path, "checkpoint")
+    except JsonFileError as e:
+        raise CheckpointError(str(e)) from None
+    return Run.from_checkpoint(d, model, where=os.fspath(path))
+
+
+def write_outputs(run: Run, out: str) -> None:
+    """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
+    write_json_atomic(os.path.join(out, "history.json"), run.history_dict())
+    genome = run.best_genome()
+    if genome is not None:
+        save_genome(genome, os.path.join(out, "best.json"))
+    write_bytes_atomic(os.path.join(out, "fitness.png"),
+                       encode_png(render_fitness_graph(run.history)))
+    write_json_atomic(os.path.join(out, "checkpoint.json"), run.checkpoint())
+
+
+# --- the loop --------------------------------------------------------------------------------
+
+class Stopped(Exception):
+    """The user asked to stop (Ctrl-C, SIGTERM, or the parent process went away)."""
+
+
+class StopSignal:
+    """Turns SIGINT/SIGTERM into Stopped, except while files are being written: then the stop
+    waits until they are complete, so a stop never leaves a checkpoint behind its outputs."""
+
+    def __init__(self):
+        self.requested = False
+        self.writing = False
+
+    def __call__(self, signum=None, frame=None):
+        self.requested = True
+        if not self.writing:
+            raise Stopped()
+
+    def install(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
+
+    def check(self):
+        if self.requested:
+            raise Stopped()
+
+
+def evolve(run: Run, out: str | None = None, workers: int | None = None, report=None,
+           stop: StopSignal | None = None) -> Run:
+    """Run generations until settings.generations or target_fitness; `report(event)` receives
+    a dict per generation (as the --json lines). Raises Stopped when `stop` fires."""
+    s = run.settings
+    stop = stop or StopSignal()
+    report = report or (lambda event: None)
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        stop.writing = True
+        write_outputs(run, out)
+        stop.writing = False
+        stop.check()
+    started, first = time.monotonic(), run.generation
+    with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
+        while run.generation < s.generations and not _reached(run, s.target_fitness):
+            fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
+            stop.writing = True
+            run.advance(fitness)
+            if out is not None:
+                write_outputs(run, out)
+            stop.writing = False
+            elapsed = time.monotonic() - started
+            per_generation = elapsed / (run.generation - first)
+            report({"event": "generation", "generation": run.generation,
+                    "generations": s.generations, "best": float(fitness.max()),
+                    "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
+                    "eta": round(per_generation * (s.generations - run.generation), 3),
+                    "fitness": fitness.tolist()})
+            stop.check()
+    return run
+
+
+def _reached(run: Run, target) -> bool:
+    return target is not None and bool(run.history) and float(run.history[-1].max()) >= target
+
+
+# --- the command line ------------------------------------------------------------------------
+
+_OPTIONS = (
+    # flag, settings field, type, help
+    ("--population", "population", int, "individuals per generation (default 50)"),
+    ("--generations", "generations", int, "generations to run (default 100)"),
+    ("--seconds", "seconds", float, "simulated seconds per individual (default 30)"),
+    ("--seed", "seed", int, "seed of the run (default 0)"),
+    ("--hidden", "hidden", int, f"hidden neurons (default {DEFAULT_HIDDEN})"),
+    ("--energy-weight", "energy_weight", float,
+     f"w_e of eq. 14 (default {DEFAULT_ENERGY_WEIGHT})"),
+    ("--mutation", "mu_mut", float, "per-weight mutation probability (default 0.1)"),
+    ("--crossover", "mu_cross", float, "per-weight crossover switch probability (default 0.001)"),
+    ("--elites", "elites", int, "best individuals kept unchanged (default 3)"),
+    ("--target-fitness", "target_fitness", float, "stop once the best reaches this fitness"),
+)
+_TERRAIN_OPTIONS = (
+    ("--bump-height", "bump_height", "metres, typical height of terrain bumps"),
+    ("--bump-length", "bump_length", "metres between terrain bumps"),
+    ("--roughness", "roughness", "0-1, share of small-scale terrain detail"),
+    ("--slope", "slope", "degrees, overall incline (uphill positive)"),
+)
+
+
+def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of `evolve` (DESIGN.md §4); defaults are None so that --resume can tell
+    which settings were given."""
+    parser.add_argument("model", metavar="MODEL", help="model text file")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    for flag, dest, kind, text in _OPTIONS:
+        parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes (default: every core); never changes the result")
+    for flag, dest, text in _TERRAIN_OPTIONS:
+        parser.add_argument(flag, dest=dest, type=float, default=None, help=text)
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in DIR from its checkpoint")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="start afresh even if DIR holds a run")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object per line on stdout")
+    parser.add_argument("--watch-stdin", action="store_true",
+                        help="stop (as on SIGTERM) when stdin closes: the parent has gone")
+
+
+def _given(args) -> tuple[dict, dict]:
+    """Settings named on the command line: EvolveSettings fields, and TerrainParams fields."""
+    given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
+             if getattr(args, dest, None) is not None}
+    if getattr(args, "workers", None) is not None:
+        given["workers"] = args.workers
+    terrain = {dest: getattr(args, dest) for _, dest, _ in _TERRAIN_OPTIONS
+               if getattr(args, dest, None) is not None}
+    return given, terrain
+
+
+def _settings_from_args(args) -> EvolveSettings:
+    given, terrain = _given(args)
+    settings = EvolveSettings(**given)
+    if terrain:
+        settings.terrain = TerrainParams.from_dict({**settings.terrain.to_dict(), **terrain})
+    settings.check()
+    return settings
+
+
+def _resume_settings(run: Run, args, path) -> None:
+    """Apply the options a resume may change; refuse the ones that would make another run."""
+    given, terrain = _given(args)
+    current = run.settings.to_dict()
+    for name, value in given.items():
+        if name not in EvolveSettings.RESUMABLE and value != current[name]:
+            raise SettingsError(f"{path} was made with {name} {current[name]!r}; cannot resume "
+                                f"with {value!r} (omit it to resume, or start a new run)")
+    for name, value in terrain.items():
+        if value != current["terrain"][name]:
+            raise SettingsError(f"{path} was made with terrain {name} "
+                                f"{current['terrain'][name]!r}; cannot resume with {value!r}")
+    for name in EvolveSettings.RESUMABLE:
+        if name in given:
+            setattr(run.settings, name, given[name])
+    run.settings.check()
+
+
+class _Output:
+    def __init__(self, as_json: bool):
+        self.as_json = as_json
+
+    def event(self, event: dict) -> None:
+        if self.as_json:
+            print(json.dumps(event), flush=True)
+        elif event["event"] == "generation":
+            print(f"generation {event['generation']}/{event['generations']}  "
+                  f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
+                  f"elapsed {_clock(event['elapsed'])}  eta {_clock(event['eta'])}", flush=True)
+        elif event["event"] == "start":
+            print(f"evolving {event['model']}: population {event['population']}, from generation "
+                  f"{event['generation']} to {event['generations']}, into {event['out']}",
+                  flush=True)
+        elif event["event"] == "done":
+            print(f"done after {event['generation']} generations, best fitness "
+                  f"{event['best']:.3f}: {os.path.join(event['out'], 'best.json')}", flush=True)
+        elif event["event"] == "stopped":
+            print(f"stopped after {event['generation']} generations; resume with --resume",
+                  file=sys.stderr, flush=True)
+
+    def error(self, message: str) -> None:
+        if self.as_json:
+            print(json.dumps({"event": "error", "message": message}), flush=True)
+        print(f"error: {message}", file=sys.stderr, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"
+
+
+def _watch_stdin(stop: StopSignal) -> None:
+    """A daemon thread: when stdin reaches EOF the parent is gone, so stop as on SIGTERM."""
+    def watch():
+        # os.read, not sys.stdin: a thread blocked inside a buffered reader holds its lock, and a
+        # worker forked meanwhile would deadlock closing its copy of stdin.
+        try:
+            fd = sys.stdin.fileno()
+            while os.read(fd, 4096):
+                pass
+        except (OSError, ValueError, AttributeError):
+            pass
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="creeper-watch-stdin", daemon=True).start()
+
+
+def run_evolve_command(args) -> int:
+    """`python -m creeper_addon evolve …`: 0 done, 2 bad input, 130 stopped."""
+    output = _Output(bool(getattr(args, "json", False)))
+    stop = StopSignal()
+    stop.install()
+    out = args.out
+    path = os.path.join(out, "checkpoint.json")
+    run = None
+    try:
+        model, warnings = read_model(args.model)
+        for w in warnings:
+            print(w, file=sys.stderr)
+        if args.resume:
+            if not os.path.exists(path):
+                raise SettingsError(f"{path} does not exist: nothing to resume")
+            run = load_checkpoint(path, model)
+            _resume_settings(run, args, path)
+        else:
+            if os.path.exists(path) and not args.overwrite:
+                raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
+                                    "or --overwrite to start afresh")
+            run = Run.start(model, _settings_from_args(args))
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise SettingsError(f"--out {out} is a file, not a folder")
+        if args.watch_stdin:
+            _watch_stdin(stop)
+        output.event({"event": "start", "generation": run.generation,
+                      "generations": run.settings.generations,
+                      "population": run.settings.population, "out": out, "model": model.name})
+        evolve(run, out, report=output.event, stop=stop)
+    except Stopped:
+        output.event({"event": "stopped", "generation": run.generation if run else 0})
+        return 130
+    except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError) as e:
+        output.error(str(e))
+        return 2
+    except OSError as e:
+        output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
+        return 2
+    best = run.best
+    output.event({"event": "done", "generation": run.generation,
+                  "best": None if best is None else best["fitness"], "out": out})
+    return 0
+
+
+def main(argv=None) -> int:
+    """The evolve command on its own (the package's CLI wires the same functions)."""
+    parser = argparse.ArgumentParser(prog="python -m creeper_addon evolve",
+                                     description="Evolve a gait (paper §5.2, training mode).")
+    add_evolve_arguments(parser)
+    return run_evolve_command(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

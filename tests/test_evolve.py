@@ -1,0 +1,298 @@
+"""Training mode: determinism across workers, resume (also after kill -9), stopping, the command
+line's messages, the output files and the fitness graph."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+from creeper_addon import evolve as ev
+from creeper_addon.genome import load_genome
+from creeper_addon.model import parse_model
+from creeper_addon.png import BEST, DOT, MEAN, encode_png, render_fitness_graph
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EVOLVE = [sys.executable, "-m", "creeper_addon.evolve"]
+
+# A four-point inchworm with two muscles: small enough that a generation takes milliseconds.
+WORM = """name worm
+point 0 0
+point 0.3 0.15
+point 0.6 0
+point 0.3 0.4
+line 0 1
+line 1 2
+line 1 3
+muscle 0 3
+muscle 2 3
+line 0 2 0.3
+"""
+
+
+@pytest.fixture(scope="module")
+def worm():
+    return parse_model(WORM, "worm.txt")[0]
+
+
+@pytest.fixture
+def worm_file(tmp_path):
+    path = tmp_path / "worm.txt"
+    path.write_text(WORM)
+    return str(path)
+
+
+def small(**kw):
+    return ev.EvolveSettings(**{"population": 6, "generations": 3, "seconds": 1.0, "seed": 5,
+                                "hidden": 4, **kw})
+
+
+def cli(*args, **kw):
+    return subprocess.run([*EVOLVE, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120, **kw)
+
+
+def read_png(data: bytes) -> np.ndarray:
+    """Decode the PNGs encode_png writes (8-bit RGBA, filter 0) by the PNG specification."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, size = 8, b"", None
+    while pos < len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
+        assert zlib.crc32(kind + body) == int.from_bytes(data[pos + 8 + n:pos + 12 + n], "big")
+        if kind == b"IHDR":
+            size = int.from_bytes(body[:4], "big"), int.from_bytes(body[4:8], "big")
+            assert body[8:10] == bytes([8, 6])
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    w, h = size
+    rows = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(h, 1 + 4 * w)
+    assert np.all(rows[:, 0] == 0)
+    return rows[:, 1:].reshape(h, w, 4)
+
+
+# --- settings --------------------------------------------------------------------------------
+
+def test_settings_round_trip_through_json():
+    s = small(energy_weight=0.02, target_fitness=3.5)
+    back = ev.EvolveSettings.from_dict(json.loads(json.dumps(s.to_dict())))
+    assert back == s
+    assert ev.EvolveSettings().population == 50 and ev.EvolveSettings().mu_cross == 0.001
+    assert ev.EvolveSettings().mu_mut == 0.1 and ev.EvolveSettings().elites == 3
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"population": 0}, "population must be a whole number >= 1"),
+    ({"elites": 9}, "elites \\(9\\) cannot exceed the population \\(6\\)"),
+    ({"mu_mut": 1.5}, "mu_mut must be a number from 0 to 1"),
+    ({"seconds": -1.0}, "seconds must be a number"),
+    ({"hidden": 2.5}, "hidden must be a whole number"),
+])
+def test_bad_settings_are_named(change, message):
+    with pytest.raises(ev.SettingsError, match=message):
+        small(**change).check()
+
+
+def test_terrain_seeds_depend_on_seed_generation_and_index_only():
+    seeds = {ev.terrain_seed(s, g, i) for s in (0, 1) for g in (0, 1) for i in (0, 1)}
+    assert len(seeds) == 8
+    assert ev.terrain_seed(3, 4, 5) == ev.terrain_seed(3, 4, 5)
+
+
+# --- determinism -----------------------------------------------------------------------------
+
+def test_one_worker_and_several_give_bit_identical_runs(worm):
+    runs = []
+    for workers in (1, 2, 4):
+        run = ev.evolve(ev.Run.start(worm, small(population=7)), workers=workers)
+        runs.append(run.checkpoint())
+    assert runs[0] == runs[1] == runs[2]
+    history = runs[0]["history"]
+    assert len(history) == 3 and len(set(history[0])) == 7
+
+
+def test_resumed_run_equals_uninterrupted_run(worm, tmp_path):
+    whole = ev.evolve(ev.Run.start(worm, small(generations=4)), workers=1).checkpoint()
+    part = ev.Run.start(worm, small(generations=2))
+    ev.evolve(part, str(tmp_path), workers=1)
+    resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
+    assert resumed.generation == 2
+    resumed.settings.generations = 4
+    ev.evolve(resumed, str(tmp_path), workers=2)
+    assert resumed.checkpoint() == whole
+
+
+def test_evolution_selects_better_walkers_than_chance(worm):
+    run = ev.evolve(ev.Run.start(worm, small(population=16, generations=6, seconds=2.0)),
+                    workers=1)
+    first, last = run.history[0], run.history[-1]
+    # The elites (best 3 of the previous generation) are re-tested on new ground: the mean of
+    # a selected population beats the random one it came from.
+    assert np.mean(last) > np.mean(first)
+
+
+def test_target_fitness_stops_early(worm):
+    run = ev.evolve(ev.Run.start(worm, small(generations=50, target_fitness=-1e9)), workers=1)
+    assert run.generation == 1
+
+
+# --- output files ----------------------------------------------------------------------------
+
+def test_output_files_describe_the_run(worm, tmp_path):
+    events = []
+    run = ev.evolve(ev.Run.start(worm, small()), str(tmp_path), workers=1, report=events.append)
+    assert [e["generation"] for e in events] == [1, 2, 3]
+    history = json.loads((tmp_path / "history.json").read_text())
+    assert history["fitness"] == [e["fitness"] for e in events]
+    assert history["best"] == [max(e["fitness"]) for e in events]
+    best = load_genome(tmp_path / "best.json", worm)
+    assert best.fitness == max(events[-1]["fitness"]) and best.generation == 2
+    assert best.hidden == 4 and best.seconds == 1.0
+    # The champion replays: the same genome on the same terrain walks the same distance.
+    f, _, _ = ev.Evaluator(worm, run.settings, 1).evaluate(np.tile(best.genes, (6, 1)), 2)
+    assert f[int(np.argmax(events[-1]["fitness"]))] == best.fitness
+    img = read_png((tmp_path / "fitness.png").read_bytes())
+    assert img.shape == (400, 640, 4)
+    ckpt = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert ckpt["generation"] == 3 and len(ckpt["population"]) == 6
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".tmp")]
+
+
+def test_fitness_graph_draws_dots_best_and_mean():
+    rng = np.random.default_rng(0)
+    history = [rng.normal(g * 0.1, 1.0, 30) for g in range(40)]
+    img = render_fitness_graph(history, 320, 200)
+    assert img.shape == (200, 320, 4) and img.dtype == np.uint8
+    colours = {tuple(c) for c in img.reshape(-1, 4)}
+    assert {DOT, BEST, MEAN} <= colours
+    # Right of the legend, the best line runs above the mean line in every column.
+    for x in range(160, 300, 10):
+        b = np.flatnonzero(np.all(img[:, x] == BEST, axis=1))
+        m = np.flatnonzero(np.all(img[:, x] == MEAN, axis=1))
+        assert len(b) and len(m) and b.mean() < m.mean()
+    assert np.array_equal(read_png(encode_png(img)), img)
+    empty = render_fitness_graph([], 100, 80)
+    assert empty.shape == (80, 100, 4)
+
+
+# --- the command line ------------------------------------------------------------------------
+
+def test_json_lines_and_exit_code(worm_file, tmp_path):
+    out = tmp_path / "run"
+    p = cli(worm_file, "--out", out, "--population", 5, "--generations", 2, "--seconds", 0.5,
+            "--hidden", 3, "--json", "--workers", 1)
+    assert p.returncode == 0, p.stderr
+    lines = [json.loads(line) for line in p.stdout.splitlines()]
+    assert [e["event"] for e in lines] == ["start", "generation", "generation", "done"]
+    assert lines[0]["generations"] == 2 and lines[0]["population"] == 5
+    assert lines[2]["generation"] == 2 and len(lines[2]["fitness"]) == 5
+    assert lines[-1]["best"] == max(lines[2]["fitness"])
+    # A finished run resumed with more generations continues where it stopped.
+    p = cli(worm_file, "--out", out, "--generations", 3, "--resume", "--json")
+    assert p.returncode == 0, p.stderr
+    lines = [json.loads(line) for line in p.stdout.splitlines()]
+    assert [e.get("generation") for e in lines] == [2, 3, 3]
+
+
+def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
+    args = ["--population", 6, "--generations", 6, "--seconds", 1.0, "--hidden", 3,
+            "--seed", 9, "--json"]
+    whole = tmp_path / "whole"
+    assert cli(worm_file, "--out", whole, *args).returncode == 0
+    broken = tmp_path / "broken"
+    proc = subprocess.Popen([*EVOLVE, worm_file, "--out", str(broken), *map(str, args)],
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    for line in proc.stdout:
+        if json.loads(line).get("generation") == 2 and json.loads(line)["event"] == "generation":
+            break
+    proc.kill()
+    proc.wait()
+    assert json.loads((broken / "checkpoint.json").read_text())["generation"] < 6
+    p = cli(worm_file, "--out", broken, "--resume", "--json")
+    assert p.returncode == 0, p.stderr
+    assert (json.loads((broken / "checkpoint.json").read_text())
+            == json.loads((whole / "checkpoint.json").read_text()))
+    assert (broken / "history.json").read_text() == (whole / "history.json").read_text()
+    assert (broken / "best.json").read_text() == (whole / "best.json").read_text()
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "stdin"])
+def test_stop_exits_130_with_a_resumable_checkpoint(worm_file, tmp_path, how):
+    out = tmp_path / "run"
+    args = [worm_file, "--out", out, "--population", 6, "--generations", 1000, "--seconds", 1.0,
+            "--hidden", 3, "--json", "--watch-stdin"]
+    proc = subprocess.Popen([*EVOLVE, *map(str, args)], cwd=ROOT, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if json.loads(line)["event"] == "generation":
+                break
+        if how == "stdin":
+            proc.stdin.close()
+            proc.stdin = None
+        else:
+            proc.send_signal(getattr(signal, how))
+        rest, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    stopped = json.loads(rest.splitlines()[-1])
+    assert stopped["event"] == "stopped" and "Traceback" not in err
+    ckpt = json.loads((out / "checkpoint.json").read_text())
+    assert ckpt["generation"] == stopped["generation"] >= 1
+    p = cli(worm_file, "--out", out, "--resume", "--generations", stopped["generation"] + 1,
+            "--json")
+    assert p.returncode == 0, p.stderr
+
+
+def one_line_error(p, *fragments):
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    for fragment in fragments:
+        assert fragment in p.stderr, p.stderr
+
+
+def test_bad_input_gives_one_line_and_exit_2(worm_file, tmp_path):
+    one_line_error(cli(tmp_path / "nope.txt", "--out", tmp_path / "o"), "nope.txt",
+                   "cannot read model")
+    one_line_error(cli(worm_file, "--out", tmp_path / "o", "--population", 0),
+                   "population must be")
+    one_line_error(cli(worm_file, "--out", tmp_path / "o", "--resume"), "nothing to resume")
+    one_line_error(cli(worm_file, "--out", tmp_path / "o", "--roughness", 3), "roughness")
+    p = cli(worm_file, "--out", tmp_path / "o", "--elites", 60, "--json")
+    assert json.loads(p.stdout.splitlines()[-1])["event"] == "error"
+    one_line_error(p, "elites (60) cannot exceed the population (50)")
+
+
+def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
+    out = tmp_path / "run"
+    assert cli(worm_file, "--out", out, "--population", 4, "--generations", 1, "--seconds", 0.5,
+               "--hidden", 3).returncode == 0
+    one_line_error(cli(worm_file, "--out", out, "--generations", 2), "already holds a run",
+                   "--resume")
+    one_line_error(cli(worm_file, "--out", out, "--resume", "--seed", 7),
+                   "was made with seed 0", "cannot resume with 7")
+    ckpt = out / "checkpoint.json"
+    good = ckpt.read_text()
+    other = tmp_path / "other.txt"
+    other.write_text(WORM.replace("name worm", "name slug") + "point 0.3 -0.2\nmuscle 4 1\n")
+    one_line_error(cli(other, "--out", out, "--resume"),
+                   "evolved for model 'worm' (4 points, 6 lines, 2 muscles), not for 'slug'")
+    ckpt.write_text(good[: len(good) // 3])
+    one_line_error(cli(worm_file, "--out", out, "--resume"), "checkpoint.json:1",
+                   "not a valid checkpoint file")
+    ckpt.write_text(json.dumps({"format": "creeper-genome"}))
+    one_line_error(cli(worm_file, "--out", out, "--resume"), "not a Creeper checkpoint")
+    d = json.loads(good)
+    d["population"][1][0] = 1 << 20
+    ckpt.write_text(json.dumps(d))
+    one_line_error(cli(worm_file, "--out", out, "--resume"), "genome 1", "gene 0 is 1048576")
+    ckpt.write_text(good)
+    assert cli(worm_file, "--out", out, "--resume", "--generations", 2).returncode == 0
