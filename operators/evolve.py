@@ -96,6 +96,37 @@ def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -
             *settings.flags(resume), *(["--resume"] if resume else [])]
 
 
+def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
+    """Write the model into the run folder and start the engine on it; the object's state says
+    RUNNING from here on. Raises OSError if the file or the process cannot be made."""
+    settings = obj.creeper
+    model_path = os.path.join(run_dir, MODEL_FILE)
+    engine_model.write_model(model, model_path)
+    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
+    settings.run_dir = run_dir
+    settings.status = 'RUNNING'
+    settings.message = ""
+    if not resume:
+        settings.generation = 0
+        settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
+        settings.best_genome = settings.history = ""
+    settings.generations_total = settings.generations
+    run = _runs[obj.session_uid] = Run(obj, process, run_dir)
+    return run
+
+
+def pump(run: Run, timeout: float = 0.0) -> bool:
+    """Apply the run's events that have arrived (waiting up to `timeout` for the first one);
+    True while the run goes on. timeout 0 never blocks: the modal operator's poll."""
+    run.process.kill_if_overdue()
+    events = run.process.events(timeout)
+    for event in events:
+        _apply(run, event)
+    if events:
+        _redraw_all()
+    return _runs.get(run.object_uid) is run
+
+
 def _apply(run: Run, event: dict) -> None:
     """One event from the child into the object's saved state (shared by both modes)."""
     kind = event.get("event")
@@ -111,7 +142,13 @@ def _apply(run: Run, event: dict) -> None:
         return
     settings = obj.creeper
     if kind == "start":
+        # A resumed run starts where its checkpoint is, which may be ahead of the saved file.
         settings.status = 'RUNNING'
+        settings.generation = run.generation = int(event.get("generation", run.generation))
+        settings.generations_total = run.generations = int(event.get("generations",
+                                                                     run.generations))
+        if run.generation:
+            _load_results(obj, run.run_dir)
     elif kind == "generation":
         run.generation = settings.generation = int(event["generation"])
         run.generations = settings.generations_total = int(event.get("generations",
@@ -198,28 +235,12 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         run_dir = self._resume_dir(obj, model) if self.resume else self._new_dir(obj)
         if run_dir is None:
             return {'CANCELLED'}
-        settings = obj.creeper
-        model_path = os.path.join(run_dir, MODEL_FILE)
         try:
-            engine_model.write_model(model, model_path)
+            self._run = start_run(obj, model, run_dir, self.resume)
         except OSError as e:
-            self.report({'ERROR'}, f"{model_path}: cannot write: {e.strerror or e}")
+            self.report({'ERROR'}, f"cannot start the evolution in {run_dir}: "
+                                   f"{e.strerror or e}")
             return {'CANCELLED'}
-        try:
-            process = EvolveProcess(evolve_args(model_path, run_dir, settings, self.resume),
-                                    ENGINE_PARENT)
-        except OSError as e:
-            self.report({'ERROR'}, f"cannot start the evolution process: {e.strerror or e}")
-            return {'CANCELLED'}
-        settings.run_dir = run_dir
-        settings.status = 'RUNNING'
-        settings.message = ""
-        if not self.resume:
-            settings.generation = 0
-            settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
-            settings.best_genome = settings.history = ""
-        settings.generations_total = settings.generations
-        self._run = _runs[obj.session_uid] = Run(obj, process, run_dir)
         if bpy.app.background or context.window is None:
             return self._run_to_end()
         self._timer = context.window_manager.event_timer_add(TIMER_SECONDS, window=context.window)
@@ -255,10 +276,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         return run_dir
 
     def _run_to_end(self):
-        run = self._run
-        while run.object_uid in _runs:
-            for event in run.process.events(timeout=1.0):
-                _apply(run, event)
+        while pump(self._run, timeout=1.0):
+            pass
         return self._report_end()
 
     def _report_end(self):
@@ -280,14 +299,7 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             return {'RUNNING_MODAL'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
-        if _runs.get(run.object_uid) is run:
-            run.process.kill_if_overdue()
-            events = run.process.events(timeout=0.0)
-            for item in events:
-                _apply(run, item)
-            if events:
-                _redraw_all()
-        if _runs.get(run.object_uid) is run:
+        if pump(run):
             return {'PASS_THROUGH'}
         context.window_manager.event_timer_remove(self._timer)
         _redraw_all()

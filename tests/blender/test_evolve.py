@@ -152,54 +152,62 @@ def test_a_failing_evolution_is_reported_with_the_engines_message(walker):
 
 
 def _long_run(evolve_module, obj):
-    """A run that goes on until stopped, started the way the operator starts one."""
+    """A live run that goes on until stopped, started as the operator starts one."""
     tiny(obj, generations=100000)
-    run_dir = evolve_module.new_run_dir(obj)
-    path = os.path.join(run_dir, "model.txt")
-    evolve_module.engine_model.write_model(
-        evolve_module.mesh_model.model_from_object(obj)[0], path)
-    process = evolve_module.EvolveProcess(
-        evolve_module.evolve_args(path, run_dir, obj.creeper), evolve_module.ENGINE_PARENT)
-    return run_dir, process
+    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    return evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
 
 
 def test_reading_never_blocks_and_stop_keeps_a_resumable_checkpoint(walker, evolve_module):
     obj = walker()
-    run_dir, process = _long_run(evolve_module, obj)
-    seen, slowest = [], 0.0
-    deadline = time.monotonic() + 60
-    while not any(e["event"] == "generation" for e in seen):
+    run = _long_run(evolve_module, obj)
+    slowest, deadline = 0.0, time.monotonic() + 60
+    while obj.creeper.generation < 2:
         assert time.monotonic() < deadline
         start = time.perf_counter()
-        seen += process.events(timeout=0.0)
+        assert evolve_module.pump(run)
         slowest = max(slowest, time.perf_counter() - start)
         time.sleep(0.01)
-    assert slowest < 0.05
-    process.stop()
-    while not process.finished:
-        assert time.monotonic() < deadline
-        seen += process.events(timeout=0.5)
-    assert seen[-1]["event"] == "exit" and seen[-1]["returncode"] == 130
-    assert [e["event"] for e in seen][-2] == "stopped"
-    assert os.path.isfile(os.path.join(run_dir, "checkpoint.json"))
+    assert slowest < 0.1
+    assert obj.creeper.status == 'RUNNING' and json.loads(obj.creeper.history)["fitness"]
+    assert obj.creeper.graph is not None
 
-    done = max(e["generation"] for e in seen if e["event"] == "generation")
-    obj.creeper.run_dir = run_dir
+    bpy.ops.creeper.evolve_stop()
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
+    assert run.process.process.returncode == 130
+    assert obj.creeper.status == 'STOPPED'
+    assert obj.creeper.message == f"Stopped after generation {obj.creeper.generation}"
+    assert os.path.isfile(os.path.join(obj.creeper.run_dir, "checkpoint.json"))
+
+    done = obj.creeper.generation
     obj.creeper.generations = done + 1
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert obj.creeper.generation == done + 1
     assert len(json.loads(obj.creeper.history)["fitness"]) == done + 1
 
 
+def test_one_creature_evolves_while_another_is_edited(walker, evolve_module):
+    busy, other = walker("busy"), walker("other")
+    run = _long_run(evolve_module, busy)
+    bpy.context.view_layer.objects.active = other
+    assert bpy.ops.creeper.evolve_stop.poll() is False
+    assert bpy.ops.creeper.check_model() == {'FINISHED'}
+    bpy.context.view_layer.objects.active = busy
+    assert not bpy.ops.creeper.evolve.poll()
+    bpy.ops.creeper.evolve_stop()
+    while evolve_module.pump(run, timeout=0.5):
+        pass
+    assert busy.creeper.status == 'STOPPED' and other.creeper.status == 'NONE'
+
+
 def test_opening_another_file_stops_a_running_evolution(walker, evolve_module):
     obj = walker()
-    run_dir, process = _long_run(evolve_module, obj)
-    run = evolve_module.Run(obj, process, run_dir)
-    evolve_module._runs[obj.session_uid] = run
+    run = _long_run(evolve_module, obj)
     assert not bpy.ops.creeper.evolve.poll()
     bpy.ops.wm.read_homefile(app_template="")
     assert evolve_module.active_runs() == []
-    assert process.process.poll() is not None
+    assert run.process.process.poll() is not None
 
 
 def _gone(pid, seconds=20.0):
@@ -245,15 +253,11 @@ def test_blender_leaves_no_evolution_process_behind(installed, how):
     obj = bpy.context.active_object
     for k, v in dict(population=6, generations=100000, seconds=1.0, workers=1).items():
         setattr(obj.creeper, k, v)
-    run_dir = evolve.new_run_dir(obj)
-    path = os.path.join(run_dir, "model.txt")
-    evolve.engine_model.write_model(evolve.mesh_model.model_from_object(obj)[0], path)
-    process = evolve.EvolveProcess(evolve.evolve_args(path, run_dir, obj.creeper),
-                                   evolve.ENGINE_PARENT)
-    evolve._runs[obj.session_uid] = evolve.Run(obj, process, run_dir)
-    while not any(e["event"] == "generation" for e in process.events(timeout=1.0)):
-        pass
-    print(json.dumps(process.process.pid), flush=True)
+    model = evolve.mesh_model.model_from_object(obj)[0]
+    run = evolve.start_run(obj, model, evolve.new_run_dir(obj))
+    while obj.creeper.generation < 1:
+        evolve.pump(run, timeout=1.0)
+    print(json.dumps(run.process.process.pid), flush=True)
     if {how!r} == "killed":
         os.kill(os.getpid(), signal.SIGKILL)
     """
@@ -315,3 +319,31 @@ def test_nothing_is_written_inside_the_extension_folder(walker, installed):
     tiny(walker())
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     assert listing() == before
+
+
+def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, evolve_module,
+                                                                      installed, tmp_path):
+    obj = walker()
+    run = _long_run(evolve_module, obj)
+    while obj.creeper.generation < 1:
+        evolve_module.pump(run, timeout=1.0)
+    blend = str(tmp_path / "busy.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    saved_generation = obj.creeper.generation
+    evolve_module.stop_all()
+
+    body = """
+    bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
+    obj = bpy.data.objects["walker"]
+    s = obj.creeper
+    reopened = [s.status, s.message, s.generation]
+    bpy.context.view_layer.objects.active = obj
+    s.generations = s.generation + 20
+    bpy.ops.creeper.evolve(resume=True)
+    print(json.dumps({"reopened": reopened, "after": [s.status, s.generation]}))
+    """
+    out = _fresh_blender(installed, body, blend)
+    assert out["reopened"] == ['INTERRUPTED', f"Interrupted after generation {saved_generation}",
+                               saved_generation]
+    # The checkpoint may be ahead of the saved file: Resume continues from the checkpoint.
+    assert out["after"] == ['DONE', saved_generation + 20]

@@ -97,3 +97,18 @@ def test_bundled_creature_shows_its_muscles(ext):
     faces, _ = tube_extent(obj)
     assert faces > 0 and faces % model.n_muscles == 0
     assert not obj.modifiers["Creeper Muscles"].show_render
+
+
+def test_marking_muscles_is_undoable(muscles):
+    bpy.ops.creeper.add_model(model="biped")
+    obj = bpy.context.active_object
+    before = muscles(obj)
+    # Scripts do not push undo steps for the steps a user's clicks would have made.
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.ed.undo_push(message="edit")
+    bpy.ops.mesh.select_all(action='SELECT')
+    bpy.ops.ed.undo_push(message="select all")
+    bpy.ops.creeper.mark_muscle()
+    assert muscles(obj) == set(range(len(obj.data.edges)))
+    bpy.ops.ed.undo()
+    assert muscles(bpy.data.objects["biped"]) == before

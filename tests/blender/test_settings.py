@@ -1,0 +1,58 @@
+"""The evolution settings on each object: the paper's defaults, a tooltip each, presets."""
+
+import bpy
+import pytest
+
+SETTINGS = ("population", "generations", "seconds", "energy_weight", "bump_height",
+            "bump_length", "roughness", "slope", "mutation", "crossover", "elites", "hidden",
+            "seed", "workers")
+
+
+def test_defaults_are_the_papers_and_the_engines(walker, ext):
+    s = walker().creeper
+    engine = ext("creeper_addon.evolve").EvolveSettings()
+    assert (s.population, s.seconds, s.elites) == (50, 30.0, 3)
+    assert s.mutation == pytest.approx(0.1) and s.crossover == pytest.approx(0.001)
+    for name, field in (("population", "population"), ("generations", "generations"),
+                        ("seconds", "seconds"), ("hidden", "hidden"), ("seed", "seed"),
+                        ("energy_weight", "energy_weight"), ("mutation", "mu_mut"),
+                        ("crossover", "mu_cross"), ("elites", "elites")):
+        assert getattr(s, name) == pytest.approx(getattr(engine, field)), name
+    for name in ("bump_height", "bump_length", "roughness", "slope"):
+        assert getattr(s, name) == pytest.approx(getattr(engine.terrain, name)), name
+    assert s.workers == 0 and "--workers" not in s.flags()
+
+
+def test_every_setting_has_a_tooltip():
+    properties = bpy.types.Object.bl_rna.properties["creeper"].fixed_type.properties
+    for name in SETTINGS:
+        assert len(properties[name].description) > 20, name
+
+
+def test_presets_set_the_settings_and_keep_seed_and_workers(walker):
+    obj = walker()
+    s = obj.creeper
+    s.seed, s.workers, s.mutation = 7, 2, 0.5
+    bpy.ops.creeper.settings_preset(preset='QUICK')
+    assert (s.population, s.generations, s.seconds) == (20, 20, 10.0)
+    assert s.mutation == pytest.approx(0.1)
+    assert (s.seed, s.workers) == (7, 2)
+    bpy.ops.creeper.settings_preset(preset='PAPER')
+    assert (s.population, s.seconds) == (50, 30.0)
+
+
+def test_each_object_has_its_own_settings(walker):
+    first, second = walker("first"), walker("second")
+    first.creeper.population = 12
+    assert second.creeper.population == 50
+
+
+def test_settings_become_the_engines_flags(walker):
+    s = walker().creeper
+    s.population, s.slope, s.workers = 12, 3.5, 2
+    flags = s.flags()
+    assert flags[flags.index("--population") + 1] == "12"
+    assert flags[flags.index("--slope") + 1] == "3.5"
+    assert flags[flags.index("--workers") + 1] == "2"
+    # A resumed run keeps what its checkpoint says, except how long and on how many cores.
+    assert s.flags(resume=True) == ["--generations", str(s.generations), "--workers", "2"]
