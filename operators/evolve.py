@@ -118,6 +118,8 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
 def pump(run: Run, timeout: float = 0.0) -> bool:
     """Apply the run's events that have arrived (waiting up to `timeout` for the first one);
     True while the run goes on. timeout 0 never blocks: the modal operator's poll."""
+    if run.process.stop_requested_at is None and run.find_object() is None:
+        run.process.stop()  # the creature was deleted: nothing to evolve for
     run.process.kill_if_overdue()
     events = run.process.events(timeout)
     for event in events:

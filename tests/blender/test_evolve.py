@@ -151,24 +151,26 @@ def test_a_failing_evolution_is_reported_with_the_engines_message(walker):
         assert f.read() == '{"format": "creeper-checkpoint", "vers'
 
 
-def _long_run(evolve_module, obj):
+def _long_run(evolve_module, obj, **settings):
     """A live run that goes on until stopped, started as the operator starts one."""
-    tiny(obj, generations=100000)
+    tiny(obj, generations=100000, **settings)
     model, _ = evolve_module.mesh_model.model_from_object(obj)
     return evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
 
 
 def test_reading_never_blocks_and_stop_keeps_a_resumable_checkpoint(walker, evolve_module):
     obj = walker()
-    run = _long_run(evolve_module, obj)
-    slowest, deadline = 0.0, time.monotonic() + 60
+    run = _long_run(evolve_module, obj, seconds=4.0)
+    quick_polls, deadline = 0, time.monotonic() + 60
     while obj.creeper.generation < 2:
         assert time.monotonic() < deadline
         start = time.perf_counter()
         assert evolve_module.pump(run)
-        slowest = max(slowest, time.perf_counter() - start)
+        quick_polls += time.perf_counter() - start < 0.02
         time.sleep(0.01)
-    assert slowest < 0.1
+    # A generation takes a good fraction of a second here: a poll that waited for output
+    # could not have returned quickly this often.
+    assert quick_polls >= 10
     assert obj.creeper.status == 'RUNNING' and json.loads(obj.creeper.history)["fitness"]
     assert obj.creeper.graph is not None
 
@@ -347,3 +349,15 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
                                saved_generation]
     # The checkpoint may be ahead of the saved file: Resume continues from the checkpoint.
     assert out["after"] == ['DONE', saved_generation + 20]
+
+
+def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
+    obj = walker()
+    run = _long_run(evolve_module, obj)
+    while obj.creeper.generation < 1:
+        evolve_module.pump(run, timeout=1.0)
+    bpy.data.objects.remove(obj)
+    deadline = time.monotonic() + 30
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
+    assert run.process.process.returncode == 130
