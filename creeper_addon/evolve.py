@@ -599,14 +599,3 @@ def run_evolve_command(args) -> int:
                   "best": None if best is None else best["fitness"], "out": out})
     return 0
 
-
-def main(argv=None) -> int:
-    """The evolve command on its own (the package's CLI wires the same functions)."""
-    parser = argparse.ArgumentParser(prog="python -m creeper_addon evolve",
-                                     description="Evolve a gait (paper §5.2, training mode).")
-    add_evolve_arguments(parser)
-    return run_evolve_command(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -18,7 +18,7 @@ from creeper_addon.model import parse_model
 from creeper_addon.png import BEST, DOT, MEAN, encode_png, render_fitness_graph
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EVOLVE = [sys.executable, "-m", "creeper_addon.evolve"]
+EVOLVE = [sys.executable, "-m", "creeper_addon", "evolve"]
 
 # A four-point inchworm with two muscles: small enough that a generation takes milliseconds.
 WORM = """name worm

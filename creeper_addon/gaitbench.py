@@ -1,0 +1,136 @@
+"""`python -m creeper_addon bench --gait`: do the bundled creatures really learn to walk?
+
+For each creature in models/ and each seed, evolve with the default settings, then let the
+champion of the last generation walk on fresh random terrain (never used in training) and report
+the centre of mass distance in metres and in body lengths. Then time a paper-scale run (population
+100, 30 s, 150 generations, the biped) and report generations per minute.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from .evolve import EvolveSettings, Evaluator, Run, default_workers, evolve
+from .model import ModelError, read_model
+
+MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
+FRESH_GENERATION = 1 << 40
+"""Terrains for the test walk come from this generation index, which no run reaches."""
+FRESH_TERRAINS = 5
+TARGET_BODY_LENGTHS = 5.0
+
+
+def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
+    """Distance (m) the run's champion walks on `n` fresh terrains, in the run's settings."""
+    genes = np.tile(run.best["genes"], (n, 1))
+    _, distance, _ = Evaluator(run.model, run.settings, workers=1).evaluate(genes,
+                                                                             FRESH_GENERATION)
+    return distance
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="python -m creeper_addon bench --gait",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("--models", nargs="*", metavar="MODEL",
+                   help="model files (default: every models/*.txt)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds 1..N per creature (default 5)")
+    p.add_argument("--generations", type=int, default=EvolveSettings.generations)
+    p.add_argument("--population", type=int, default=EvolveSettings.population)
+    p.add_argument("--seconds", type=float, default=EvolveSettings.seconds)
+    p.add_argument("--workers", type=int, default=None, help="default: every core")
+    p.add_argument("--out", metavar="DIR", help="keep every run's files in DIR/CREATURE-seedN")
+    p.add_argument("--no-timing", action="store_true", help="skip the paper-scale timing")
+    p.add_argument("--timing-generations", type=int, default=150)
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:
+        return 0 if e.code == 0 else 2
+    paths = args.models or sorted(glob.glob(os.path.join(MODELS_DIR, "*.txt")))
+    workers = args.workers or default_workers()
+    try:
+        models = [read_model(p)[0] for p in paths]
+        base = EvolveSettings(generations=args.generations, population=args.population,
+                              seconds=args.seconds, workers=workers)
+        base.check()
+    except (ModelError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+    rows = []
+    for model in models:
+        for seed in range(1, args.seeds + 1):
+            settings = replace(base, seed=seed)
+            out = os.path.join(args.out, f"{model.name}-seed{seed}") if args.out else None
+            started = time.monotonic()
+            run = evolve(Run.start(model, settings), out, workers=workers)
+            walked = fresh_walk(run)
+            history = np.array(run.history)
+            row = {"model": model.name, "seed": seed, "body_length": model.body_length,
+                   "distance": float(walked.mean()), "distance_min": float(walked.min()),
+                   "body_lengths": float(walked.mean() / model.body_length),
+                   "best_first": float(history[0].max()), "mean_first": float(history[0].mean()),
+                   "best_last": float(history[-1].max()), "mean_last": float(history[-1].mean()),
+                   "minutes": (time.monotonic() - started) / 60}
+            rows.append(row)
+            print(_row_text(row), file=sys.stderr, flush=True)
+
+    timing = None
+    if not args.no_timing:
+        biped = next((m for m in models if m.name == "biped"), None) or \
+            read_model(os.path.join(MODELS_DIR, "biped.txt"))[0]
+        settings = EvolveSettings(population=100, seconds=30.0,
+                                  generations=args.timing_generations, seed=1, workers=workers)
+        started = time.monotonic()
+        evolve(Run.start(biped, settings), workers=workers)
+        minutes = (time.monotonic() - started) / 60
+        timing = {"model": biped.name, "population": 100, "seconds": 30.0,
+                  "generations": args.timing_generations, "workers": workers,
+                  "minutes": minutes, "generations_per_minute": args.timing_generations / minutes}
+
+    if args.json:
+        print(json.dumps({"runs": rows, "timing": timing}))
+    else:
+        print(_table(rows, args.generations, args.population))
+        if timing:
+            print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
+                  f"{timing['generations']} generations, {workers} workers): "
+                  f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
+                  "generations/minute")
+    return 0
+
+
+def _row_text(row) -> str:
+    return (f"{row['model']:<10} seed {row['seed']}: {row['distance']:6.2f} m = "
+            f"{row['body_lengths']:5.1f} body lengths (min {row['distance_min']:.2f} m); "
+            f"best fitness {row['best_first']:.2f} -> {row['best_last']:.2f}, mean "
+            f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {row['minutes']:.1f} min")
+
+
+def _table(rows, generations, population) -> str:
+    lines = [f"Centre-of-mass distance in 30 s on {FRESH_TERRAINS} fresh random terrains (mean) by "
+             f"the champion after {generations} generations of {population}",
+             f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
+             f"{'best fitness':>13} {'mean fitness':>13}  >= {TARGET_BODY_LENGTHS:g} BL"]
+    for r in rows:
+        lines.append(f"{r['model']:<10} {r['seed']:>4} {r['distance']:7.2f} "
+                     f"{r['body_lengths']:12.1f} {r['best_last']:13.2f} {r['mean_last']:13.2f}  "
+                     f"{'yes' if r['body_lengths'] >= TARGET_BODY_LENGTHS else 'no'}")
+    for name in dict.fromkeys(r["model"] for r in rows):
+        mine = [r for r in rows if r["model"] == name]
+        ok = sum(r["body_lengths"] >= TARGET_BODY_LENGTHS for r in mine)
+        lines.append(f"{name}: {ok} of {len(mine)} seeds walk >= {TARGET_BODY_LENGTHS:g} body "
+                     f"lengths (body length {mine[0]['body_length']:.2f} m)")
+    return "\n".join(lines)
