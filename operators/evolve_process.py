@@ -39,6 +39,7 @@ class EvolveProcess:
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (engine_parent, env.get("PYTHONPATH", "")) if p)
         env["PYTHONUNBUFFERED"] = "1"
+        env["PYTHONDONTWRITEBYTECODE"] = "1"  # nothing may be written inside the extension
         self.args = [sys.executable, "-m", "creeper_addon", *args]
         self.process = subprocess.Popen(
             self.args, cwd=engine_parent, env=env, stdin=subprocess.PIPE,

@@ -314,13 +314,14 @@ def test_nothing_is_written_inside_the_extension_folder(walker, installed):
 
     def listing():
         return sorted((os.path.relpath(os.path.join(d, f), folder), os.path.getmtime(
-            os.path.join(d, f))) for d, dirs, files in os.walk(folder)
-            if "__pycache__" not in d for f in files)
+            os.path.join(d, f))) for d, dirs, files in os.walk(folder) for f in files)
 
     before = listing()
     tiny(walker())
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     assert listing() == before
+    # Not even bytecode, from Blender or from the evolution processes of earlier tests.
+    assert not [d for d, _, _ in os.walk(folder) if "__pycache__" in d]
 
 
 def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, evolve_module,
