@@ -307,6 +307,13 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         _redraw_all()
         return self._report_end()
 
+    def cancel(self, context):
+        # Blender ends modal operators itself when a file is loaded or it quits.
+        context.window_manager.event_timer_remove(self._timer)
+        if _runs.get(self._run.object_uid) is self._run:
+            self._run.process.stop_and_wait()
+            _runs.pop(self._run.object_uid, None)
+
 
 class CREEPER_OT_evolve_stop(bpy.types.Operator):
     """Stop the active creature's evolution; its checkpoint stays for Resume"""

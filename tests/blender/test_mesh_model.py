@@ -167,3 +167,22 @@ def test_five_thousand_vertices_with_a_stray_piece(make_mesh):
     with pytest.raises(RuntimeError, match="vertices 5000, 5001 are not connected"):
         bpy.ops.creeper.check_model()
     assert selected(obj) == ({5000, 5001}, set())
+
+
+def test_five_thousand_vertices_export_import_and_mark_quickly(make_mesh, ext, tmp_path):
+    vertices, edges = _chain(5000)
+    obj = make_mesh("big", vertices, edges)
+    start = time.perf_counter()
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_all(action='SELECT')
+    assert bpy.ops.creeper.mark_muscle() == {'FINISHED'}
+    bpy.ops.object.mode_set(mode='OBJECT')
+    path = tmp_path / "big.txt"
+    assert bpy.ops.export_scene.creeper_model(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.import_scene.creeper_model(filepath=str(path)) == {'FINISHED'}
+    assert time.perf_counter() - start < 5.0
+    engine = ext("creeper_addon.model")
+    exported, _ = engine.read_model(path)
+    assert exported.n_points == 5000 and exported.n_muscles == len(edges)
+    again, _ = ext("operators.mesh_model").model_from_object(bpy.context.active_object)
+    assert bpy.context.active_object is not obj and again == exported
