@@ -143,38 +143,38 @@ def _apply(run: Run, event: dict) -> None:
     if obj is None:
         return
     settings = obj.creeper
-    if kind == "start":
+    if kind in ("start", "generation"):
         # A resumed run starts where its checkpoint is, which may be ahead of the saved file.
-        settings.status = 'RUNNING'
-        settings.generation = run.generation = int(event.get("generation", run.generation))
-        settings.generations_total = run.generations = int(event.get("generations",
-                                                                     run.generations))
-        if run.generation:
-            _load_results(obj, run.run_dir)
-    elif kind == "generation":
-        run.generation = settings.generation = int(event["generation"])
+        if kind == "start":
+            settings.status = 'RUNNING'
+        run.generation = settings.generation = int(event.get("generation", run.generation))
         run.generations = settings.generations_total = int(event.get("generations",
                                                                      run.generations))
-        run.best = settings.best = float(event["best"])
-        settings.mean = float(event["mean"])
         settings.elapsed = float(event.get("elapsed", 0.0))
         run.eta = settings.eta = float(event.get("eta", 0.0))
-        _load_results(obj, run.run_dir)
+        if run.generation:
+            _load_results(obj, run)
     elif kind == "done":
         settings.status = 'DONE'
     elif kind == "stopped":
         settings.status = 'STOPPED'
 
 
-def _load_results(obj, run_dir: str) -> None:
+def _load_results(obj, run: Run) -> None:
+    """The run folder's best genome and history into the object; best and mean of the latest
+    generation from that history, so a resumed run shows its checkpoint's numbers."""
     settings = obj.creeper
     for name, prop in (("best.json", "best_genome"), ("history.json", "history")):
         try:
-            with open(os.path.join(run_dir, name), encoding="utf-8") as f:
+            with open(os.path.join(run.run_dir, name), encoding="utf-8") as f:
                 setattr(settings, prop, f.read())
         except OSError:
             pass
-    graph.update_graph(obj)
+    fitness = graph.history_fitness(settings)
+    if fitness:
+        run.best = settings.best = float(fitness[-1].max())
+        settings.mean = float(fitness[-1].mean())
+    graph.update_graph(obj, fitness)
 
 
 def _finish(run: Run, settings, event: dict) -> None:

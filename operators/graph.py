@@ -21,10 +21,9 @@ def history_fitness(settings) -> list:
     return [np.asarray(generation, dtype=np.float64) for generation in fitness]
 
 
-def update_graph(obj) -> None:
-    """Redraw `obj`'s graph image from its saved history (creating the image if needed)."""
+def update_graph(obj, fitness) -> None:
+    """Draw `fitness` (history_fitness of obj) into `obj`'s graph image, made if needed."""
     settings = obj.creeper
-    fitness = history_fitness(settings)
     if not fitness:
         return
     rgba = np.asarray(png.render_fitness_graph(fitness))
