@@ -90,7 +90,7 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
         col.label(text=f"{status}" + (f", ETA {clock(settings.eta)}" if run else ""),
                   icon='ERROR' if settings.status == 'ERROR' else 'TIME')
         if settings.generation:
-            col.label(text=f"Best {settings.best:.3f}   Mean {settings.mean:.3f}")
+            col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)

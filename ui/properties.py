@@ -98,7 +98,7 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     generations_total: IntProperty(name="Of", options=_RUN,
                                    description="Generations the run was asked for")
     best: FloatProperty(name="Best", options=_RUN, unit='LENGTH',
-                        description="Best fitness so far")
+                        description="Best fitness in the latest generation")
     mean: FloatProperty(name="Mean", options=_RUN, unit='LENGTH',
                         description="Mean fitness of the last generation")
     elapsed: FloatProperty(name="Elapsed", options=_RUN, unit='TIME_ABSOLUTE')
