@@ -81,10 +81,7 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
         box = layout.box()
         total = max(settings.generations_total, 1)
         text = f"Generation {settings.generation} / {settings.generations_total}"
-        if hasattr(layout, "progress"):
-            box.progress(factor=min(settings.generation / total, 1.0), type='BAR', text=text)
-        else:
-            box.label(text=text)
+        box.progress(factor=min(settings.generation / total, 1.0), type='BAR', text=text)
         status = bpy.types.UILayout.enum_item_name(settings, "status", settings.status)
         col = box.column(align=True)
         col.label(text=f"{status}" + (f", ETA {clock(settings.eta)}" if run else ""),
@@ -137,11 +134,8 @@ def _draw_status(self, context):
     for run in evolve.active_runs():
         text = (f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
                 f"best {run.best:.2f}, ETA {clock(run.eta)}")
-        if hasattr(self.layout, "progress"):
-            self.layout.progress(factor=run.generation / max(run.generations, 1), type='RING',
-                                 text=text)
-        else:
-            self.layout.label(text=text)
+        self.layout.progress(factor=run.generation / max(run.generations, 1), type='RING',
+                             text=text)
 
 
 CLASSES = (CREEPER_PT_creature, CREEPER_PT_evolve, CREEPER_PT_evolve_terrain,

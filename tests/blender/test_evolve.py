@@ -295,9 +295,10 @@ def test_a_saved_run_reopens_in_a_fresh_blender_and_resumes(walker, installed, t
     image = s.graph
     values = np.empty(image.size[0] * image.size[1] * 4, dtype=np.float32)
     image.pixels.foreach_get(values)
+    preview = image.preview
     reopened = {"run_dir": s.run_dir, "history": s.history, "best_genome": s.best_genome,
                 "generation": s.generation, "status": s.status, "population": s.population,
-                "graph": values[::97].tolist()}
+                "graph": values[::97].tolist(), "preview": list(preview.image_size)}
     bpy.context.view_layer.objects.active = obj
     s.generations = 3
     bpy.ops.creeper.evolve(resume=True)
@@ -305,7 +306,7 @@ def test_a_saved_run_reopens_in_a_fresh_blender_and_resumes(walker, installed, t
                                                       len(json.loads(s.history)["fitness"])]}))
     """
     out = _fresh_blender(installed, body, blend)
-    assert out["reopened"] == saved
+    assert out["reopened"] == {**saved, "preview": list(s.graph.size)}
     assert out["after"] == [3, "DONE", saved["run_dir"], 3]
 
 
