@@ -25,9 +25,12 @@ import bpy
 import numpy as np
 from mathutils import Euler, Matrix, Vector
 
+from ..creeper_addon.controller import (DEFAULT_HIDDEN, genome_length, n_inputs, n_outputs,
+                                        network_for, random_genes)
 from ..creeper_addon.genome import GenomeError, genome_from_dict
-from ..creeper_addon.simulate import simulate_trajectory
-from ..creeper_addon.terrain import Terrain, TerrainError, flat_terrain, random_terrain
+from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
+from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, flat_terrain,
+                                     random_terrain)
 from .mesh_model import MUSCLE, MeshModelError, model_from_object
 
 BAKE_OF = "creeper_bake_of"
@@ -104,12 +107,13 @@ def ground_profile(ground, creature, depsgraph) -> Terrain:
     return Terrain(points[keep], source=f"ground object {ground.name}")
 
 
-def bake_terrain(settings, genome, creature, depsgraph) -> Terrain:
+def bake_terrain(settings, terrain_params, creature, depsgraph) -> Terrain:
+    """The ground chosen in the creature's bake settings, in its drawing plane."""
     if settings.ground == 'FLAT':
         return flat_terrain()
     if settings.ground == 'SEED':
         try:
-            return random_terrain(genome.terrain_params, settings.terrain_seed)
+            return random_terrain(terrain_params, settings.terrain_seed)
         except TerrainError as e:
             raise BakeError(f"{creature.name}'s terrain settings: {e}") from None
     if settings.ground_object is None:
@@ -135,30 +139,46 @@ def bake_span(settings, scene) -> tuple[int, int, float]:
     return start, count, fps
 
 
-def simulate(creature, settings, scene, depsgraph) -> dict:
-    """Validate everything and run the engine; nothing in the scene changes here."""
+def replay(creature, settings, depsgraph, random_seed=None) -> dict:
+    """What the engine needs to run the creature on its chosen ground: its model, a controller
+    (the stored best genome, or with `random_seed` a random network as `simulate --seed` makes),
+    the terrain and the physics and control settings. Reads the scene, changes nothing."""
     try:
         model, warnings = model_from_object(creature)
     except MeshModelError as e:
         raise BakeError(str(e)) from None
-    genome = stored_genome(creature, model)
-    terrain = bake_terrain(settings, genome, creature, depsgraph)
-    start, count, fps = bake_span(settings, scene)
-    physics, control = genome.physics, genome.control
+    if random_seed is None:
+        genome = stored_genome(creature, model)
+        controller, warnings = genome.controller(1), genome.warnings + warnings
+        physics, control, terrain_params = genome.physics, genome.control, genome.terrain_params
+    else:
+        rng = np.random.default_rng(random_seed)
+        length = genome_length(n_inputs(model), DEFAULT_HIDDEN, n_outputs(model))
+        controller = network_for(model, random_genes(rng, 1, length), DEFAULT_HIDDEN)
+        physics, control, terrain_params = PhysicsParams(), ControlParams(), TerrainParams()
     try:
         physics.check()
         control.check()
     except ValueError as e:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
+    return {"model": model, "warnings": warnings, "controller": controller,
+            "terrain": bake_terrain(settings, terrain_params, creature, depsgraph),
+            "physics": physics, "control": control}
+
+
+def simulate(creature, settings, scene, depsgraph) -> dict:
+    """The bake's trajectory, frames (F, P, 2) in the creature's drawing plane."""
+    run = replay(creature, settings, depsgraph)
+    start, count, fps = bake_span(settings, scene)
     # One step more than the frames need, so rounding to whole steps never loses the last frame.
-    seconds = (count - 1) / fps + physics.dt
-    trajectory = simulate_trajectory(model, genome.controller(1), terrain, seconds, fps,
-                                     physics, control)
+    seconds = (count - 1) / fps + run["physics"].dt
+    trajectory = simulate_trajectory(run["model"], run["controller"], run["terrain"], seconds,
+                                     fps, run["physics"], run["control"])
     frames = np.asarray(trajectory["frames"], dtype=np.float64)[:count]
-    return {"model": model, "warnings": genome.warnings + warnings, "start": start, "fps": fps,
-            "frames": frames.reshape(len(frames), model.n_points, 2),
-            "terrain": np.asarray(trajectory["terrain"], dtype=np.float64),
-            "distance": trajectory["distance"]}
+    run.update(start=start, fps=fps, distance=trajectory["distance"],
+               frames=frames.reshape(len(frames), run["model"].n_points, 2),
+               terrain_points=np.asarray(trajectory["terrain"], dtype=np.float64))
+    return run
 
 
 # --- removing a previous bake ----------------------------------------------------------------
@@ -342,7 +362,8 @@ def build_ground(creature, terrain_points, x_range, size):
 def _material(creature, what, color):
     material = _tag(bpy.data.materials.new(f"{creature.name} {what}"), creature)
     material.diffuse_color = color
-    material.use_nodes = True
+    if material.node_tree is None:  # before 5.0 a new material has no nodes until asked
+        material.use_nodes = True
     shader = material.node_tree.nodes.get("Principled BSDF")
     if shader is not None:
         shader.inputs["Base Color"].default_value = color
@@ -466,7 +487,7 @@ def bake(context, creature, settings) -> dict:
     rig = build_rig(context, creature, model, frames, start)
     if settings.ground != 'OBJECT':
         reach = (3.0 if settings.camera else 1.0) * size
-        build_ground(creature, run["terrain"],
+        build_ground(creature, run["terrain_points"],
                      (frames[..., 0].min() - reach, frames[..., 0].max() + reach), size)
     build_body(creature, rig, 0.015 * size)
     if settings.camera:

@@ -1,3 +1,159 @@
-"""Placeholder: filled in by helper B."""
+"""creeper.preview: the paper's simulation mode in the viewport (DESIGN.md §6).
 
-CLASSES = ()
+The creature's current network (its best genome, or a random one from a seed) walks on the ground
+chosen in its bake settings, moving the mesh's vertices directly: no learning, no keyframes. Esc
+ends it and puts every vertex back exactly where it was.
+
+The engine simulates the preview's seconds up front (far faster than real time) and the timer shows
+the frame due at each moment, looping. In background mode there are no timers, so the operator
+plays every frame synchronously, then restores the mesh: scripts and tests see each frame through
+depsgraph handlers.
+"""
+
+import time
+
+import bpy
+import numpy as np
+from bpy.props import EnumProperty, FloatProperty, IntProperty
+
+from ..creeper_addon.simulate import simulate_trajectory
+from .bake import BakeError, build_ground, creature_size, replay
+
+
+class _Session:
+    """The mesh being driven and everything needed to put it back."""
+
+    def __init__(self, creature, frames, ground_points, size):
+        self.creature = creature
+        self.mesh = creature.data
+        self.frames = frames
+        self.rest = np.empty(len(self.mesh.vertices) * 3, dtype=np.float32)
+        self.mesh.vertices.foreach_get("co", self.rest)
+        self.co = self.rest.reshape(-1, 3).copy()
+        # A baked rig would deform the moved vertices a second time: mute it while previewing.
+        self.muted = [m for obj in bpy.data.objects if obj.data == self.mesh
+                      for m in obj.modifiers if m.type == 'ARMATURE' and m.show_viewport]
+        for modifier in self.muted:
+            modifier.show_viewport = False
+        self.ground = None
+        if ground_points is not None:
+            x = frames[..., 0]
+            self.ground = build_ground(creature, ground_points,
+                                       (x.min() - 3 * size, x.max() + 3 * size), size)
+
+    def show(self, k):
+        self.co[:, 0], self.co[:, 2] = self.frames[k, :, 0], self.frames[k, :, 1]
+        self.mesh.vertices.foreach_set("co", self.co.ravel())
+        self.mesh.update()
+
+    def restore(self):
+        self.mesh.vertices.foreach_set("co", self.rest)
+        self.mesh.update()
+        for modifier in self.muted:
+            modifier.show_viewport = True
+        if self.ground is not None:
+            bpy.data.batch_remove([self.ground, self.ground.data, *self.ground.data.materials])
+
+
+class CREEPER_OT_preview(bpy.types.Operator):
+    """Run the creature's network live in the viewport (no keyframes); Esc stops and restores
+    the mesh"""
+
+    bl_idname = "creeper.preview"
+    bl_label = "Preview Gait"
+    bl_options = {'REGISTER'}
+
+    network: EnumProperty(
+        name="Network",
+        items=(('BEST', "Best Genome", "The best gait evolved so far"),
+               ('RANDOM', "Random", "A network with random weights from the seed")),
+        default='BEST')
+    seed: IntProperty(name="Seed", default=0, min=0,
+                      description="Seed of the random network (as `simulate --seed`)")
+    seconds: FloatProperty(name="Seconds", default=20.0, min=0.1, soft_max=120.0,
+                           unit='TIME_ABSOLUTE',
+                           description="Simulated time shown before the preview loops")
+    frames: IntProperty(name="Frames", default=0, min=0,
+                        description="Play this many frames at once and restore the mesh "
+                        "(0: live until Esc; background mode plays them all)")
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type != 'MESH' or context.mode != 'OBJECT':
+            cls.poll_message_set("Select the creature's mesh, in Object Mode")
+            return False
+        return True
+
+    def _start(self, context):
+        creature = context.active_object
+        settings = creature.creeper_bake
+        run = replay(creature, settings, context.evaluated_depsgraph_get(),
+                     random_seed=self.seed if self.network == 'RANDOM' else None)
+        self.fps = context.scene.render.fps / context.scene.render.fps_base
+        trajectory = simulate_trajectory(run["model"], run["controller"], run["terrain"],
+                                         self.seconds, self.fps, run["physics"], run["control"])
+        frames = np.asarray(trajectory["frames"]).reshape(len(trajectory["frames"]), -1, 2)
+        for warning in run["warnings"]:
+            self.report({'WARNING'}, warning)
+        self.distance = trajectory["distance"]
+        ground = np.asarray(trajectory["terrain"]) if settings.ground != 'OBJECT' else None
+        return _Session(creature, frames, ground, creature_size(run["model"]))
+
+    def execute(self, context):
+        try:
+            session = self._start(context)
+        except BakeError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        count = min(self.frames, len(session.frames)) if self.frames else len(session.frames)
+        try:
+            for k in range(count):
+                session.show(k)
+                context.view_layer.update()
+        finally:
+            session.restore()
+        self.report({'INFO'}, f"Previewed {count} frames: {self.distance:+.2f} m in "
+                              f"{self.seconds:g} s")
+        return {'FINISHED'}
+
+    def invoke(self, context, event):
+        if bpy.app.background or self.frames:
+            return self.execute(context)
+        try:
+            self.session = self._start(context)
+        except BakeError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        manager = context.window_manager
+        self.timer = manager.event_timer_add(1.0 / self.fps, window=context.window)
+        manager.modal_handler_add(self)
+        self.began = time.monotonic()
+        if context.area:
+            context.area.header_text_set("Creeper preview: Esc to stop")
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type in {'ESC', 'RIGHTMOUSE'}:
+            self._finish(context)
+            return {'CANCELLED'}
+        if event.type == 'TIMER':
+            try:
+                due = int((time.monotonic() - self.began) * self.fps)
+                self.session.show(due % len(self.session.frames))
+            except ReferenceError:  # the creature was deleted or another file was loaded
+                self._finish(context, restore=False)
+                return {'CANCELLED'}
+            if context.area:
+                context.area.tag_redraw()
+        return {'PASS_THROUGH'}
+
+    def _finish(self, context, restore=True):
+        context.window_manager.event_timer_remove(self.timer)
+        if restore:
+            self.session.restore()
+        if context.area:
+            context.area.header_text_set(None)
+
+
+CLASSES = (CREEPER_OT_preview,)

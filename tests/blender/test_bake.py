@@ -1,0 +1,370 @@
+"""creeper.bake in real Blender: the baked animation is the engine's own trajectory.
+
+A short evolution by the engine's command line gives a real genome; the creature carries it the way
+creeper.evolve leaves it (`Object.creeper.best_genome`). Every check compares Blender's evaluated,
+deformed mesh with `python -m creeper_addon simulate` for the same genome, ground and frame rate.
+"""
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import textwrap
+
+import bpy
+import numpy as np
+import pytest
+from bpy_extras.object_utils import world_to_camera_view
+from mathutils import Matrix, Vector
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BIPED = os.path.join(ROOT, "models", "biped.txt")
+FPS = 24
+TOLERANCE = 1e-4
+
+
+def engine(*args, cwd=ROOT):
+    result = subprocess.run([sys.executable, "-m", "creeper_addon", *args], cwd=cwd,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return result
+
+
+@pytest.fixture(scope="session")
+def best_json(tmp_path_factory):
+    """A genome from a short real evolution of the bundled biped."""
+    out = tmp_path_factory.mktemp("evolved")
+    engine("evolve", BIPED, "--out", str(out), "--population", "12", "--generations", "3",
+           "--seconds", "4", "--seed", "5", "--workers", "1")
+    return out / "best.json"
+
+
+def engine_frames(tmp_path, genome, seconds, terrain="flat", seed=0, fps=FPS):
+    """(F, P, 2) positions from the engine's simulate, and its terrain."""
+    out = tmp_path / f"traj-{terrain.replace(os.sep, '_')}-{seed}.json"
+    args = ["simulate", BIPED, "--seconds", repr(seconds), "--fps", str(fps), "--terrain",
+            terrain, "--seed", str(seed), "--out", str(out)]
+    engine(*args, *(["--genome", str(genome)] if genome else []))
+    traj = json.loads(out.read_text())
+    frames = np.array(traj["frames"])
+    return frames.reshape(len(frames), -1, 2), np.array(traj["terrain"])
+
+
+def add_biped(best_json=None, name=None):
+    assert bpy.ops.creeper.add_model(model="biped") == {'FINISHED'}
+    creature = bpy.context.active_object
+    if name:
+        creature.name = name
+    if best_json is not None:
+        creature.creeper.best_genome = best_json.read_text()
+    # The muscle view adds tubes to the evaluated mesh; off, every evaluated vertex is a point.
+    creature.modifiers["Creeper Muscles"].show_viewport = False
+    bpy.context.scene.render.fps, bpy.context.scene.render.fps_base = FPS, 1.0
+    return creature
+
+
+def evaluated_world(obj):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    world = np.array(obj.matrix_world)
+    return co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+
+
+def expected_world(obj, frames_2d):
+    local = np.zeros(frames_2d.shape[:-1] + (3,))
+    local[..., 0], local[..., 2] = frames_2d[..., 0], frames_2d[..., 1]
+    world = np.array(obj.matrix_world)
+    return local @ world[:3, :3].T + world[:3, 3]
+
+
+def baked_objects(creature):
+    return sorted(o.name for o in bpy.data.objects if o.get("creeper_bake_of") == creature)
+
+
+def rig_of(creature):
+    return next(o for o in bpy.data.objects
+                if o.get("creeper_bake_of") == creature and o.type == 'ARMATURE')
+
+
+def fcurves(obj):
+    """The F-curves animating `obj`, through whichever action API this Blender has."""
+    animation = obj.animation_data
+    if bpy.app.version < (4, 4, 0):
+        return list(animation.action.fcurves)
+    from bpy_extras.anim_utils import action_get_channelbag_for_slot
+    return list(action_get_channelbag_for_slot(animation.action, animation.action_slot).fcurves)
+
+
+def bake(creature, **settings):
+    for name, value in settings.items():
+        setattr(creature.creeper_bake, name, value)
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+
+
+def scene_state(creature):
+    """What a refused bake must leave exactly as it was."""
+    kinds = ("objects", "armatures", "actions", "meshes", "cameras", "lights", "node_groups",
+             "materials")
+    co = np.empty(len(creature.data.vertices) * 3)
+    creature.data.vertices.foreach_get("co", co)
+    scene = bpy.context.scene
+    return ({k: sorted(getattr(bpy.data, k).keys()) for k in kinds},
+            [m.name for m in creature.modifiers], [g.name for g in creature.vertex_groups],
+            co.tolist(), (scene.frame_start, scene.frame_end, scene.camera))
+
+
+# --- the animation is the engine's trajectory ------------------------------------------------
+
+def test_every_evaluated_vertex_follows_the_engines_trajectory(best_json, tmp_path):
+    creature = add_biped(best_json)
+    creature.matrix_world = Matrix.LocRotScale((1.5, -0.7, 0.3),
+                                               Matrix.Rotation(math.radians(30), 3, 'Z'), None)
+    seconds, start = 6.0, 5
+    bake(creature, seconds=seconds, start_frame=start, ground='SEED', terrain_seed=7)
+    expected, terrain = engine_frames(tmp_path, best_json, seconds, "rough", seed=7)
+    assert len(expected) == seconds * FPS + 1
+
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (start, start + len(expected) - 1)
+    assert np.ptp(expected[..., 0]) > 0.05, "the evolved creature should move"
+    worst = 0.0
+    for k, positions in enumerate(expected):
+        scene.frame_set(start + k)
+        got = evaluated_world(creature)
+        assert got.shape == (len(creature.data.vertices), 3) == positions.shape[:1] + (3,)
+        worst = max(worst, float(np.abs(got - expected_world(creature, positions)).max()))
+    assert worst < TOLERANCE
+
+    # The ground it walked on: its top follows the engine's terrain polyline.
+    ground = next(o for o in bpy.data.objects if o.name == f"{creature.name} Ground")
+    top = np.array([v.co for v in ground.data.vertices])
+    top = top[np.abs(top[:, 2] - np.interp(top[:, 0], terrain[:, 0], terrain[:, 1])) < 1e-5]
+    assert np.ptp(top[:, 0]) > np.ptp(expected[..., 0])
+
+
+def test_one_bone_per_line_keyed_on_every_frame(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, start_frame=11, ground='FLAT')
+    rig = rig_of(creature)
+    model_lines = [tuple(e.vertices) for e in creature.data.edges]
+    assert [b.name for b in rig.data.bones] == [f"p{i}-p{j}" for i, j in model_lines]
+    curves = fcurves(rig)
+    assert {c.data_path.split('"')[1] for c in curves} == {b.name for b in rig.data.bones}
+    for curve in curves:
+        keys = np.empty(len(curve.keyframe_points) * 2)
+        curve.keyframe_points.foreach_get("co", keys)
+        assert keys[0::2].tolist() == list(range(11, 11 + 2 * FPS + 1))
+    modifier = creature.modifiers[0]
+    assert modifier.type == 'ARMATURE' and modifier.object == rig
+    assert {g.name for g in creature.vertex_groups} <= {b.name for b in rig.data.bones}
+
+
+def test_ground_from_a_mesh_objects_top_surface(best_json, tmp_path, make_mesh):
+    """A strip mesh whose top surface along X is a known profile; the engine walks on the same
+    profile given as a terrain file."""
+    xs = np.arange(-4.0, 12.5, 0.5)
+    heights = np.round(0.12 * np.sin(xs) * 64) / 64 - 0.25 * (xs > 5)
+    vertices = [(x, y, z) for y in (-1.0, 1.0) for x, z in zip(xs, heights)]
+    n = len(xs)
+    faces = [(k, k + 1, n + k + 1, n + k) for k in range(n - 1)]
+    # Something lower under it, which the top surface must hide.
+    vertices += [(x, 0.0, -3.0) for x in xs]
+    ground = make_mesh("hills", vertices, faces=faces)
+    profile = tmp_path / "profile.json"
+    profile.write_text(json.dumps({"points": np.column_stack([xs, heights]).tolist()}))
+
+    creature = add_biped(best_json)
+    others = set(bpy.data.objects.keys())
+    bake(creature, seconds=4.0, ground='OBJECT', ground_object=ground)
+    expected, _ = engine_frames(tmp_path, best_json, 4.0, str(profile))
+    for k in range(0, len(expected), 7):
+        bpy.context.scene.frame_set(1 + k)
+        assert np.abs(evaluated_world(creature) - expected_world(creature, expected[k])).max() \
+            < TOLERANCE
+    # The ground object is the ground: no second ground mesh.
+    assert not any(name.endswith("Ground") for name in set(bpy.data.objects.keys()) - others)
+
+
+def test_follow_camera_keeps_the_creature_in_frame(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=8.0, ground='SEED', camera=True, light=True)
+    scene = bpy.context.scene
+    camera = scene.camera
+    assert camera is not None and camera.get("creeper_bake_of") == creature
+    assert any(o.type == 'LIGHT' and o.get("creeper_bake_of") == creature
+               for o in bpy.data.objects)
+    for frame in range(scene.frame_start, scene.frame_end + 1, 6):
+        scene.frame_set(frame)
+        for co in evaluated_world(creature):
+            u, v, depth = world_to_camera_view(scene, camera, Vector(co))
+            assert depth > 0 and 0.02 < u < 0.98 and 0.02 < v < 0.98
+
+
+def test_save_and_reload_in_a_fresh_blender_gives_the_same_animation(best_json, tmp_path):
+    creature = add_biped(best_json)
+    bake(creature, seconds=3.0, ground='SEED', terrain_seed=2)
+    frames = [1, 17, 40, 73]
+    here = []
+    for frame in frames:
+        bpy.context.scene.frame_set(frame)
+        here.append(evaluated_world(creature).tolist())
+    path = tmp_path / "baked.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    script = textwrap.dedent(f"""
+        import json, sys
+        import bpy, numpy as np
+        bpy.ops.wm.open_mainfile(filepath={str(path)!r})
+        obj = bpy.data.objects[{creature.name!r}]
+        scene = bpy.context.scene
+        out = {{"range": [scene.frame_start, scene.frame_end], "frames": []}}
+        for frame in {frames!r}:
+            scene.frame_set(frame)
+            ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+            mesh = ev.to_mesh()
+            co = np.empty(len(mesh.vertices) * 3)
+            mesh.vertices.foreach_get("co", co)
+            ev.to_mesh_clear()
+            world = np.array(obj.matrix_world)
+            out["frames"].append((co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]).tolist())
+        json.dump(out, sys.stdout)
+    """)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    there = json.loads(result.stdout[result.stdout.index("{"):])
+    assert there["range"] == [1, 73]
+    assert np.array_equal(np.array(there["frames"]), np.array(here))
+
+
+def test_rebake_replaces_that_creatures_bake_and_nothing_else(best_json):
+    first = add_biped(best_json, name="first")
+    second = add_biped(best_json, name="second")
+    second.location.y = 4.0
+    bake(second, seconds=2.0, ground='FLAT')
+    theirs = baked_objects(second)
+    bpy.context.view_layer.objects.active = first
+    bake(first, seconds=2.0, ground='SEED')
+    mine = baked_objects(first)
+    counts = {k: len(getattr(bpy.data, k)) for k in ("objects", "actions", "armatures", "meshes")}
+    groups = [g.name for g in first.vertex_groups]
+
+    bake(first, seconds=3.0, ground='FLAT')
+    assert baked_objects(first) == mine
+    assert baked_objects(second) == theirs
+    assert {k: len(getattr(bpy.data, k)) for k in counts} == counts
+    assert [g.name for g in first.vertex_groups] == groups
+    assert [m.type for m in first.modifiers].count('ARMATURE') == 1
+    assert bpy.context.scene.frame_end == 3 * FPS + 1
+    # The other creature still plays its own bake.
+    assert rig_of(second).animation_data.action is not None
+    assert second.modifiers[0].object == rig_of(second)
+
+
+# --- rendering -------------------------------------------------------------------------------
+
+def creature_pixels(path):
+    image = bpy.data.images.load(str(path))
+    width, height = image.size
+    pixels = np.empty(width * height * 4, dtype=np.float32)
+    image.pixels.foreach_get(pixels)
+    bpy.data.images.remove(image)
+    rgb = pixels.reshape(height, width, 4)[..., :3]
+    # The body is orange and its muscles red; ground and sky are green and grey.
+    ys, xs = np.nonzero(rgb[..., 0] - rgb[..., 2] > 0.3)
+    return xs, ys, width, height
+
+
+def test_two_rendered_frames_show_the_creature_where_it_walked(best_json, tmp_path):
+    creature = add_biped(best_json)
+    bake(creature, seconds=8.0, ground='FLAT', camera=False, light=False)
+    scene = bpy.context.scene
+    first, last = scene.frame_start, scene.frame_end
+    path = {}
+    centres = {}
+    for frame in (first, last):
+        scene.frame_set(frame)
+        centres[frame] = evaluated_world(creature).mean(axis=0)
+    # A still camera that sees the whole walk from the front.
+    lo = np.minimum(centres[first], centres[last]) - 1.5
+    hi = np.maximum(centres[first], centres[last]) + 1.5
+    camera = bpy.data.objects.new("still", bpy.data.cameras.new("still"))
+    scene.collection.objects.link(camera)
+    camera.data.type = 'ORTHO'
+    camera.data.ortho_scale = float(max(hi[0] - lo[0], 2 * (hi[2] - lo[2])))
+    camera.location = ((lo[0] + hi[0]) / 2, -20.0, (lo[2] + hi[2]) / 2)
+    camera.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    scene.camera = camera
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.display.shading.light = 'FLAT'
+    scene.display.shading.color_type = 'MATERIAL'
+    scene.render.resolution_x, scene.render.resolution_y = 240, 120
+    scene.render.resolution_percentage = 100
+    for frame in (first, last):
+        scene.frame_set(frame)
+        scene.render.filepath = str(tmp_path / f"frame{frame}.png")
+        bpy.ops.render.render(write_still=True)
+        path[frame] = tmp_path / f"frame{frame}.png"
+
+    seen = {}
+    for frame in (first, last):
+        xs, ys, width, height = creature_pixels(path[frame])
+        assert len(xs) > 20, f"frame {frame}: no creature in the render"
+        u, v, _ = world_to_camera_view(scene, camera, Vector(centres[frame]))
+        seen[frame] = xs.mean()
+        # Where the render shows it is where the animation puts it.
+        assert abs(xs.mean() - u * width) < 0.08 * width
+    expected_shift = (world_to_camera_view(scene, camera, Vector(centres[last]))[0]
+                      - world_to_camera_view(scene, camera, Vector(centres[first]))[0]) * width
+    assert abs(expected_shift) > 4, "the evolved creature should walk far enough to see"
+    assert (seen[last] - seen[first]) * expected_shift > 0
+    assert abs((seen[last] - seen[first]) - expected_shift) < 0.4 * abs(expected_shift) + 3
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+def test_bake_without_a_genome_is_refused_and_changes_nothing(best_json):
+    creature = add_biped(None, name="fresh")
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match="fresh has no evolved gait yet"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
+def test_bake_with_a_genome_for_another_mesh_is_refused(best_json, walker):
+    creature = walker()
+    creature.creeper.best_genome = best_json.read_text()
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match=re.escape("was evolved for model 'biped' (11 points")):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
+@pytest.mark.parametrize("kind", ["EMPTY", "CAMERA"])
+def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind):
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    data = bpy.data.cameras.new("lens") if kind == 'CAMERA' else None
+    other = bpy.data.objects.new("not ground", data)
+    bpy.context.scene.collection.objects.link(other)
+    creature.creeper_bake.ground = 'OBJECT'
+    creature.creeper_bake.ground_object = other
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match=f"ground object not ground is a {kind.lower()}; "
+                                           "choose a mesh or a curve"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
+def test_a_stored_genome_that_is_not_json_is_refused(best_json):
+    creature = add_biped(None, name="broken")
+    creature.creeper.best_genome = best_json.read_text()[:100]
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match="broken's stored genome is not valid JSON"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before

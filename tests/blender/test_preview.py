@@ -1,0 +1,86 @@
+"""creeper.preview in real Blender: the live simulation moves the mesh through the engine's own
+trajectory, then puts every vertex back bit for bit. Background mode has no timers, so the
+operator plays its frames synchronously; a depsgraph handler sees each one as the viewport would.
+"""
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.blender.test_bake import FPS, TOLERANCE, add_biped, bake, best_json, engine_frames  # noqa: F401
+
+
+def mesh_co(obj):
+    co = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+class Recorder:
+    """The creature's own mesh coordinates at every depsgraph update."""
+
+    def __init__(self, obj):
+        self.obj, self.seen = obj, []
+
+    def __call__(self, scene, depsgraph):
+        self.seen.append(mesh_co(self.obj).copy())
+
+    def shown(self, count):
+        """The last `count` updates before the final one (which is the restore), in XZ."""
+        return np.array([co[:, [0, 2]] for co in self.seen[-count - 1:-1]])
+
+
+@pytest.fixture
+def watch():
+    handlers = bpy.app.handlers.depsgraph_update_post
+    recorders = []
+
+    def start(obj):
+        recorders.append(Recorder(obj))
+        handlers.append(recorders[-1])
+        return recorders[-1]
+
+    yield start
+    for recorder in recorders:
+        handlers.remove(recorder)
+
+
+@pytest.mark.parametrize("network", ["BEST", "RANDOM"])
+def test_preview_plays_the_engines_simulation_and_restores_the_mesh(best_json, tmp_path, watch,
+                                                                   network):
+    creature = add_biped(best_json)
+    creature.creeper_bake.ground = 'SEED'
+    creature.creeper_bake.terrain_seed = 4
+    rest = mesh_co(creature).copy()
+    objects = sorted(bpy.data.objects.keys())
+    recorder = watch(creature)
+    assert bpy.ops.creeper.preview(network=network, seed=4, seconds=3.0) == {'FINISHED'}
+
+    genome = best_json if network == 'BEST' else None
+    expected, _ = engine_frames(tmp_path, genome, 3.0, "rough", seed=4)
+    assert len(recorder.seen) >= len(expected) + 1
+    shown = recorder.shown(len(expected))
+    assert np.abs(shown - expected).max() < TOLERANCE
+    assert np.ptp(shown[..., 0]) > 0.01, "the mesh should have moved"
+    assert np.array_equal(recorder.seen[-1], rest) and np.array_equal(mesh_co(creature), rest)
+    assert sorted(bpy.data.objects.keys()) == objects
+
+
+def test_preview_of_a_baked_creature_mutes_its_rig_and_restores_it(best_json, watch):
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    rest = mesh_co(creature).copy()
+    recorder = watch(creature)
+    assert bpy.ops.creeper.preview(seconds=1.0, frames=10) == {'FINISHED'}
+    assert len(recorder.seen) >= 10
+    assert not np.array_equal(recorder.seen[5], rest)
+    assert np.array_equal(mesh_co(creature), rest)
+    assert creature.modifiers[0].type == 'ARMATURE' and creature.modifiers[0].show_viewport
+
+
+def test_preview_without_a_genome_is_refused():
+    creature = add_biped(None, name="fresh")
+    rest = mesh_co(creature).copy()
+    with pytest.raises(RuntimeError, match="fresh has no evolved gait yet"):
+        bpy.ops.creeper.preview()
+    assert np.array_equal(mesh_co(creature), rest)
