@@ -83,14 +83,26 @@ class EvolveProcess:
                 line = _EXIT
             if line is _EXIT:
                 self._closed = True
-                for thread in self._threads:
-                    thread.join(timeout=5.0)
+                self._close_pipes()
                 out.append({"event": "exit", "returncode": self.process.wait(),
                             "stderr": "\n".join(self.stderr_tail)})
                 break
             out.append(_parse(line))
             block = False
         return out
+
+    def _close_pipes(self) -> None:
+        """After the exit: close the pipes whose readers are done (a reader still blocked, on a
+        pipe a left-behind worker holds, keeps its pipe)."""
+        pipes = (self.process.stdout, self.process.stderr)
+        for thread, pipe in zip(self._threads, pipes):
+            thread.join(timeout=2.0)
+            if not thread.is_alive():
+                pipe.close()
+        try:
+            self.process.stdin.close()
+        except OSError:
+            pass
 
     def _exited_without_eof(self) -> bool:
         # A worker the child left behind may hold stdout open after the child itself is gone.
@@ -131,6 +143,7 @@ class EvolveProcess:
         while self.process.poll() is None:
             self.kill_if_overdue()
             time.sleep(0.05)
+        self._close_pipes()
 
 
 def _parse(line: str) -> dict:
