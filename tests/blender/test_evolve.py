@@ -363,3 +363,20 @@ def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
     while evolve_module.pump(run, timeout=0.5):
         assert time.monotonic() < deadline
     assert run.process.process.returncode == 130
+
+
+def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evolve_module):
+    obj = walker()
+    run = _long_run(evolve_module, obj)
+    while obj.creeper.generation < 1:
+        evolve_module.pump(run, timeout=1.0)
+    os.kill(run.process.process.pid, signal.SIGKILL)
+    while evolve_module.pump(run, timeout=0.5):
+        pass
+    s = obj.creeper
+    assert s.status == 'ERROR'
+    assert s.message.startswith(f"Evolution failed (exit code {-signal.SIGKILL})")
+    reached = json.loads(s.history)["fitness"]
+    s.generations = len(reached) + 1
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert s.status == 'DONE' and s.generation == len(reached) + 1
