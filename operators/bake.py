@@ -23,7 +23,7 @@ import time
 
 import bpy
 import numpy as np
-from mathutils import Euler, Matrix, Vector
+from mathutils import Euler, Vector
 
 from ..creeper_addon.controller import (DEFAULT_HIDDEN, genome_length, n_inputs, n_outputs,
                                         network_for, random_genes)
@@ -60,7 +60,7 @@ def bone_names(model) -> list[str]:
 
 def stored_genome(creature, model):
     """The creature's best genome (final, or best so far) as stored by creeper.evolve."""
-    text = creature.creeper.best_genome if hasattr(creature, "creeper") else ""
+    text = creature.creeper.best_genome
     if not text.strip():
         raise BakeError(f"{creature.name} has no evolved gait yet: run Evolve Gait first")
     try:
@@ -79,8 +79,8 @@ def ground_profile(ground, creature, depsgraph) -> Terrain:
     local space; its vertices are binned along local X and the highest Z of each bin kept.
     """
     if ground.type not in {'MESH', 'CURVE'}:
-        raise BakeError(f"ground object {ground.name} is a {ground.type.lower()}; "
-                        "choose a mesh or a curve")
+        raise BakeError(f"ground object {ground.name} is not a mesh or a curve "
+                        f"(it is of type {ground.type.lower()})")
     evaluated = ground.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
     try:
@@ -477,8 +477,9 @@ def bake(context, creature, settings) -> dict:
     simulated = time.perf_counter()
     if context.mode != 'OBJECT':
         bpy.ops.object.mode_set(mode='OBJECT')
-    selected = list(context.selected_objects)
-    for obj in selected:
+    # By name: a selected object may be part of the bake about to be replaced.
+    selected = [obj.name for obj in context.selected_objects]
+    for obj in context.selected_objects:
         obj.select_set(False)
     remove_bake(creature)
 
@@ -498,9 +499,9 @@ def bake(context, creature, settings) -> dict:
     scene = context.scene
     scene.frame_start, scene.frame_end = start, start + len(frames) - 1
     scene.frame_set(start)
-    for obj in selected:
-        if obj.name in context.view_layer.objects:
-            obj.select_set(True)
+    for name in selected:
+        if name in context.view_layer.objects:
+            context.view_layer.objects[name].select_set(True)
     creature.select_set(True)
     context.view_layer.objects.active = creature
     run["seconds"] = {"simulate": simulated - began, "build": time.perf_counter() - simulated}

@@ -43,7 +43,8 @@ class CREEPER_PT_bake(bpy.types.Panel):
         return context.active_object is not None and context.active_object.type == 'MESH'
 
     def draw(self, context):
-        settings = context.active_object.creeper_bake
+        obj = context.active_object
+        settings = obj.creeper_bake
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
@@ -58,8 +59,16 @@ class CREEPER_PT_bake(bpy.types.Panel):
             layout.prop(settings, "ground_object")
         layout.prop(settings, "camera")
         layout.prop(settings, "light")
-        layout.operator("creeper.bake", icon='ARMATURE_DATA')
-        layout.operator("creeper.preview", icon='PLAY')
+        evolved = bool(obj.creeper.best_genome.strip())
+        if not evolved:
+            layout.label(text="Evolve a gait first", icon='INFO')
+        column = layout.column(align=True)
+        column.enabled = evolved
+        column.operator("creeper.bake", icon='ARMATURE_DATA')
+        column.operator("creeper.preview", text="Preview Best", icon='PLAY').network = 'BEST'
+        row = layout.row(align=True)
+        row.operator("creeper.preview", text="Preview Random Network",
+                     icon='PLAY').network = 'RANDOM'
 
 
 CLASSES = (CREEPER_PG_bake, CREEPER_PT_bake)

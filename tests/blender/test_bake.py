@@ -165,17 +165,32 @@ def test_one_bone_per_line_keyed_on_every_frame(best_json):
     assert {g.name for g in creature.vertex_groups} <= {b.name for b in rig.data.bones}
 
 
-def test_ground_from_a_mesh_objects_top_surface(best_json, tmp_path, make_mesh):
-    """A strip mesh whose top surface along X is a known profile; the engine walks on the same
-    profile given as a terrain file."""
+def profile_object(kind, xs, heights, make_mesh):
+    """A mesh strip (with something lower beneath, which its top must hide) or a poly curve whose
+    top surface along X is the profile (xs, heights)."""
+    if kind == "mesh":
+        n = len(xs)
+        vertices = [(x, y, z) for y in (-1.0, 1.0) for x, z in zip(xs, heights)]
+        vertices += [(x, 0.0, -3.0) for x in xs]
+        return make_mesh("hills", vertices, faces=[(k, k + 1, n + k + 1, n + k)
+                                                   for k in range(n - 1)])
+    curve = bpy.data.curves.new("hills", 'CURVE')
+    curve.dimensions = '3D'
+    spline = curve.splines.new('POLY')
+    spline.points.add(len(xs) - 1)
+    for point, x, z in zip(spline.points, xs, heights):
+        point.co = (x, 0.0, z, 1.0)
+    obj = bpy.data.objects.new("hills", curve)
+    bpy.context.collection.objects.link(obj)
+    return obj
+
+
+@pytest.mark.parametrize("kind", ["mesh", "curve"])
+def test_ground_from_an_objects_top_surface(best_json, tmp_path, make_mesh, kind):
+    """The engine walks on the same profile given as a terrain file."""
     xs = np.arange(-4.0, 12.5, 0.5)
     heights = np.round(0.12 * np.sin(xs) * 64) / 64 - 0.25 * (xs > 5)
-    vertices = [(x, y, z) for y in (-1.0, 1.0) for x, z in zip(xs, heights)]
-    n = len(xs)
-    faces = [(k, k + 1, n + k + 1, n + k) for k in range(n - 1)]
-    # Something lower under it, which the top surface must hide.
-    vertices += [(x, 0.0, -3.0) for x in xs]
-    ground = make_mesh("hills", vertices, faces=faces)
+    ground = profile_object(kind, xs, heights, make_mesh)
     profile = tmp_path / "profile.json"
     profile.write_text(json.dumps({"points": np.column_stack([xs, heights]).tolist()}))
 
@@ -254,6 +269,7 @@ def test_rebake_replaces_that_creatures_bake_and_nothing_else(best_json):
     counts = {k: len(getattr(bpy.data, k)) for k in ("objects", "actions", "armatures", "meshes")}
     groups = [g.name for g in first.vertex_groups]
 
+    rig_of(first).select_set(True)  # selected parts of the old bake are replaced all the same
     bake(first, seconds=3.0, ground='FLAT')
     assert baked_objects(first) == mine
     assert baked_objects(second) == theirs
@@ -355,8 +371,8 @@ def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind)
     creature.creeper_bake.ground = 'OBJECT'
     creature.creeper_bake.ground_object = other
     before = scene_state(creature)
-    with pytest.raises(RuntimeError, match=f"ground object not ground is a {kind.lower()}; "
-                                           "choose a mesh or a curve"):
+    with pytest.raises(RuntimeError, match=re.escape(
+            f"ground object not ground is not a mesh or a curve (it is of type {kind.lower()})")):
         bpy.ops.creeper.bake()
     assert scene_state(creature) == before
 

@@ -7,7 +7,7 @@ import bpy
 import numpy as np
 import pytest
 
-from tests.blender.test_bake import FPS, TOLERANCE, add_biped, bake, best_json, engine_frames  # noqa: F401
+from tests.blender.test_bake import TOLERANCE, add_biped, bake, best_json, engine_frames  # noqa: F401
 
 
 def mesh_co(obj):
