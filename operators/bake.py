@@ -378,38 +378,46 @@ def build_body(creature, rig, radius):
     tree.interface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
     nodes, links = tree.nodes, tree.links
     stick = nodes.new("NodeGroupInput")
-    to_curve = nodes.new("GeometryNodeMeshToCurve")
+    muscle = nodes.new("GeometryNodeInputNamedAttribute")
+    muscle.data_type = 'BOOLEAN'
+    muscle.inputs["Name"].default_value = MUSCLE
+    other = nodes.new("FunctionNodeBooleanMath")
+    other.operation = 'NOT'
+    links.new(muscle.outputs["Attribute"], other.inputs[0])
     circle = nodes.new("GeometryNodeCurvePrimitiveCircle")
     circle.inputs["Resolution"].default_value = 8
     circle.inputs["Radius"].default_value = radius
-    tubes = nodes.new("GeometryNodeCurveToMesh")
+    join = nodes.new("GeometryNodeJoinGeometry")
+    red = _material(creature, "Muscle", (0.75, 0.06, 0.04, 1.0))
+    body_color = _material(creature, "Body", (0.85, 0.55, 0.15, 1.0))
+    # Muscles and the other lines as separate tubes: the selection is exact on edges, whereas an
+    # edge attribute carried onto tube faces would bleed into the neighbours of every muscle.
+    for selection, material in ((muscle.outputs["Attribute"], red), (other.outputs[0], body_color)):
+        to_curve = nodes.new("GeometryNodeMeshToCurve")
+        links.new(stick.outputs["Geometry"], to_curve.inputs["Mesh"])
+        links.new(selection, to_curve.inputs["Selection"])
+        tubes = nodes.new("GeometryNodeCurveToMesh")
+        links.new(to_curve.outputs["Curve"], tubes.inputs["Curve"])
+        links.new(circle.outputs["Curve"], tubes.inputs["Profile Curve"])
+        paint = nodes.new("GeometryNodeSetMaterial")
+        paint.inputs["Material"].default_value = material
+        links.new(tubes.outputs["Mesh"], paint.inputs["Geometry"])
+        links.new(paint.outputs["Geometry"], join.inputs["Geometry"])
     ball = nodes.new("GeometryNodeMeshUVSphere")
     ball.inputs["Segments"].default_value = 12
     ball.inputs["Rings"].default_value = 6
     ball.inputs["Radius"].default_value = 1.6 * radius
     joints = nodes.new("GeometryNodeInstanceOnPoints")
-    real = nodes.new("GeometryNodeRealizeInstances")
-    join = nodes.new("GeometryNodeJoinGeometry")
-    paint = nodes.new("GeometryNodeSetMaterial")
-    paint.inputs["Material"].default_value = _material(creature, "Body", (0.85, 0.55, 0.15, 1.0))
-    muscle = nodes.new("GeometryNodeInputNamedAttribute")
-    muscle.data_type = 'BOOLEAN'
-    muscle.inputs["Name"].default_value = MUSCLE
-    red = nodes.new("GeometryNodeSetMaterial")
-    red.inputs["Material"].default_value = _material(creature, "Muscle", (0.75, 0.06, 0.04, 1.0))
-    out = nodes.new("NodeGroupOutput")
-    links.new(stick.outputs["Geometry"], to_curve.inputs["Mesh"])
-    links.new(to_curve.outputs["Curve"], tubes.inputs["Curve"])
-    links.new(circle.outputs["Curve"], tubes.inputs["Profile Curve"])
     links.new(stick.outputs["Geometry"], joints.inputs["Points"])
     links.new(ball.outputs["Mesh"], joints.inputs["Instance"])
+    real = nodes.new("GeometryNodeRealizeInstances")
     links.new(joints.outputs["Instances"], real.inputs["Geometry"])
-    links.new(tubes.outputs["Mesh"], join.inputs["Geometry"])
-    links.new(real.outputs["Geometry"], join.inputs["Geometry"])
-    links.new(join.outputs["Geometry"], paint.inputs["Geometry"])
-    links.new(paint.outputs["Geometry"], red.inputs["Geometry"])
-    links.new(muscle.outputs["Attribute"], red.inputs["Selection"])
-    links.new(red.outputs["Geometry"], out.inputs["Geometry"])
+    paint = nodes.new("GeometryNodeSetMaterial")
+    paint.inputs["Material"].default_value = body_color
+    links.new(real.outputs["Geometry"], paint.inputs["Geometry"])
+    links.new(paint.outputs["Geometry"], join.inputs["Geometry"])
+    out = nodes.new("NodeGroupOutput")
+    links.new(join.outputs["Geometry"], out.inputs["Geometry"])
     body = _link(_tag(bpy.data.objects.new(f"{creature.name} Body", creature.data), creature),
                  creature)
     body.matrix_world = creature.matrix_world
@@ -490,7 +498,7 @@ def bake(context, creature, settings) -> dict:
         reach = (3.0 if settings.camera else 1.0) * size
         build_ground(creature, run["terrain_points"],
                      (frames[..., 0].min() - reach, frames[..., 0].max() + reach), size)
-    build_body(creature, rig, 0.015 * size)
+    build_body(creature, rig, 0.02 * size)
     if settings.camera:
         build_camera(context, creature, frames, fps, start, size)
     if settings.light:

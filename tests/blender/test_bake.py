@@ -282,6 +282,24 @@ def test_rebake_replaces_that_creatures_bake_and_nothing_else(best_json):
     assert second.modifiers[0].object == rig_of(second)
 
 
+def test_render_body_draws_muscles_red_and_the_other_lines_plain(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    body = bpy.data.objects[f"{creature.name} Body"]
+    assert body.data == creature.data and body.get("creeper_bake_of") == creature
+    evaluated = body.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = evaluated.to_mesh()
+    names = [m.name if m else None for m in mesh.materials]
+    index = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("material_index", index)
+    evaluated.to_mesh_clear()
+    muscles = sum(creature.data.attributes["creeper_muscle"].data[k].value
+                  for k in range(len(creature.data.edges)))
+    red = np.count_nonzero(index == names.index(f"{creature.name} Muscle"))
+    # Eight faces around each tube segment: one segment per muscle edge, no more.
+    assert red == 8 * muscles
+
+
 # --- rendering -------------------------------------------------------------------------------
 
 def creature_pixels(path):
