@@ -260,6 +260,9 @@ def run(args, out, progress) -> int:
 def exit_code(call) -> int:
     try:
         return call()
+    except KeyboardInterrupt:
+        print("demo: stopped", file=sys.stderr)
+        return 130
     except SystemExit as e:
         if isinstance(e.code, str):
             print(e.code, file=sys.stderr)

@@ -165,6 +165,21 @@ def test_one_bone_per_line_keyed_on_every_frame(best_json):
     assert {g.name for g in creature.vertex_groups} <= {b.name for b in rig.data.bones}
 
 
+def test_bake_of_the_scene_frame_range(best_json, tmp_path):
+    creature = add_biped(best_json)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 10, 58
+    bake(creature, length='SCENE', ground='FLAT')
+    assert (scene.frame_start, scene.frame_end) == (10, 58)
+    for curve in fcurves(rig_of(creature)):
+        assert (len(curve.keyframe_points), *curve.range()) == (49, 10, 58)
+    expected, _ = engine_frames(tmp_path, best_json, 48 / FPS)
+    for frame in (10, 33, 58):
+        scene.frame_set(frame)
+        assert np.abs(evaluated_world(creature)
+                      - expected_world(creature, expected[frame - 10])).max() < TOLERANCE
+
+
 def profile_object(kind, xs, heights, make_mesh):
     """A mesh strip (with something lower beneath, which its top must hide) or a poly curve whose
     top surface along X is the profile (xs, heights)."""
