@@ -51,6 +51,11 @@ class BakeError(Exception):
     """Input the bake cannot use; the message is what the user reads."""
 
 
+previews = {}
+"""Live previews by the session_uid of the creature whose mesh they are moving (see preview.py):
+while one runs, the mesh is not the drawn creature, so nothing may bake from it."""
+
+
 def bone_names(model) -> list[str]:
     """One bone per line, named after its two points."""
     return [f"p{i}-p{j}" for i, j in model.lines.tolist()]
@@ -528,6 +533,9 @@ class CREEPER_OT_bake(bpy.types.Operator):
         obj = context.active_object
         if obj is None or obj.type != 'MESH':
             cls.poll_message_set("Select the creature's mesh")
+            return False
+        if obj.session_uid in previews:
+            cls.poll_message_set("Stop the creature's preview first (Esc)")
             return False
         return True
 

@@ -17,7 +17,9 @@ import numpy as np
 from bpy.props import EnumProperty, FloatProperty, IntProperty
 
 from ..creeper_addon.simulate import simulate_trajectory
-from .bake import BakeError, build_ground, creature_size, replay
+from bpy.app.handlers import persistent
+
+from .bake import BakeError, build_ground, creature_size, previews, replay
 
 
 class _Session:
@@ -25,16 +27,17 @@ class _Session:
 
     def __init__(self, creature, frames, ground_points, size):
         self.creature = creature
+        self.uid = creature.session_uid
         self.mesh = creature.data
         self.frames = frames
+        self.shown = 0
         self.rest = np.empty(len(self.mesh.vertices) * 3, dtype=np.float32)
         self.mesh.vertices.foreach_get("co", self.rest)
         self.co = self.rest.reshape(-1, 3).copy()
         # A baked rig would deform the moved vertices a second time: mute it while previewing.
         self.muted = [m for obj in bpy.data.objects if obj.data == self.mesh
                       for m in obj.modifiers if m.type == 'ARMATURE' and m.show_viewport]
-        for modifier in self.muted:
-            modifier.show_viewport = False
+        self.mute(True)
         self.ground = None
         if ground_points is not None:
             x = frames[..., 0]
@@ -42,17 +45,40 @@ class _Session:
                                        (x.min() - 3 * size, x.max() + 3 * size), size)
 
     def show(self, k):
+        self.shown = k
         self.co[:, 0], self.co[:, 2] = self.frames[k, :, 0], self.frames[k, :, 1]
         self.mesh.vertices.foreach_set("co", self.co.ravel())
         self.mesh.update()
 
-    def restore(self):
+    def mute(self, muted):
+        for modifier in self.muted:
+            modifier.show_viewport = not muted
+
+    def put_back(self):
         self.mesh.vertices.foreach_set("co", self.rest)
         self.mesh.update()
-        for modifier in self.muted:
-            modifier.show_viewport = True
+
+    def restore(self):
+        previews.pop(self.uid, None)
+        self.put_back()
+        self.mute(False)
         if self.ground is not None:
             bpy.data.batch_remove([self.ground, self.ground.data, *self.ground.data.materials])
+
+
+@persistent
+def _drawn_mesh_for_saving(*_args):
+    """A file saved during a preview keeps the drawn creature, not the frame on show."""
+    for session in previews.values():
+        session.put_back()
+        session.mute(False)
+
+
+@persistent
+def _previews_on_after_saving(*_args):
+    for session in previews.values():
+        session.mute(True)
+        session.show(session.shown)
 
 
 class CREEPER_OT_preview(bpy.types.Operator):
@@ -83,6 +109,9 @@ class CREEPER_OT_preview(bpy.types.Operator):
         if obj is None or obj.type != 'MESH' or context.mode != 'OBJECT':
             cls.poll_message_set("Select the creature's mesh, in Object Mode")
             return False
+        if obj.session_uid in previews:
+            cls.poll_message_set("The creature is already previewing")
+            return False
         return True
 
     def _start(self, context):
@@ -98,7 +127,9 @@ class CREEPER_OT_preview(bpy.types.Operator):
             self.report({'WARNING'}, warning)
         self.distance = trajectory["distance"]
         ground = np.asarray(trajectory["terrain"]) if settings.ground != 'OBJECT' else None
-        return _Session(creature, frames, ground, creature_size(run["model"]))
+        session = previews[creature.session_uid] = _Session(creature, frames, ground,
+                                                            creature_size(run["model"]))
+        return session
 
     def execute(self, context):
         try:
@@ -148,12 +179,28 @@ class CREEPER_OT_preview(bpy.types.Operator):
                 context.area.tag_redraw()
         return {'PASS_THROUGH'}
 
+    def cancel(self, context):
+        """Blender ends the modal itself when another file is loaded: that file's data is gone."""
+        self._finish(context, restore=False)
+
     def _finish(self, context, restore=True):
         context.window_manager.event_timer_remove(self.timer)
         if restore:
             self.session.restore()
+        else:
+            previews.pop(self.session.uid, None)
         if context.area:
             context.area.header_text_set(None)
 
 
 CLASSES = (CREEPER_OT_preview,)
+
+
+def register_properties():
+    bpy.app.handlers.save_pre.append(_drawn_mesh_for_saving)
+    bpy.app.handlers.save_post.append(_previews_on_after_saving)
+
+
+def unregister_properties():
+    bpy.app.handlers.save_post.remove(_previews_on_after_saving)
+    bpy.app.handlers.save_pre.remove(_drawn_mesh_for_saving)

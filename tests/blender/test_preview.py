@@ -21,9 +21,11 @@ class Recorder:
 
     def __init__(self, obj):
         self.obj, self.seen = obj, []
+        self.also = lambda: None
 
     def __call__(self, scene, depsgraph):
         self.seen.append(mesh_co(self.obj).copy())
+        self.also()
 
     def shown(self, count):
         """The last `count` updates before the final one (which is the restore), in XZ."""
@@ -71,8 +73,12 @@ def test_preview_of_a_baked_creature_mutes_its_rig_and_restores_it(best_json, wa
     bake(creature, seconds=1.0, ground='FLAT')
     rest = mesh_co(creature).copy()
     recorder = watch(creature)
+    can_bake = []
+    recorder.also = lambda: can_bake.append(bpy.ops.creeper.bake.poll())
     assert bpy.ops.creeper.preview(seconds=1.0, frames=10) == {'FINISHED'}
     assert len(recorder.seen) >= 10
+    # While the mesh shows a simulated frame, nothing may bake from it.
+    assert can_bake and not any(can_bake[1:-1]) and bpy.ops.creeper.bake.poll()
     assert not np.array_equal(recorder.seen[5], rest)
     assert np.array_equal(mesh_co(creature), rest)
     assert creature.modifiers[0].type == 'ARMATURE' and creature.modifiers[0].show_viewport
@@ -84,3 +90,30 @@ def test_preview_without_a_genome_is_refused():
     with pytest.raises(RuntimeError, match="fresh has no evolved gait yet"):
         bpy.ops.creeper.preview()
     assert np.array_equal(mesh_co(creature), rest)
+
+
+def test_a_file_saved_during_a_preview_holds_the_drawn_creature(best_json, tmp_path):
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    rest = mesh_co(creature).copy()
+    path = tmp_path / "during.blend"
+    moved = []
+
+    def save_midway(scene, depsgraph):
+        if not moved and not np.array_equal(mesh_co(creature), rest):
+            moved.append(mesh_co(creature).copy())
+            bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+            moved.append(mesh_co(creature).copy())
+
+    bpy.app.handlers.depsgraph_update_post.append(save_midway)
+    try:
+        assert bpy.ops.creeper.preview(seconds=1.0, frames=8) == {'FINISHED'}
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(save_midway)
+    # The preview went on showing its frame after the save.
+    assert np.array_equal(moved[0], moved[1])
+    name = creature.name
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    saved = bpy.data.objects[name]
+    assert np.array_equal(mesh_co(saved), rest)
+    assert all(m.show_viewport for m in saved.modifiers if m.type == 'ARMATURE')
