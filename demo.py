@@ -227,6 +227,7 @@ def run(args, out, progress) -> int:
     scene.display.shading.light = 'STUDIO'
     scene.display.shading.color_type = 'MATERIAL'
     scene.display.render_aa = 'FXAA'
+    scene.world.color = (0.42, 0.55, 0.72)  # Workbench draws the world colour as the sky
     render.resolution_x, render.resolution_y = args.resolution
     render.resolution_percentage = 100
     render.image_settings.file_format = 'PNG'

@@ -447,7 +447,7 @@ def build_camera(context, creature, frames, fps, start, size):
     """A camera that follows the creature's smoothed centre from the front (local -Y)."""
     data = _tag(bpy.data.cameras.new(f"{creature.name} Camera"), creature)
     data.lens = 50.0
-    width = 3.0 * size
+    width = 2.5 * size
     half_angle = math.atan(0.5 * data.sensor_width / data.lens)
     distance = 0.5 * width / math.tan(half_angle)
     data.clip_end = max(100.0, 10.0 * distance)
