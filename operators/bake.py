@@ -45,6 +45,8 @@ CAMERA_PITCH = math.radians(12.0)
 """The follow camera looks down this much, so the ground's top shows."""
 CAMERA_SMOOTHING = 1.0
 """seconds: the follow camera tracks the creature's centre averaged over this window."""
+CAMERA_MARGIN = 1.3
+"""The follow camera's picture is this much wider than the creature's farthest reach."""
 
 
 class BakeError(Exception):
@@ -444,16 +446,22 @@ def _moving_average(values, window):
 
 
 def build_camera(context, creature, frames, fps, start, size):
-    """A camera that follows the creature's smoothed centre from the front (local -Y)."""
+    """A camera that follows the creature's smoothed centre from the front (local -Y), far
+    enough back that every point stays in the picture on every frame, with a margin."""
     data = _tag(bpy.data.cameras.new(f"{creature.name} Camera"), creature)
     data.lens = 50.0
-    width = 2.5 * size
-    half_angle = math.atan(0.5 * data.sensor_width / data.lens)
-    distance = 0.5 * width / math.tan(half_angle)
+    centre = _moving_average(frames.mean(axis=1), max(1, int(round(CAMERA_SMOOTHING * fps))))
+    reach = np.abs(frames - centre[:, None, :]).max(axis=(0, 1))
+    render = context.scene.render
+    aspect = (render.resolution_x * render.pixel_aspect_x) / (
+        render.resolution_y * render.pixel_aspect_y)
+    width = CAMERA_MARGIN * 2.0 * max(reach[0], reach[1] * aspect, 0.3 * size)
+    # The sensor spans the picture's longer side (sensor fit AUTO).
+    span = width if aspect >= 1.0 else width / aspect
+    distance = 0.5 * span / math.tan(math.atan(0.5 * data.sensor_width / data.lens))
     data.clip_end = max(100.0, 10.0 * distance)
     camera = _link(_tag(bpy.data.objects.new(f"{creature.name} Camera", data), creature),
                    creature)
-    centre = _moving_average(frames.mean(axis=1), max(1, int(round(CAMERA_SMOOTHING * fps))))
     local = _xz(centre)
     local[:, 1] -= distance * math.cos(CAMERA_PITCH)
     local[:, 2] += distance * math.sin(CAMERA_PITCH)
