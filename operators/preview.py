@@ -45,10 +45,12 @@ class _Session:
                                        (x.min() - 3 * size, x.max() + 3 * size), size)
 
     def show(self, k):
+        """Put the mesh at frame k; ReferenceError once the creature is gone."""
         self.shown = k
         self.co[:, 0], self.co[:, 2] = self.frames[k, :, 0], self.frames[k, :, 1]
-        self.mesh.vertices.foreach_set("co", self.co.ravel())
-        self.mesh.update()
+        mesh = self.creature.data
+        mesh.vertices.foreach_set("co", self.co.ravel())
+        mesh.update()
 
     def mute(self, muted):
         for modifier in self.muted:
@@ -62,6 +64,17 @@ class _Session:
         previews.pop(self.uid, None)
         self.put_back()
         self.mute(False)
+        self._remove_ground()
+
+    def abandon(self):
+        """The creature (or its whole file) is gone: drop what is left of the preview."""
+        previews.pop(self.uid, None)
+        try:
+            self._remove_ground()
+        except ReferenceError:
+            pass
+
+    def _remove_ground(self):
         if self.ground is not None:
             bpy.data.batch_remove([self.ground, self.ground.data, *self.ground.data.materials])
 
@@ -160,14 +173,20 @@ class CREEPER_OT_preview(bpy.types.Operator):
         self.timer = manager.event_timer_add(1.0 / self.fps, window=context.window)
         manager.modal_handler_add(self)
         self.began = time.monotonic()
-        if context.area:
-            context.area.header_text_set("Creeper preview: Esc to stop")
+        self.area = context.area
+        if self.area:
+            self.area.header_text_set("Creeper preview: Esc to stop")
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
         if event.type in {'ESC', 'RIGHTMOUSE'}:
             self._finish(context)
             return {'CANCELLED'}
+        if event.type == 'TAB' and event.value == 'PRESS':
+            # Edit mode would copy the frame on show into the edit mesh: put the drawn mesh back
+            # first and let Tab through.
+            self._finish(context)
+            return {'CANCELLED', 'PASS_THROUGH'}
         if event.type == 'TIMER':
             try:
                 due = int((time.monotonic() - self.began) * self.fps)
@@ -175,8 +194,8 @@ class CREEPER_OT_preview(bpy.types.Operator):
             except ReferenceError:  # the creature was deleted or another file was loaded
                 self._finish(context, restore=False)
                 return {'CANCELLED'}
-            if context.area:
-                context.area.tag_redraw()
+            if self.area:
+                self.area.tag_redraw()
         return {'PASS_THROUGH'}
 
     def cancel(self, context):
@@ -188,9 +207,12 @@ class CREEPER_OT_preview(bpy.types.Operator):
         if restore:
             self.session.restore()
         else:
-            previews.pop(self.session.uid, None)
-        if context.area:
-            context.area.header_text_set(None)
+            self.session.abandon()
+        try:
+            if self.area:
+                self.area.header_text_set(None)
+        except ReferenceError:  # the screen went with the file
+            pass
 
 
 CLASSES = (CREEPER_OT_preview,)
