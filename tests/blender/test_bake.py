@@ -417,3 +417,14 @@ def test_a_stored_genome_that_is_not_json_is_refused(best_json):
     with pytest.raises(RuntimeError, match="broken's stored genome is not valid JSON"):
         bpy.ops.creeper.bake()
     assert scene_state(creature) == before
+
+
+def test_bake_from_edit_mode_returns_to_object_mode_with_the_gait(best_json, tmp_path):
+    creature = add_biped(best_json)
+    bpy.ops.object.mode_set(mode='EDIT')
+    bake(creature, seconds=1.0, ground='FLAT')
+    assert bpy.context.mode == 'OBJECT' and bpy.context.active_object == creature
+    expected, _ = engine_frames(tmp_path, best_json, 1.0)
+    bpy.context.scene.frame_set(bpy.context.scene.frame_end)
+    assert np.abs(evaluated_world(creature) - expected_world(creature, expected[-1])).max() \
+        < TOLERANCE
