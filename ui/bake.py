@@ -3,6 +3,8 @@
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
+from .panels import _Panel
+
 
 class CREEPER_PG_bake(bpy.types.PropertyGroup):
     length: EnumProperty(
@@ -31,12 +33,8 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     light: BoolProperty(name="Light", default=True, description="Add a sun lighting the creature")
 
 
-class CREEPER_PT_bake(bpy.types.Panel):
+class CREEPER_PT_bake(_Panel, bpy.types.Panel):
     bl_label = "Bake"
-    bl_idname = "CREEPER_PT_bake"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Creeper"
 
     @classmethod
     def poll(cls, context):
