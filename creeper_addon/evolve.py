@@ -153,6 +153,27 @@ def terrain_seed(seed: int, generation: int, index: int) -> int:
 
 # --- evaluation ------------------------------------------------------------------------------
 
+MAX_SPEED = 100.0
+"""m/s: no creature walks this fast; a rollout that moved its centre of mass further than this
+speed allows, or whose lines ended stretched beyond MAX_STRETCH, has left the range where the
+physics means anything."""
+MAX_STRETCH = 4.0
+
+
+def broken_free(model, result, seconds: float) -> np.ndarray:
+    """(N,) bool: individuals whose rollout stayed physical. The others get distance and energy 0
+    (so fitness 0: no offspring by eq. 15, ranked below every creature that walked forward), so
+    evolution cannot breed a numerical blow-up into a "gait"."""
+    x, y = result.final.x, result.final.y
+    i, j = model.lines[:, 0], model.lines[:, 1]
+    with np.errstate(all="ignore"):
+        stretch = np.hypot(x[:, j] - x[:, i], y[:, j] - y[:, i]) / model.rest_length
+        ok = (np.isfinite(result.distance) & np.isfinite(result.energy)
+              & (np.abs(result.distance) <= MAX_SPEED * seconds)
+              & np.all(stretch <= MAX_STRETCH, axis=1))
+    return ok
+
+
 class _Task:
     """What a worker needs to evaluate any chunk: built once per process."""
 
@@ -166,7 +187,8 @@ class _Task:
                     for k in range(len(genes))]
         result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
                          s.seconds, s.physics, s.control)
-        return result.distance, result.energy
+        ok = broken_free(self.model, result, s.seconds)
+        return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
 
 
 _worker_task: _Task | None = None

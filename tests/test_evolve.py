@@ -137,6 +137,18 @@ def test_evolution_selects_better_walkers_than_chance(worm):
     assert np.mean(last) > np.mean(first)
 
 
+def test_a_numerical_blow_up_scores_nothing(worm):
+    from creeper_addon.controller import genome_length, network_for, random_genes
+    from creeper_addon.simulate import rollout
+    from creeper_addon.terrain import flat_terrain
+    genes = random_genes(np.random.default_rng(0), 3, genome_length(8, 4, 2))
+    result = rollout(worm, network_for(worm, genes, 4), [flat_terrain()] * 3, 1.0)
+    assert ev.broken_free(worm, result, 1.0).tolist() == [True] * 3
+    result.final.x[1] *= 1e6                  # torn apart: lines 10^6 times their length
+    result.distance[2] = 1e9                  # flung away faster than any gait
+    assert ev.broken_free(worm, result, 1.0).tolist() == [True, False, False]
+
+
 def test_target_fitness_stops_early(worm):
     run = ev.evolve(ev.Run.start(worm, small(generations=50, target_fitness=-1e9)), workers=1)
     assert run.generation == 1
@@ -296,3 +308,18 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     one_line_error(cli(worm_file, "--out", out, "--resume"), "genome 1", "gene 0 is 1048576")
     ckpt.write_text(good)
     assert cli(worm_file, "--out", out, "--resume", "--generations", 2).returncode == 0
+
+
+def test_gait_bench_reports_distance_in_body_lengths(worm_file, capsys):
+    from creeper_addon import gaitbench
+    assert gaitbench.main(["--models", worm_file, "--seeds", "2", "--generations", "2",
+                           "--population", "4", "--seconds", "0.5", "--workers", "1",
+                           "--no-timing", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    runs = result["runs"]
+    assert [(r["model"], r["seed"]) for r in runs] == [("worm", 1), ("worm", 2)]
+    for r in runs:
+        assert r["body_lengths"] == pytest.approx(r["distance"] / 0.6)
+        assert r["distance_min"] <= r["distance"]
+    assert result["timing"] is None
+    assert gaitbench.main(["--models", worm_file, "--population", "0"]) == 2
