@@ -381,8 +381,9 @@ def write_outputs(run: Run, out: str) -> None:
 
 # --- the loop --------------------------------------------------------------------------------
 
-class Stopped(Exception):
-    """The user asked to stop (Ctrl-C, SIGTERM, or the parent process went away)."""
+class Stopped(BaseException):
+    """The user asked to stop (Ctrl-C, SIGTERM, or the parent process went away). Like
+    KeyboardInterrupt it is no Exception, so no `except Exception` on the way swallows it."""
 
 
 class StopSignal:
@@ -394,6 +395,10 @@ class StopSignal:
         self.writing = False
 
     def __call__(self, signum=None, frame=None):
+        # A second signal (Ctrl-C after SIGTERM, stdin EOF after Ctrl-C) must not interrupt the
+        # orderly stop the first one started.
+        if self.requested:
+            return
         self.requested = True
         if not self.writing:
             raise Stopped()

@@ -112,13 +112,17 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
     """Paper Figure 7: fitness (y) of every individual (dots) per generation (x), with the best
     and the mean of each generation as lines. `history` is a list of per-generation arrays."""
     history = [np.asarray(h, dtype=np.float64).ravel() for h in history]
+    history = [h[np.isfinite(h)] for h in history]
     canvas = _Canvas(width, height)
     left, right, top, bottom = 56, width - 12, 22, height - 34
     n_gen = len(history)
     values = np.concatenate(history) if n_gen else np.zeros(0)
-    values = values[np.isfinite(values)]
-    lo = min(float(values.min()), 0.0) if len(values) else -1.0
-    hi = max(float(values.max()), 0.0) if len(values) else 1.0
+    # The y range spans the best line and all but the lowest 1% of the dots: one catastrophic
+    # individual must not squash the graph (its dot is left out, the best line never is).
+    best = np.array([h.max() if len(h) else np.nan for h in history])
+    mean = np.array([h.mean() if len(h) else np.nan for h in history])
+    lo = min(float(np.percentile(values, 1)), 0.0) if len(values) else -1.0
+    hi = max(float(np.nanmax(best)), 0.0) if len(values) else 1.0
     if hi - lo < 1e-9:
         lo, hi = lo - 1.0, hi + 1.0
     pad = 0.05 * (hi - lo)
@@ -149,12 +153,12 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
     if n_gen:
         gens = np.concatenate([np.full(len(h), k) for k, h in enumerate(history)])
         every = np.concatenate(history)
-        ok = np.isfinite(every)
-        canvas.points(px(gens[ok]), py(every[ok]), DOT, size=2)
-        best = [float(np.max(h)) for h in history]
-        mean = [float(np.mean(h)) for h in history]
-        canvas.polyline(px(np.arange(n_gen)), py(mean), MEAN, size=2)
-        canvas.polyline(px(np.arange(n_gen)), py(best), BEST, size=2)
+        shown = every >= lo
+        canvas.points(px(gens[shown]), py(every[shown]), DOT, size=2)
+        drawn = np.isfinite(best)
+        g = np.arange(n_gen)[drawn]
+        canvas.polyline(px(g), py(np.clip(mean[drawn], lo, hi)), MEAN, size=2)
+        canvas.polyline(px(g), py(best[drawn]), BEST, size=2)
     canvas.text(left + 8, top + 4, "best", BEST)
     canvas.text(left + 8 + 6 * _CHAR_W, top + 4, "mean", MEAN)
     canvas.text(4, 4, "fitness", AXIS)

@@ -189,6 +189,14 @@ def test_fitness_graph_draws_dots_best_and_mean():
         m = np.flatnonzero(np.all(img[:, x] == MEAN, axis=1))
         assert len(b) and len(m) and b.mean() < m.mean()
     assert np.array_equal(read_png(encode_png(img)), img)
+    # One catastrophic individual (a blow-up, NaN) does not squash the graph.
+    spoiled = [h.copy() for h in history]
+    spoiled[10][3], spoiled[20][0] = -8e122, np.nan
+    img2 = render_fitness_graph(spoiled, 320, 200)
+    for x in range(160, 300, 10):
+        b1 = np.flatnonzero(np.all(img[:, x] == BEST, axis=1))
+        b2 = np.flatnonzero(np.all(img2[:, x] == BEST, axis=1))
+        assert abs(b1.mean() - b2.mean()) <= 3
     empty = render_fitness_graph([], 100, 80)
     assert empty.shape == (80, 100, 4)
 
@@ -234,7 +242,7 @@ def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
     assert (broken / "best.json").read_text() == (whole / "best.json").read_text()
 
 
-@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "stdin"])
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "stdin", "SIGTERM+SIGINT"])
 def test_stop_exits_130_with_a_resumable_checkpoint(worm_file, tmp_path, how):
     out = tmp_path / "run"
     args = [worm_file, "--out", out, "--population", 6, "--generations", 1000, "--seconds", 1.0,
@@ -249,7 +257,8 @@ def test_stop_exits_130_with_a_resumable_checkpoint(worm_file, tmp_path, how):
             proc.stdin.close()
             proc.stdin = None
         else:
-            proc.send_signal(getattr(signal, how))
+            for name in how.split("+"):
+                proc.send_signal(getattr(signal, name))
         rest, err = proc.communicate(timeout=30)
     finally:
         proc.kill()
