@@ -45,7 +45,7 @@ CAMERA_PITCH = math.radians(12.0)
 """The follow camera looks down this much, so the ground's top shows."""
 CAMERA_SMOOTHING = 1.0
 """seconds: the follow camera tracks the creature's centre averaged over this window."""
-CAMERA_MARGIN = 1.3
+CAMERA_MARGIN = 1.15
 """The follow camera's picture is this much wider than the creature's farthest reach."""
 
 
