@@ -323,6 +323,9 @@ def build_rig(context, creature, model, frames, start):
     owner = np.full(model.n_points, -1)
     owner[points] = first // 2
     for b, name in enumerate(names):
+        # A group already named after a bone would pull its vertices too: the bone's is fresh.
+        if name in creature.vertex_groups:
+            creature.vertex_groups.remove(creature.vertex_groups[name])
         group = creature.vertex_groups.new(name=name)
         members = np.flatnonzero(owner == b).tolist()
         if members:
