@@ -410,6 +410,24 @@ def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind)
     assert scene_state(creature) == before
 
 
+@pytest.mark.parametrize("choice, message", [
+    ("none", "ground is set to an object, but no ground object is chosen"),
+    ("itself", "biped cannot be its own ground"),
+    ("flat mesh", "ground object hills has no extent along biped's X axis"),
+])
+def test_a_missing_or_unusable_ground_object_is_refused(best_json, make_mesh, choice, message):
+    creature = add_biped(best_json)
+    ground = {"none": None, "itself": creature,
+              "flat mesh": make_mesh("hills", [(0, 0, 0), (0, 1, 0.5)], [(0, 1)])}[choice]
+    bpy.context.view_layer.objects.active = creature
+    creature.creeper_bake.ground = 'OBJECT'
+    creature.creeper_bake.ground_object = ground
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match=re.escape(message)):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
 def test_a_stored_genome_that_is_not_json_is_refused(best_json):
     creature = add_biped(None, name="broken")
     creature.creeper.best_genome = best_json.read_text()[:100]
