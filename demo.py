@@ -38,8 +38,9 @@ def parse_args(argv=None):
                         help="output folder (default: out/demo in this folder)")
     parser.add_argument("--creature", default="biped",
                         help="a bundled creature: a model name in models/ (default: biped)")
-    parser.add_argument("--generations", type=int, default=50)
-    parser.add_argument("--population", type=int, default=50)
+    parser.add_argument("--generations", type=int, default=50, help="default: 50")
+    parser.add_argument("--population", type=int, default=50,
+                        help="individuals per generation (default: 50, the paper's)")
     parser.add_argument("--trial-seconds", type=float, default=30.0,
                         help="simulated seconds per individual per generation (paper: 30)")
     parser.add_argument("--seed", type=int, default=0, help="evolution seed")
@@ -47,9 +48,9 @@ def parse_args(argv=None):
                         help="evolution processes (0: one per core)")
     parser.add_argument("--bake-seconds", type=float, default=10.0,
                         help="seconds of gait to bake and render")
-    parser.add_argument("--fps", type=int, default=24)
+    parser.add_argument("--fps", type=int, default=24, help="frame rate of the bake (default: 24)")
     parser.add_argument("--resolution", type=int, nargs=2, default=(960, 540),
-                        metavar=("WIDTH", "HEIGHT"))
+                        metavar=("WIDTH", "HEIGHT"), help="render size (default: 960 540)")
     parser.add_argument("--no-video", action="store_true", help="PNG frames only")
     args = parser.parse_args(argv)
     models = sorted(n[:-4] for n in os.listdir(os.path.join(REPO, "models")) if n.endswith(".txt"))
@@ -60,6 +61,8 @@ def parse_args(argv=None):
             parser.error(f"--{name} must be at least 1")
     if args.bake_seconds <= 0 or args.trial_seconds <= 0:
         parser.error("--bake-seconds and --trial-seconds must be positive")
+    if min(args.resolution) < 4:
+        parser.error("--resolution must be at least 4 by 4 pixels")
     return args
 
 
