@@ -85,6 +85,7 @@ def test_settings_round_trip_through_json():
     assert back == s
     assert ev.EvolveSettings().population == 50 and ev.EvolveSettings().mu_cross == 0.001
     assert ev.EvolveSettings().mu_mut == 0.1 and ev.EvolveSettings().elites == 3
+    assert ev.EvolveSettings().control.max_delta == ev.MUSCLE_MAX_DELTA == 0.1
 
 
 @pytest.mark.parametrize("change, message", [
