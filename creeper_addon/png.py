@@ -135,7 +135,7 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
     def py(f):
         return bottom - (np.asarray(f, float) - lo) / (hi - lo) * (bottom - top)
 
-    y_ticks = nice_ticks(lo, hi)
+    y_ticks = nice_ticks(lo, hi, max_ticks=9)
     y_step = float(y_ticks[1] - y_ticks[0]) if len(y_ticks) > 1 else 1.0
     for value in y_ticks:
         y = float(py(value))

@@ -167,6 +167,10 @@ def test_output_files_describe_the_run(worm, tmp_path):
     best = load_genome(tmp_path / "best.json", worm)
     assert best.fitness == max(events[-1]["fitness"]) and best.generation == 2
     assert best.hidden == 4 and best.seconds == 1.0
+    # What a replay (simulate --genome, Bake) reads back from it: the run's own settings.
+    assert best.physics == run.settings.physics and best.control == run.settings.control
+    assert best.terrain_params == run.settings.terrain
+    assert best.energy_weight == run.settings.energy_weight
     # The champion replays: the same genome on the same terrain walks the same distance.
     f, _, _ = ev.Evaluator(worm, run.settings, 1).evaluate(np.tile(best.genes, (6, 1)), 2)
     assert f[int(np.argmax(events[-1]["fitness"]))] == best.fitness
