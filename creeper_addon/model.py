@@ -95,8 +95,9 @@ class Model:
 
     @property
     def body_length(self) -> float:
-        """Extent of the drawn model along x, metres: the unit of "body lengths"."""
-        return float(np.ptp(self.points[:, 0])) if self.n_points else 0.0
+        """The larger extent of the drawn model, along x or y, metres: the unit of "body lengths"
+        (a biped's height, a quadruped's length)."""
+        return float(np.ptp(self.points, axis=0).max()) if self.n_points else 0.0
 
     def summary(self) -> str:
         fixed = int(self.fixed.sum())

@@ -17,9 +17,10 @@ from .terrain import TerrainBatch
 
 @dataclass(frozen=True)
 class PhysicsParams:
-    dt: float = 1.0 / 120.0
-    """seconds per step. Eq. 3 corrects a fixed share of a line's error per step whatever dt is,
-    so the step sets accuracy, not stability; 1/120 s divides the common frame rates 24, 30, 60."""
+    dt: float = 1.0 / 240.0
+    """seconds per step. Eq. 3 makes a line a spring of stiffness r m / dt², so the step sets how
+    stiff bodies are: at 1/240 s the bundled creatures stand with lines within about 1% of their
+    drawn length (at 1/120 s they sag by 5% and fold). 1/240 s divides the frame rates 24, 30, 60."""
     gravity: float = 9.81
     """m/s², magnitude; gravity pulls -y."""
     drag: float = 0.1
@@ -53,8 +54,12 @@ class PhysicsParams:
             raise ValueError("terrain_segments must be between 1 and 64")
 
 
-MAX_JOINT_GAIN = 3.0
+MAX_JOINT_GAIN = 1.6
 """Largest sum of eq. 3 rigidities at one point (see Body.gain)."""
+MAX_ERROR = 0.1
+"""Largest length error eq. 3 acts on, as a share of the drawn length: the strength of a line."""
+MAX_TURN_PER_STEP = 0.5
+"""radians: the fastest a line may turn in one step (see step)."""
 
 
 class Body:
@@ -73,11 +78,12 @@ class Body:
         self.rigidity = model.rigidity.copy()
         # Every line corrects its error at once (a Jacobi sweep), so a point held by k lines gets
         # k corrections: eq. 3 is stable for r < 4 on one line, and about k r < 4 at a point of k
-        # lines. Lines at crowded joints are softened to keep k r <= 3; both ends still get equal
+        # lines; worse, the worst-case mode of a joint grows up to about twice the sum of its
+        # rigidities. Lines at crowded joints are softened to keep k r <= 1.6; both ends get equal
         # and opposite forces, so momentum is kept.
         degree = np.bincount(model.lines.ravel(), minlength=model.n_points)
-        crowd = np.maximum(degree[self.line_i], degree[self.line_j])
-        self.gain = np.minimum(self.rigidity, MAX_JOINT_GAIN / crowd)
+        self.crowd = np.maximum(degree[self.line_i], degree[self.line_j])
+        self.gain = np.minimum(self.rigidity, MAX_JOINT_GAIN / self.crowd)
         self.muscle_lines = np.flatnonzero(model.muscle)
         # Lines a point belongs to are skipped by its self-collision test.
         own = np.zeros((self.n_points, self.n_lines), dtype=bool)
@@ -148,6 +154,11 @@ class StepPlan:
         self.weight = np.broadcast_to(body.mass * params.gravity, (n, p))
         # Eq. 3's gain r / t² per line: a = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt ** 2, (n, n_lines)).ravel()
+        self.error_high = np.broadcast_to(MAX_ERROR * body.rest_length, (n, n_lines)).ravel()
+        self.error_low = -self.error_high
+        # The spin brake of a line, per second, shared out like the gains so that the brakes of
+        # all lines at a point never sum to more than the excess.
+        self.brake_gain = np.broadcast_to(1.0 / (body.crowd * params.dt), (n, n_lines)).ravel()
 
 
 def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsParams) -> State:
@@ -165,12 +176,24 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     d = pos.take(fj, axis=1) - pos.take(fi, axis=1)
     length = np.sqrt(d[0] * d[0] + d[1] * d[1])
     u = d / np.maximum(length, 1e-12)
-    dv = (vel.take(fj, axis=1) - vel.take(fi, axis=1)) * u
-    rate = dv[0] + dv[1]
+    dv = vel.take(fj, axis=1) - vel.take(fi, axis=1)
+    along = dv * u
+    rate = along[0] + along[1]
     w = inv_mass.take(fi) + inv_mass.take(fj)
     # A line with both ends held or fixed moves nothing and pushes on nothing.
-    force = plan.gain * (state.target_length.ravel() - length - rate * dt) / np.where(w > 0, w, np.inf)
-    f = (force * u).reshape(2, n, -1)
+    share = 1.0 / np.where(w > 0, w, np.inf)
+    error = np.minimum(np.maximum(state.target_length.ravel() - length, plan.error_low), plan.error_high)
+    force = plan.gain * (error - rate * dt) * share
+    f = force * u
+    # The explicit step cannot follow a line turning by more than about a radian per step: brake
+    # any line spinning faster than MAX_TURN_PER_STEP back to that rate (equal and opposite, so
+    # momentum is kept). Gaits never come near it; random drives that pump energy in would.
+    spin2 = dv[0] * dv[0] + dv[1] * dv[1]
+    limit2 = (MAX_TURN_PER_STEP / dt) ** 2 * (length * length)
+    if np.any(spin2 > limit2):
+        brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
+        f -= dv * (brake * plan.brake_gain * share)
+    f = f.reshape(2, n, -1)
     point_force = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=2).ravel(),
                               minlength=2 * plan.n_flat).reshape(2, n, p)
 

@@ -19,9 +19,10 @@ TERRAIN_END = 420.0
 """metres: beyond any walker's reach in 30 s (14 m/s is far past a sprinting human)."""
 TERRAIN_SPACING = 0.25
 """metres between the points of a generated terrain."""
-FLAT_START = (-1.0, 2.0)
-"""metres: random terrain blends in from level ground over this x range, so every trial starts
-standing on flat ground at the drawn pose."""
+LEVEL_UNTIL = 2.0
+"""metres: random terrain is level up to here, so every trial starts on flat ground in the drawn
+pose (draw creatures around the origin), then blends in over BLEND metres."""
+BLEND = 2.0
 
 
 class TerrainError(ValueError):
@@ -108,11 +109,10 @@ def random_terrain(params: TerrainParams, seed: int) -> Terrain:
     small = _value_noise(x, params.bump_length / 4, rng)
     r = params.roughness
     height = params.bump_height * (math.sqrt(1 - r * r) * big + r * small)
-    ramp = np.clip((x - FLAT_START[0]) / (FLAT_START[1] - FLAT_START[0]), 0.0, 1.0)
+    ramp = np.clip((x - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
     height *= ramp * ramp * (3 - 2 * ramp)
-    height += math.tan(math.radians(params.slope)) * np.maximum(x, 0.0)
-    return Terrain(np.column_stack([x, height - height[np.searchsorted(x, 0.0)]]),
-                   source=f"random terrain (seed {seed})")
+    height += math.tan(math.radians(params.slope)) * np.maximum(x - LEVEL_UNTIL, 0.0)
+    return Terrain(np.column_stack([x, height]), source=f"random terrain (seed {seed})")
 
 
 def _value_noise(x, knot_spacing, rng):
@@ -168,40 +168,50 @@ class TerrainBatch:
         min_dx = min(float(np.min(np.diff(t.x))) for t in terrains)
         self.cell = max(min(TERRAIN_SPACING, min_dx), (x1 - self.x0) / 2_000_000)
         self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
-        # Pad every polyline to the same length with level points beyond its end.
-        xs = np.empty((self.n, n_pts + 1))
-        ys = np.empty((self.n, n_pts + 1))
+        self.inv_cell = 1.0 / self.cell
         cell_edges = self.x0 + self.cell * np.arange(self.n_cells + 1)
-        first = np.empty((self.n, self.n_cells), dtype=np.int64)
+        segs = [np.searchsorted(t.x, cell_edges, side="right") - 1 for t in terrains]
+        per_cell = max(int(np.max(np.diff(np.maximum(seg, 0)))) + 1 for seg in segs)
+        # Pad every polyline with level points far beyond its end, enough that walking a cell's
+        # segments (segment_of) never leaves its own row.
+        stride = n_pts + per_cell
+        xs = np.empty((self.n, stride))
+        ys = np.empty((self.n, stride))
+        first = np.empty((self.n, self.n_cells), dtype=np.intp)
         top = np.empty((self.n, self.n_cells))
-        per_cell = 1
-        for n, t in enumerate(terrains):
+        for n, (t, seg) in enumerate(zip(terrains, segs)):
             k = len(t.points)
-            pad = n_pts + 1 - k
             xs[n, :k] = t.x
             ys[n, :k] = t.y
-            xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, pad + 1)
+            xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
             ys[n, k:] = t.y[-1]
-            seg = np.clip(np.searchsorted(xs[n], cell_edges, side="right") - 1, 0, n_pts - 1)
-            first[n] = seg[:-1] + n * (n_pts + 1)
-            per_cell = max(per_cell, int(np.max(seg[1:] - seg[:-1])) + 1)
+            first[n] = np.clip(seg[:-1], 0, k - 2) + n * stride
             # Highest ground over each cell: the segment ends inside it and its two edges.
-            edge_h = np.interp(cell_edges, xs[n], ys[n])
+            edge_h = np.interp(cell_edges, t.x, t.y)
             top_cell = np.maximum(edge_h[:-1], edge_h[1:])
-            inside = np.searchsorted(cell_edges, xs[n, :k], side="right") - 1
+            inside = np.searchsorted(cell_edges, t.x, side="right") - 1
             ok = (inside >= 0) & (inside < self.n_cells)
-            np.maximum.at(top_cell, inside[ok], ys[n, :k][ok])
+            np.maximum.at(top_cell, inside[ok], t.y[ok])
             top[n] = top_cell
-        self.stride = n_pts + 1
+        self.stride = stride
         self.xs = xs.ravel()
         self.ys = ys.ravel()
         self.first_segment = first.ravel()
         self.cell_top = top.ravel()
         self.segments_per_cell = per_cell
+        self.min_segment = min_dx
+        # Highest ground within one cell of each cell: bounds the ground under any motion that
+        # starts in the cell and moves less than a cell.
+        near = top.copy()
+        near[:, 1:] = np.maximum(near[:, 1:], top[:, :-1])
+        near[:, :-1] = np.maximum(near[:, :-1], top[:, 1:])
+        self.cell_top_near = near.ravel()
         self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
 
     def cell_of(self, x):
-        return np.clip(((x - self.x0) / self.cell).astype(np.int64), 0, self.n_cells - 1)
+        """Cell index of each x (clamped to the grid), not yet offset by the individual."""
+        s = (x - self.x0) * self.inv_cell
+        return np.minimum(np.maximum(s, 0.0), self.n_cells - 1).astype(np.intp)
 
     def segment_of(self, x, flat_cell):
         """Flat index of the segment under each x, given its flat cell index."""
@@ -213,9 +223,10 @@ class TerrainBatch:
     def height_at(self, x):
         """Ground height (N, P) under positions x (N, P)."""
         flat_cell = self.cell_of(x) + self.base_cell
-        return self._height_on(self.segment_of(x, flat_cell), x)
+        return self.height_on(self.segment_of(x, flat_cell), x)
 
-    def _height_on(self, seg, x):
+    def height_on(self, seg, x):
+        """Height at x of the line through flat segment `seg`."""
         ax, ay = self.xs[seg], self.ys[seg]
         bx, by = self.xs[seg + 1], self.ys[seg + 1]
         return ay + (by - ay) * (x - ax) / (bx - ax)

@@ -111,13 +111,13 @@ def test_dropped_from_500_m_never_ends_a_step_below_the_ground(terrain):
     body, ground, params, plan, state = world(model, [terrain], drag=0.0)
     state.pos[1] += 500
     fastest = 0.0
-    for _ in range(int(12 / params.dt)):
+    for _ in range(int(14 / params.dt)):
         state = step(state, plan, ground, params)
         fastest = max(fastest, float(np.abs(state.vel).max()))
         depth = terrain.height_at(state.x[0]) - state.y[0]
         assert depth.max() <= 1e-9, "a point ended a step below the ground"
     assert fastest > 95
-    assert state.contact.all()
+    assert state.contact.sum() >= 2 and np.abs(state.vel).max() < 0.1, "it came to rest on the ground"
 
 
 def random_body(rng, n_points):

@@ -1,0 +1,69 @@
+"""The engine's command line (DESIGN.md §4), run as a user runs it."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parent.parent
+BIPED = str(ROOT / "models" / "biped.txt")
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "creeper_addon", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_validate_summarises_a_good_model():
+    r = run("validate", BIPED)
+    assert r.returncode == 0 and "biped" in r.stdout and "muscles" in r.stdout
+
+
+def test_validate_reports_file_and_line_without_traceback(tmp_path):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("point 0 0\npoint 1 0\nline 0 7\n")
+    r = run("validate", str(bad))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"{bad}:3: line 0 refers to point 7, but the points are numbered 0 to 1"
+
+
+def test_simulate_writes_a_trajectory(tmp_path):
+    out = tmp_path / "traj.json"
+    r = run("simulate", BIPED, "--seconds", "2", "--fps", "25", "--terrain", "rough", "--seed", "3",
+            "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    traj = json.loads(out.read_text())
+    assert traj["fps"] == 25 and len(traj["frames"]) == 51
+    assert len(traj["frames"][0]) == 2 * len(traj["names"]) == 22
+    assert len(traj["touch"]) == 51 and set(sum(traj["touch"], [])) <= {0, 1}
+    assert traj["terrain"][0][0] < 0 < traj["terrain"][-1][0]
+    assert isinstance(traj["distance"], float) and isinstance(traj["fitness"], float)
+    again = tmp_path / "again.json"
+    run("simulate", BIPED, "--seconds", "2", "--fps", "25", "--terrain", "rough", "--seed", "3",
+        "--out", str(again))
+    assert again.read_text() == out.read_text()
+
+
+def test_simulate_with_gravity_off_floats(tmp_path):
+    out = tmp_path / "t.json"
+    assert run("simulate", BIPED, "--seconds", "1", "--gravity", "0", "--drag", "0", "--out",
+               str(out)).returncode == 0
+    frames = json.loads(out.read_text())["frames"]
+    assert min(frames[-1][1::2]) > 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["simulate", "nope.txt"], "nope.txt: cannot read model"),
+    (["simulate", BIPED, "--seconds", "-3"], "seconds must be a number > 0"),
+    (["simulate", BIPED, "--terrain", "nowhere.json"], "nowhere.json: cannot read terrain"),
+    (["simulate", BIPED, "--genome", "nowhere.json"], "nowhere.json"),
+    (["simulate", BIPED, "--gravity", "nan"], "gravity must be a number"),
+    (["frobnicate"], "invalid choice"),
+])
+def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
+    r = run(*args)
+    assert r.returncode == 2
+    assert message in r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
