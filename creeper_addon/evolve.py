@@ -160,11 +160,11 @@ def terrain_seed(seed: int, generation: int, index: int) -> int:
 
 # --- evaluation ------------------------------------------------------------------------------
 
-MAX_SPEED = 100.0
-"""m/s: no creature walks this fast; a rollout that moved its centre of mass further than this
-speed allows, or whose lines ended stretched beyond MAX_STRETCH, has left the range where the
-physics means anything."""
-MAX_STRETCH = 4.0
+MAX_SPEED = 10.0
+"""m/s: no stick figure walks this fast on average; a rollout that moved its centre of mass
+further than this speed allows, or whose lines ended stretched beyond MAX_STRETCH times their drawn
+length (muscles stop at 1.4), has left the range where the physics means anything."""
+MAX_STRETCH = 2.0
 
 
 def broken_free(model, result, seconds: float) -> np.ndarray:

@@ -146,7 +146,7 @@ def test_a_numerical_blow_up_scores_nothing(worm):
     result = rollout(worm, network_for(worm, genes, 4), [flat_terrain()] * 3, 1.0)
     assert ev.broken_free(worm, result, 1.0).tolist() == [True] * 3
     result.final.x[1] *= 1e6                  # torn apart: lines 10^6 times their length
-    result.distance[2] = 1e9                  # flung away faster than any gait
+    result.distance[2] = 11.0                 # 11 m in 1 s: flung, not walked
     assert ev.broken_free(worm, result, 1.0).tolist() == [True, False, False]
 
 
