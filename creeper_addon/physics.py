@@ -11,7 +11,9 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from . import selfcontact
 from .model import Model
+from .selfcontact import SelfContactPlan
 from .terrain import TerrainBatch
 
 
@@ -107,7 +109,16 @@ class State:
     contact: np.ndarray
     """(N, P) bool: the touch sensor; a point in contact is held where it touched."""
     contact_normal: np.ndarray
-    """(2, N, P): unit normal of the ground at the contact, pointing away from it."""
+    """(2, N, P): unit normal of the ground (or body line) at the contact, pointing away from it."""
+    contact_line: np.ndarray
+    """(N, P) int: the body line a point sticks to (self-collision), -1 for none."""
+    contact_u: np.ndarray
+    """(N, P): where along that line, 0 at its first point and 1 at its second."""
+
+    @property
+    def touch(self) -> np.ndarray:
+        """(N, P) bool: the touch sensor of each point, on the ground or on the body."""
+        return self.contact | (self.contact_line >= 0)
 
     @property
     def x(self) -> np.ndarray:
@@ -131,7 +142,8 @@ def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> St
     pos[1] += (lift + params.clearance)[:, None]
     return State(pos=pos, vel=np.zeros((2, n, p)),
                  target_length=np.broadcast_to(body.rest_length, (n, body.n_lines)).copy(),
-                 contact=np.zeros((n, p), dtype=bool), contact_normal=np.zeros((2, n, p)))
+                 contact=np.zeros((n, p), dtype=bool), contact_normal=np.zeros((2, n, p)),
+                 contact_line=np.full((n, p), -1, dtype=np.intp), contact_u=np.zeros((n, p)))
 
 
 class StepPlan:
@@ -159,6 +171,7 @@ class StepPlan:
         # The spin brake of a line, per second, shared out like the gains so that the brakes of
         # all lines at a point never sum to more than the excess.
         self.brake_gain = np.broadcast_to(1.0 / (body.crowd * params.dt), (n, n_lines)).ravel()
+        self.self_contact = SelfContactPlan(body, n) if params.self_collision else None
 
 
 def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsParams) -> State:
@@ -196,6 +209,17 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     f = f.reshape(2, n, -1)
     point_force = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=2).ravel(),
                               minlength=2 * plan.n_flat).reshape(2, n, p)
+    contact_line, contact_u = state.contact_line, state.contact_u
+    released = None
+    if plan.self_contact is not None:
+        released_from = state.contact_line.ravel()
+        contact_line = contact_line.copy()
+        held_force, stuck, pressing = selfcontact.contact_forces(
+            pos, vel, inv_mass, contact_line.ravel(), contact_u.ravel(),
+            state.contact_normal.reshape(2, -1), plan.self_contact, dt)
+        point_force += held_force.reshape(2, n, p)
+        released = stuck[~pressing]
+        contact_line.ravel()[released] = -1
 
     # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
     contact = state.contact
@@ -211,8 +235,19 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     # Eqs. 1–2.
     new_pos = state.pos + state.vel * dt + acc * (0.5 * dt * dt)
     new_vel = state.vel + acc * dt
+    if released is not None and released.size:
+        selfcontact.release(new_pos.reshape(2, -1), released, released_from[released],
+                            contact_u.ravel()[released], state.contact_normal.reshape(2, -1),
+                            plan.self_contact)
     new = State(pos=new_pos, vel=new_vel, target_length=state.target_length,
-                contact=contact.copy(), contact_normal=state.contact_normal.copy())
+                contact=contact.copy(), contact_normal=state.contact_normal.copy(),
+                contact_line=contact_line, contact_u=contact_u.copy())
+    if plan.self_contact is not None:
+        eligible = free.ravel() & (contact_line.ravel() < 0)
+        eligible[released] = False
+        selfcontact.collide(pos, new_pos.reshape(2, -1), new_vel.reshape(2, -1), inv_mass,
+                            eligible, contact_line.ravel(), new.contact_u.ravel(),
+                            new.contact_normal.reshape(2, -1), plan.self_contact)
     _collide_terrain(state.pos, new, free, plan, ground, params)
     return new
 
@@ -287,3 +322,4 @@ def _collide_terrain(old_pos, new: State, free, plan: StepPlan, ground: TerrainB
     normal[1, idx] = (nrm_y / norm)[stop]
     new.vel.reshape(2, -1)[:, idx] = 0.0
     new.contact.ravel()[idx] = True
+    new.contact_line.ravel()[idx] = -1

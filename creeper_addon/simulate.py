@@ -99,7 +99,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             new_filtered = filtered + control.length_filter * (measured - filtered)
             inputs = np.concatenate([(new_filtered - rest) / length_scale,
                                      (new_filtered - filtered) / delta_scale,
-                                     state.contact.astype(np.float64)], axis=1)
+                                     state.touch.astype(np.float64)], axis=1)
             filtered = new_filtered
             out = controller.forward(inputs, s * dt)
             if previous_out is not None:
@@ -134,7 +134,7 @@ class _Recorder:
         self.frames = np.empty((n_frames, n, p, 2))
         self.touch = np.empty((n_frames, n, p), dtype=bool)
         self.frames[0, ..., 0], self.frames[0, ..., 1] = start.x, start.y
-        self.touch[0] = start.contact
+        self.touch[0] = start.touch
         self.next = 1
 
     def add(self, s, before: State, after: State):
@@ -146,7 +146,7 @@ class _Recorder:
             w = min(max((t - s * self.dt) / self.dt, 0.0), 1.0)
             self.frames[self.next, ..., 0] = before.x + w * (after.x - before.x)
             self.frames[self.next, ..., 1] = before.y + w * (after.y - before.y)
-            self.touch[self.next] = after.contact if w > 0.5 else before.contact
+            self.touch[self.next] = (after if w > 0.5 else before).touch
             self.next += 1
 
     def result(self):

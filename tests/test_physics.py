@@ -194,3 +194,52 @@ def test_muscle_targets_are_held_within_their_limits():
     rest = model.rest_length[model.muscle]
     target = result.final.target_length[:, model.muscle]
     assert np.allclose(target, control.min_ratio * rest)
+
+
+def bar_and_dumbbell(bar_mass):
+    """A bar from (-1, 1) to (1, 1) and a dumbbell above it: two pieces, which validation would
+    refuse for a creature but physics takes."""
+    return Model("bar", [[-1, 1], [1, 1], [-0.2, 1.6], [0.25, 1.5]], [[0, 1], [2, 3]],
+                 mass=[bar_mass, bar_mass, 1, 1])
+
+
+def test_self_collision_holds_a_body_on_its_own_line():
+    model = bar_and_dumbbell(np.inf)
+    for self_collision, lands_on in ((True, 1.0), (False, 0.0)):
+        body, ground, params, plan, state = world(model, [flat_terrain()],
+                                                  self_collision=self_collision)
+        state.pos[:] = model.points.T[:, None, :]
+        lowest = np.inf
+        for _ in range(int(3 / params.dt)):
+            state = step(state, plan, ground, params)
+            lowest = min(lowest, float(state.y[0, 2:].min()))
+        assert state.y[0, 2:] == pytest.approx([lands_on, lands_on], abs=0.01)
+        assert state.touch[0, 2:].all()
+        if self_collision:
+            assert lowest > 1 - 0.01 and (state.contact_line[0, 2:] == 0).all()
+
+
+def test_self_collision_conserves_momentum():
+    model = bar_and_dumbbell(3.0)
+    body, ground, params, plan, state = world(model, [flat_terrain()], self_collision=True,
+                                              gravity=0.0, drag=0.0)
+    state.pos[:] = model.points.T[:, None, :] + np.array([0, 20])[:, None, None]
+    state.vel[1, 0, 2:] = -4.0
+    state.vel[0, 0, 2:] = 0.5
+    p0 = (state.vel * model.mass).sum(axis=2)
+
+    def kinetic(s):
+        return float(0.5 * (s.vel ** 2 * model.mass).sum())
+
+    energy0 = kinetic(state)
+    touched = False
+    for _ in range(int(1 / params.dt)):
+        state = step(state, plan, ground, params)
+        touched |= bool(state.touch[0, 2:].any())
+        assert np.allclose((state.vel * model.mass).sum(axis=2), p0, rtol=0, atol=1e-9)
+    assert touched, "the dumbbell hit the bar"
+    a, b = state.pos[:, 0, 0], state.pos[:, 0, 1]
+    e = (b - a) / np.hypot(*(b - a))
+    height = [e[0] * (state.y[0, k] - a[1]) - e[1] * (state.x[0, k] - a[0]) for k in (2, 3)]
+    assert min(height) > -0.01, "and did not pass through it"
+    assert kinetic(state) < 0.9 * energy0, "an inelastic collision loses energy"
