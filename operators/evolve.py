@@ -18,6 +18,7 @@ import secrets
 import bpy
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon.evolve import EvolveSettings
 from . import graph, mesh_model
 from .evolve_process import EvolveProcess
 
@@ -27,6 +28,15 @@ MODEL_FILE = "model.txt"
 CHECKPOINT_FILE = "checkpoint.json"
 TIMER_SECONDS = 0.25
 
+# Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
+SETTINGS_FLAGS = {
+    "population": "--population", "generations": "--generations", "seconds": "--seconds",
+    "energy_weight": "--energy-weight", "bump_height": "--bump-height",
+    "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
+    "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
+    "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
+}
+
 PRESETS = {
     'PAPER': ("Paper", "The paper's settings: 50 individuals, 30 s per trial", {}),
     'QUICK': ("Quick Look", "A small, short run to see whether a design can move at all",
@@ -34,6 +44,29 @@ PRESETS = {
     'LONG': ("Long Run", "A large population over many generations, for a final gait",
              {"population": 100, "generations": 300}),
 }
+
+
+# Module functions, not methods: bpy 4.2 as a Python module crashes at interpreter exit when a
+# registered PropertyGroup class carries Python methods.
+def settings_flags(settings, resume=False) -> list[str]:
+    """The settings as `evolve` command-line flags. A resumed run keeps the settings it was made
+    with, except those that do not change what a generation computes."""
+    out = []
+    for name, flag in SETTINGS_FLAGS.items():
+        value = getattr(settings, name)
+        if (resume and name not in EvolveSettings.RESUMABLE) or (name == "workers" and value == 0):
+            continue
+        out += [flag, repr(value)]
+    return out
+
+
+def apply_preset(settings, key: str) -> None:
+    values = PRESETS[key][2]
+    for name in SETTINGS_FLAGS:
+        if name in ("seed", "workers"):
+            continue
+        default = settings.bl_rna.properties[name].default
+        setattr(settings, name, values.get(name, default))
 
 
 def runs_root() -> str:
@@ -93,7 +126,7 @@ def new_run_dir(obj) -> str:
 def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -> list[str]:
     """The engine command line for a run of `settings` (an Object.creeper)."""
     return ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
-            *settings.flags(resume), *(["--resume"] if resume else [])]
+            *settings_flags(settings, resume), *(["--resume"] if resume else [])]
 
 
 def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
@@ -344,7 +377,7 @@ class CREEPER_OT_settings_preset(bpy.types.Operator):
         return context.active_object is not None and context.active_object.type == 'MESH'
 
     def execute(self, context):
-        context.active_object.creeper.apply_preset(self.preset)
+        apply_preset(context.active_object.creeper, self.preset)
         return {'FINISHED'}
 
 

@@ -3,7 +3,8 @@
 find_python() {  # find_python 3.13 -> path of a python3.13 (PATH first, then pyenv)
     local v=$1 p
     for p in "$(command -v "python$v" 2>/dev/null)" "$HOME"/.pyenv/versions/"$v"*/bin/python"$v"; do
-        if [ -n "$p" ] && [ -x "$p" ]; then echo "$p"; return 0; fi
+        # pyenv's shims exist for every version but fail for those not selected: try each.
+        if [ -n "$p" ] && [ -x "$p" ] && "$p" -c "" 2>/dev/null; then echo "$p"; return 0; fi
     done
     echo "error: Python $v not found (install it, e.g. with pyenv)" >&2
     return 1

@@ -6,7 +6,7 @@ from bpy.props import (EnumProperty, FloatProperty, IntProperty, PointerProperty
                        StringProperty)
 
 from ..creeper_addon.evolve import EvolveSettings
-from ..operators.evolve import PRESETS
+from ..operators.evolve import PRESETS, SETTINGS_FLAGS
 
 _DEFAULT = EvolveSettings()
 _TERRAIN = _DEFAULT.terrain
@@ -22,13 +22,6 @@ STATUS_ITEMS = [
 ]
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
-SETTINGS_FLAGS = {
-    "population": "--population", "generations": "--generations", "seconds": "--seconds",
-    "energy_weight": "--energy-weight", "bump_height": "--bump-height",
-    "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
-    "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
-    "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
-}
 
 _RUN = set()  # run state: saved, shown read-only, not animatable
 
@@ -106,25 +99,6 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                        description="Estimated time until the run's last generation")
     graph: PointerProperty(name="Fitness Graph", type=bpy.types.Image, options=_RUN,
                            description="The run's fitness graph (the paper's Figure 7)")
-
-    def flags(self, resume=False) -> list[str]:
-        """The settings as `evolve` command-line flags. A resumed run keeps the settings it was
-        made with, except those that do not change what a generation computes."""
-        out = []
-        for name, flag in SETTINGS_FLAGS.items():
-            value = getattr(self, name)
-            if (resume and name not in EvolveSettings.RESUMABLE) or (name == "workers" and value == 0):
-                continue
-            out += [flag, repr(value)]
-        return out
-
-    def apply_preset(self, key: str) -> None:
-        values = PRESETS[key][2]
-        for name in SETTINGS_FLAGS:
-            if name in ("seed", "workers"):
-                continue
-            default = self.bl_rna.properties[name].default
-            setattr(self, name, values.get(name, default))
 
 
 CLASSES = (CREEPER_PG_settings,)

@@ -20,7 +20,7 @@ def test_defaults_are_the_papers_and_the_engines(walker, ext):
         assert getattr(s, name) == pytest.approx(getattr(engine, field)), name
     for name in ("bump_height", "bump_length", "roughness", "slope"):
         assert getattr(s, name) == pytest.approx(getattr(engine.terrain, name)), name
-    assert s.workers == 0 and "--workers" not in s.flags()
+    assert s.workers == 0 and "--workers" not in ext("operators.evolve").settings_flags(s)
 
 
 def test_every_setting_has_a_tooltip():
@@ -47,12 +47,13 @@ def test_each_object_has_its_own_settings(walker):
     assert second.creeper.population == 50
 
 
-def test_settings_become_the_engines_flags(walker):
+def test_settings_become_the_engines_flags(walker, ext):
+    flags_of = ext("operators.evolve").settings_flags
     s = walker().creeper
     s.population, s.slope, s.workers = 12, 3.5, 2
-    flags = s.flags()
+    flags = flags_of(s)
     assert flags[flags.index("--population") + 1] == "12"
     assert flags[flags.index("--slope") + 1] == "3.5"
     assert flags[flags.index("--workers") + 1] == "2"
     # A resumed run keeps what its checkpoint says, except how long and on how many cores.
-    assert s.flags(resume=True) == ["--generations", str(s.generations), "--workers", "2"]
+    assert flags_of(s, resume=True) == ["--generations", str(s.generations), "--workers", "2"]
