@@ -7,9 +7,11 @@ time step. Inside a step there is no Python loop over individuals, points or lin
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
+
+from .params import Params
 
 from . import selfcontact
 from .model import Model
@@ -18,7 +20,7 @@ from .terrain import TerrainBatch
 
 
 @dataclass(frozen=True)
-class PhysicsParams:
+class PhysicsParams(Params):
     dt: float = 1.0 / 240.0
     """seconds per step. Eq. 3 makes a line a spring of stiffness r m / dt², so the step sets how
     stiff bodies are: at 1/240 s the bundled creatures stand with lines within about 1% of their
@@ -35,15 +37,6 @@ class PhysicsParams:
     0.25 m). A point that would still end below the ground is put back on it."""
     clearance: float = 0.001
     """metres: the creature starts this far above the highest ground under its points."""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "PhysicsParams":
-        known = {f.name: f.type for f in fields(cls)}
-        values = {k: v for k, v in d.items() if k in known}
-        return cls(**values)
 
     def check(self) -> None:
         if not (0 < self.dt <= 0.05):

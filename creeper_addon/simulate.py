@@ -6,9 +6,11 @@ paper's simulation mode (`simulate_trajectory`) is a rollout of one that records
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from .params import Params
 
 from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
@@ -19,10 +21,10 @@ __all__ = ["ControlParams", "PhysicsParams", "Rollout", "rollout", "simulate_tra
 
 
 @dataclass(frozen=True)
-class ControlParams:
+class ControlParams(Params):
     rate_hz: float = 20.0
     """control steps per simulated second: how often the network reads its sensors and acts."""
-    max_delta: float = 0.05
+    max_delta: float = 0.1
     """largest change of a muscle's target length per control step, as a share of its drawn
     length (an output of ±1)."""
     min_ratio: float = 0.6
@@ -31,14 +33,6 @@ class ControlParams:
     length_filter: float = 0.5
     """share of the newly measured muscle length taken into the filtered length each control
     step (1 = no filtering)."""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ControlParams":
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: float(v) for k, v in d.items() if k in known})
 
     def check(self) -> None:
         if not (0 < self.rate_hz <= 1000):

@@ -7,9 +7,11 @@ shape of the terrain is parameterized and is randomly generated for each individ
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from .params import Params
 
 from .fileio import JsonFileError, read_json
 
@@ -30,7 +32,7 @@ class TerrainError(ValueError):
 
 
 @dataclass(frozen=True)
-class TerrainParams:
+class TerrainParams(Params):
     """The parameters random terrain is drawn from."""
 
     bump_height: float = 0.05
@@ -41,14 +43,6 @@ class TerrainParams:
     """0–1: share of small-scale detail (knots a quarter of bump_length apart) in the height."""
     slope: float = 0.0
     """degrees: overall incline, uphill positive."""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "TerrainParams":
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: float(v) for k, v in d.items() if k in known})
 
     def check(self) -> None:
         if not (math.isfinite(self.bump_height) and self.bump_height >= 0):
