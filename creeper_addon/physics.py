@@ -29,6 +29,10 @@ class PhysicsParams(Params):
     """m/s², magnitude; gravity pulls -y."""
     drag: float = 0.1
     """1/s: drag acceleration is -drag × velocity; 0 turns drag off."""
+    muscle_strength: float = 100.0
+    """m/s²: the largest relative acceleration eq. 3 lets a muscle give its two ends. Without a
+    bound a muscle's strength grows as 1/dt² (eq. 3 corrects a share of the error per step), and
+    creatures at small steps jump and tumble instead of walking."""
     self_collision: bool = False
     """also collide points with the body's own lines (the lines they don't belong to)."""
     terrain_segments: int = 3
@@ -45,6 +49,8 @@ class PhysicsParams(Params):
             raise ValueError(f"gravity {self.gravity} must be a magnitude in [0, 1000) m/s²")
         if not (0 <= self.drag < 1 / self.dt):
             raise ValueError(f"drag {self.drag} must be in [0, 1/dt) 1/s")
+        if not (0 < self.muscle_strength < 1e6):
+            raise ValueError(f"muscle strength {self.muscle_strength} must be in (0, 1e6) m/s²")
         if not (1 <= self.terrain_segments <= 64):
             raise ValueError("terrain_segments must be between 1 and 64")
 
@@ -159,7 +165,11 @@ class StepPlan:
         self.weight = np.broadcast_to(body.mass * params.gravity, (n, p))
         # Eq. 3's gain r / t² per line: a = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt ** 2, (n, n_lines)).ravel()
-        self.error_high = np.broadcast_to(MAX_ERROR * body.rest_length, (n, n_lines)).ravel()
+        limit = MAX_ERROR * body.rest_length
+        limit[body.muscle_lines] = np.minimum(
+            limit[body.muscle_lines],
+            params.muscle_strength * params.dt ** 2 / body.gain[body.muscle_lines])
+        self.error_high = np.broadcast_to(limit, (n, n_lines)).ravel()
         self.error_low = -self.error_high
         # The spin brake of a line, per second, shared out like the gains so that the brakes of
         # all lines at a point never sum to more than the excess.
