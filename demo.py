@@ -1,6 +1,6 @@
 """The main job: evolve a bundled creature in real Blender, bake the gait, save the .blend, render it.
 
-    python demo.py [--out DIR] [--creature biped] [--generations 60] [--population 50] ...
+    python demo.py [--out DIR] [--creature quadruped] [--generations 60] [--population 50] ...
 
 Run it with a Python that has the `bpy` module (Blender as a Python module, from PyPI). It loads the
 add-on from this folder and drives it the way a render farm would: `creeper.evolve` runs to the end
@@ -36,8 +36,9 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(prog="python demo.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default=os.path.join(REPO, "out", "demo"),
                         help="output folder (default: out/demo in this folder)")
-    parser.add_argument("--creature", default="biped",
-                        help="a bundled creature: a model name in models/ (default: biped)")
+    parser.add_argument("--creature", default="quadruped",
+                        help="a bundled creature: a model name in models/ (default: quadruped, whose gait "
+                        "reads best on screen)")
     parser.add_argument("--generations", type=int, default=50, help="default: 50")
     parser.add_argument("--population", type=int, default=50,
                         help="individuals per generation (default: 50, the paper's)")
