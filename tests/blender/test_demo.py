@@ -19,7 +19,7 @@ def demo(*args):
 
 def test_demo_fills_one_folder_with_blend_frames_video_and_graph(tmp_path):
     out = tmp_path / "demo"
-    result = demo("--out", str(out), "--generations", "2", "--population", "6",
+    result = demo("--out", str(out), "--creature", "biped", "--generations", "2", "--population", "6",
                   "--trial-seconds", "2", "--bake-seconds", "1", "--fps", str(FPS),
                   "--resolution", "96", "54")
     assert result.returncode == 0, result.stderr + result.stdout
