@@ -69,14 +69,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="throughput figures")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--gait", action="store_true",
-                   help="evolve every bundled creature and tabulate how far it walks")
-    p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+                   help="evolve every bundled creature and tabulate how far it walks (further "
+                   "options: bench --gait --help)")
     return parser
 
 
 def main(argv=None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args, rest = parser.parse_known_args(argv)
+        if args.command == "bench" and args.gait:
+            args.rest = rest
+        elif rest:
+            parser.error(f"unrecognized arguments: {' '.join(rest)}")
         return _COMMANDS[args.command](args)
     except BadInput as e:
         print(str(e), file=sys.stderr)
