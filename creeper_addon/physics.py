@@ -21,10 +21,11 @@ from .terrain import TerrainBatch
 
 @dataclass(frozen=True)
 class PhysicsParams(Params):
-    dt: float = 1.0 / 240.0
+    dt: float = 1.0 / 180.0
     """seconds per step. Eq. 3 makes a line a spring of stiffness r m / dt², so the step sets how
-    stiff bodies are: at 1/240 s the bundled creatures stand with lines within about 1% of their
-    drawn length (at 1/120 s they sag by 5% and fold). 1/240 s divides the frame rates 24, 30, 60."""
+    stiff bodies are: at 1/180 s the bundled creatures stand with lines within 2% of their drawn
+    length (1% at 1/240 s; at 1/120 s they sag by 5% and fold), and a paper-scale evolution fits
+    in about five minutes on two cores. Frames between steps are interpolated."""
     gravity: float = 9.81
     """m/s², magnitude; gravity pulls -y."""
     drag: float = 0.1

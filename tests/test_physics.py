@@ -123,7 +123,7 @@ def test_dropped_from_500_m_never_ends_a_step_below_the_ground(terrain):
 def random_body(rng, n_points):
     points = rng.uniform([-0.5, 0.2], [0.5, 1.2], size=(n_points, 2))
     lines = {(int(rng.integers(k)), k) for k in range(1, n_points)}
-    while len(lines) < 2 * n_points:
+    while len(lines) < min(2 * n_points, n_points * (n_points - 1) // 2):
         i, j = sorted(rng.choice(n_points, 2, replace=False).tolist())
         lines.add((i, j))
     lines = sorted(lines)
