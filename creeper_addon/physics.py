@@ -326,4 +326,7 @@ def _collide_terrain(old_pos, new: State, free, plan: StepPlan, ground: TerrainB
     normal[1, idx] = (nrm_y / norm)[stop]
     new.vel.reshape(2, -1)[:, idx] = 0.0
     new.contact.ravel()[idx] = True
-    new.contact_line.ravel()[idx] = -1
+    if plan.self_contact is not None:
+        # On the ground now, not on a line. (Without self-collision contact_line is the previous
+        # state's own all -1 array, shared rather than copied, so it must not be written.)
+        new.contact_line.ravel()[idx] = -1
