@@ -82,18 +82,24 @@ class _Layer:
         self.theta, self.a, self.s, f = (p[..., i] for i in range(4))
         self.omega = 0.63 * CLOCK_SCALE * f
         self.phase = math.pi * self.s
-        self.log_base = np.log(np.maximum(self.theta + 1.0, _MIN_BASE))
-        self.gain = (6.0 + 3.0 * self.theta) * _HALF_LN2
+        # Per-neuron constants of eqs. 9-12, so that a call is a few operations per function.
+        self.twice_a = 2.0 * self.a
+        self.exp_gain = 2.0 * (self.a + 1.0) * np.log(np.maximum(self.theta + 1.0, _MIN_BASE))
+        self.step_high = self.s + self.theta
+        self.step_low = self.s - self.theta
+        self.tanh_gain = (6.0 + 3.0 * self.theta) * _HALF_LN2
+        self.tanh_shift = self.tanh_gain * self.s
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
-        u = np.sum(x[:, None, :] * self.weights, axis=-1)
-        theta, a, s = self.theta, self.a, self.s
-        f9 = 2.0 * u * a + s
-        f10 = 1.0 - np.exp(np.clip(2.0 * u * (a + 1.0) * self.log_base, -_MAX_LOG, _MAX_LOG))
-        f11 = np.where(u > s + theta, 1.0, np.where(u < s - theta, -1.0, 0.0))
-        f12 = a * np.tanh(self.gain * (u + s))
-        f13 = a * np.cos(self.omega * time_s + self.phase) + theta
-        return np.clip(np.choose(self.kind, (f9, f10, f11, f12, f13)), -1.0, 1.0)
+        # One matrix-vector product per individual, each the same call whatever the batch size.
+        u = np.matmul(self.weights, x[:, :, None])[..., 0]
+        f9 = u * self.twice_a + self.s
+        f10 = 1.0 - np.exp(np.minimum(np.maximum(u * self.exp_gain, -_MAX_LOG), _MAX_LOG))
+        f11 = np.where(u > self.step_high, 1.0, (u < self.step_low) * -1.0)
+        f12 = self.a * np.tanh(u * self.tanh_gain + self.tanh_shift)
+        f13 = self.a * np.cos(self.omega * time_s + self.phase) + self.theta
+        out = np.choose(self.kind, (f9, f10, f11, f12, f13))
+        return np.minimum(np.maximum(out, -1.0), 1.0)
 
 
 class Network:

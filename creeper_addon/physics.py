@@ -100,11 +100,10 @@ class Body:
 
 @dataclass
 class State:
-    """Positions (m) and velocities (m/s) as (2, N, P) arrays (x then y), per-line target lengths
-    (N, L) in metres, and the contacts (N, P)."""
+    """Positions (m) and velocities (m/s) of every point as one (4, N, P) array `motion` (x, y, vx,
+    vy), per-line target lengths (N, L) in metres, and the contacts (N, P)."""
 
-    pos: np.ndarray
-    vel: np.ndarray
+    motion: np.ndarray
     target_length: np.ndarray
     contact: np.ndarray
     """(N, P) bool: the touch sensor; a point in contact is held where it touched."""
@@ -116,17 +115,27 @@ class State:
     """(N, P): where along that line, 0 at its first point and 1 at its second."""
 
     @property
+    def pos(self) -> np.ndarray:
+        """(2, N, P) metres, a view of motion."""
+        return self.motion[:2]
+
+    @property
+    def vel(self) -> np.ndarray:
+        """(2, N, P) m/s, a view of motion."""
+        return self.motion[2:]
+
+    @property
     def touch(self) -> np.ndarray:
         """(N, P) bool: the touch sensor of each point, on the ground or on the body."""
         return self.contact | (self.contact_line >= 0)
 
     @property
     def x(self) -> np.ndarray:
-        return self.pos[0]
+        return self.motion[0]
 
     @property
     def y(self) -> np.ndarray:
-        return self.pos[1]
+        return self.motion[1]
 
     def copy(self) -> "State":
         return State(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
@@ -135,12 +144,12 @@ class State:
 def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> State:
     """Every individual in the drawn pose, at rest, lifted to stand just clear of its ground."""
     n, p = ground.n, body.n_points
-    pos = np.empty((2, n, p))
-    pos[0] = body.model.points[:, 0]
-    pos[1] = body.model.points[:, 1]
-    lift = np.max(np.where(body.movable, ground.height_at(pos[0]) - pos[1], -np.inf), axis=1)
-    pos[1] += (lift + params.clearance)[:, None]
-    return State(pos=pos, vel=np.zeros((2, n, p)),
+    motion = np.zeros((4, n, p))
+    motion[0] = body.model.points[:, 0]
+    motion[1] = body.model.points[:, 1]
+    lift = np.max(np.where(body.movable, ground.height_at(motion[0]) - motion[1], -np.inf), axis=1)
+    motion[1] += (lift + params.clearance)[:, None]
+    return State(motion=motion,
                  target_length=np.broadcast_to(body.rest_length, (n, body.n_lines)).copy(),
                  contact=np.zeros((n, p), dtype=bool), contact_normal=np.zeros((2, n, p)),
                  contact_line=np.full((n, p), -1, dtype=np.intp), contact_u=np.zeros((n, p)))
@@ -153,17 +162,26 @@ class StepPlan:
         self.body = body
         self.n = n
         p, n_lines = body.n_points, body.n_lines
+        # The signed incidence of lines on points (P, L): -1 at a line's first end, +1 at its
+        # second. A matrix product with it takes the difference along every line exactly (one
+        # term at each end, each product exact).
+        incidence = np.zeros((p, n_lines))
+        incidence[body.line_i, np.arange(n_lines)] = -1.0
+        incidence[body.line_j, np.arange(n_lines)] = 1.0
+        self.incidence = incidence
+        self.incidence_abs = np.abs(incidence)
+        # Line forces are summed into points by bincount over both ends of every line, x then y:
+        # in line order, first-end lines before second-end ones, the same sums whatever the
+        # batch. (A matrix product would sum in an order BLAS picks by the batch's shape.)
         base = (np.arange(n) * p)[:, None]
-        self.flat_i = (base + body.line_i).ravel()
-        self.flat_j = (base + body.line_j).ravel()
-        # bincount over both ends of every line (i-ends, then j-ends, for x then y) sums line
-        # forces into points in line order: the same sums whatever the batch size.
-        ends = np.concatenate([base + body.line_i, base + body.line_j], axis=1).ravel()
+        ends = np.concatenate([(base + body.line_i).ravel(), (base + body.line_j).ravel()])
         self.ends_xy = np.concatenate([ends, ends + n * p])
         self.n_flat = n * p
         self.individual_of_point = np.repeat(np.arange(n), p)
+        self.movable = np.broadcast_to(body.movable, (n, p)).ravel()
         self.inv_mass = np.broadcast_to(body.inv_mass, (n, p)).ravel()
-        self.weight = np.broadcast_to(body.mass * params.gravity, (n, p))
+        self.weight = np.broadcast_to(body.mass * params.gravity, (n, p)).ravel()
+        """newtons pulling each movable point down (0 for fixed points)."""
         # Eq. 3's gain r / t² per line: a = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt ** 2, (n, n_lines)).ravel()
         limit = MAX_ERROR * body.rest_length
@@ -172,6 +190,7 @@ class StepPlan:
             params.muscle_strength * params.dt ** 2 / body.gain[body.muscle_lines])
         self.error_high = np.broadcast_to(limit, (n, n_lines)).ravel()
         self.error_low = -self.error_high
+        self.turn_limit2 = (MAX_TURN_PER_STEP / params.dt) ** 2
         # The spin brake of a line, per second, shared out like the gains so that the brakes of
         # all lines at a point never sum to more than the excess.
         self.brake_gain = np.broadcast_to(1.0 / (body.crowd * params.dt), (n, n_lines)).ravel()
@@ -179,154 +198,152 @@ class StepPlan:
 
 
 def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsParams) -> State:
-    """Advance every individual by params.dt: eqs. 1–3, then collisions and contacts (§3)."""
+    """Advance every individual by params.dt: eqs. 1–3, then collisions and contacts (§3).
+
+    The new state shares the arrays that did not change with `state`; neither is written later."""
     dt = params.dt
     n, p = state.contact.shape
-    pos = state.pos.reshape(2, -1)
-    vel = state.vel.reshape(2, -1)
+    motion = state.motion.reshape(4, -1)
+    pos, vel = motion[:2], motion[2:]
     held = state.contact.ravel()
-    inv_mass = np.where(held, 0.0, plan.inv_mass)
+    free = np.greater(plan.movable, held)
+    inv_mass = plan.inv_mass * free
 
     # Eq. 3: per line, the relative acceleration r(d - v t)/t² along it, d the length error and
     # v the rate of change of length; shared between the two ends by inverse mass.
-    fi, fj = plan.flat_i, plan.flat_j
-    d = pos.take(fj, axis=1) - pos.take(fi, axis=1)
-    length = np.sqrt(d[0] * d[0] + d[1] * d[1])
-    u = d / np.maximum(length, 1e-12)
-    dv = vel.take(fj, axis=1) - vel.take(fi, axis=1)
+    rel = (state.motion.reshape(4 * n, p) @ plan.incidence).reshape(4, -1)  # dx, dy, dvx, dvy
+    sq = rel * rel
+    length2 = sq[0] + sq[1]
+    length = np.sqrt(length2)
+    u = rel[:2] / (length + 1e-300)
+    dv = rel[2:]
     along = dv * u
     rate = along[0] + along[1]
-    w = inv_mass.take(fi) + inv_mass.take(fj)
+    w = (inv_mass.reshape(n, p) @ plan.incidence_abs).ravel()
     # A line with both ends held or fixed moves nothing and pushes on nothing.
-    share = 1.0 / np.where(w > 0, w, np.inf)
+    share = (w > 0) / np.maximum(w, 1e-300)
     error = np.minimum(np.maximum(state.target_length.ravel() - length, plan.error_low), plan.error_high)
     force = plan.gain * (error - rate * dt) * share
     f = force * u
     # The explicit step cannot follow a line turning by more than about a radian per step: brake
     # any line spinning faster than MAX_TURN_PER_STEP back to that rate (equal and opposite, so
     # momentum is kept). Gaits never come near it; random drives that pump energy in would.
-    spin2 = dv[0] * dv[0] + dv[1] * dv[1]
-    limit2 = (MAX_TURN_PER_STEP / dt) ** 2 * (length * length)
-    if np.any(spin2 > limit2):
+    spin2 = sq[2] + sq[3]
+    limit2 = plan.turn_limit2 * length2
+    if (spin2 > limit2).any():
         brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
         f -= dv * (brake * plan.brake_gain * share)
-    f = f.reshape(2, n, -1)
-    point_force = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=2).ravel(),
-                              minlength=2 * plan.n_flat).reshape(2, n, p)
+    # A line pulls its first end towards the second (-f) and the second towards the first (+f).
+    point_force = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=1).ravel(),
+                              minlength=2 * plan.n_flat).reshape(2, -1)
+    point_force[1] -= plan.weight
     contact_line, contact_u = state.contact_line, state.contact_u
+    normal = state.contact_normal
     released = None
     if plan.self_contact is not None:
         released_from = state.contact_line.ravel()
-        contact_line = contact_line.copy()
+        contact_line, contact_u, normal = contact_line.copy(), contact_u.copy(), normal.copy()
         held_force, stuck, pressing = selfcontact.contact_forces(
             pos, vel, inv_mass, contact_line.ravel(), contact_u.ravel(),
             state.contact_normal.reshape(2, -1), plan.self_contact, dt)
-        point_force += held_force.reshape(2, n, p)
+        point_force += held_force
         released = stuck[~pressing]
         contact_line.ravel()[released] = -1
 
     # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
     contact = state.contact
     if held.any():
-        normal = state.contact_normal
-        pull = point_force[0] * normal[0] + (point_force[1] - plan.weight) * normal[1]
-        contact = contact & (pull <= 0)
+        pull = point_force * state.contact_normal.reshape(2, -1)
+        contact = held & (pull[0] + pull[1] <= 0)
 
-    free = (inv_mass > 0).reshape(n, p)
-    acc = point_force * inv_mass.reshape(n, p) - params.drag * state.vel
-    acc[1] -= params.gravity * free
-
-    # Eqs. 1–2.
-    new_pos = state.pos + state.vel * dt + acc * (0.5 * dt * dt)
-    new_vel = state.vel + acc * dt
+    # Eqs. 1–2; x + v t + a t²/2 is x + (v + v') t/2 with v' = v + a t.
+    acc = point_force * inv_mass - params.drag * vel
+    new_motion = np.empty_like(motion)
+    new_vel = np.add(vel, acc * dt, out=new_motion[2:])
+    new_pos = np.add(pos, (vel + new_vel) * (0.5 * dt), out=new_motion[:2])
     if released is not None and released.size:
-        selfcontact.release(new_pos.reshape(2, -1), released, released_from[released],
+        selfcontact.release(new_pos, released, released_from[released],
                             contact_u.ravel()[released], state.contact_normal.reshape(2, -1),
                             plan.self_contact)
-    new = State(pos=new_pos, vel=new_vel, target_length=state.target_length,
-                contact=contact.copy(), contact_normal=state.contact_normal.copy(),
-                contact_line=contact_line, contact_u=contact_u.copy())
     if plan.self_contact is not None:
-        eligible = free.ravel() & (contact_line.ravel() < 0)
+        eligible = free & (contact_line.ravel() < 0)
         eligible[released] = False
-        selfcontact.collide(pos, new_pos.reshape(2, -1), new_vel.reshape(2, -1), inv_mass,
-                            eligible, contact_line.ravel(), new.contact_u.ravel(),
-                            new.contact_normal.reshape(2, -1), plan.self_contact)
-    _collide_terrain(state.pos, new, free, plan, ground, params)
-    return new
+        selfcontact.collide(pos, new_pos, new_vel, inv_mass, eligible, contact_line.ravel(),
+                            contact_u.ravel(), normal.reshape(2, -1), plan.self_contact)
+    hits = _collide_terrain(motion, new_motion, free, plan, ground)
+    if hits is not None:
+        idx, at, ground_normal = hits
+        new_motion[:2, idx] = at
+        new_motion[2:, idx] = 0.0
+        contact = (contact.copy() if contact is state.contact else contact).reshape(-1)
+        contact[idx] = True
+        if normal is state.contact_normal:
+            normal = normal.copy()
+        normal.reshape(2, -1)[:, idx] = ground_normal
+        if plan.self_contact is not None:
+            contact_line.ravel()[idx] = -1       # on the ground now, not on a line
+    return State(motion=new_motion.reshape(4, n, p), target_length=state.target_length,
+                 contact=contact.reshape(n, p), contact_normal=normal, contact_line=contact_line,
+                 contact_u=contact_u)
 
 
 _EPS = 1e-9
 """Tolerance of the hit test in t and u, so that rounding never lets a point slip through the
 ground at its surface or between two segments."""
+_TINY = 1e-30
+"""D × E below this is a point that does not move across the segment."""
 
 
-def _collide_terrain(old_pos, new: State, free, plan: StepPlan, ground: TerrainBatch,
-                     params: PhysicsParams) -> None:
-    """Continuous point-vs-terrain test (eq. 4 with the line at rest) and inelastic response."""
-    x, y = old_pos
-    nx, ny = new.pos
-    # §3.1 bounding boxes: the highest ground within a cell of the point's start bounds the ground
-    # under its motion unless it moved further than a cell.
-    cell = ground.cell_of(x)
-    top = ground.cell_top_near[cell + ground.base_cell]
-    moved = np.abs(nx - x)
-    maybe = free & ((np.minimum(y, ny) <= top) | (moved >= ground.cell))
+def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
+    """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
+    from `old` to `new`: the flat indices of the points that hit, where (2, H) and the ground's
+    unit normals there (2, H); None if none did."""
+    x, y, nx, ny = old[0], old[1], new[0], new[1]
+    lo_x = np.minimum(x, nx)
+    cell = ground.flat_cell(lo_x.reshape(plan.n, -1)).ravel()
+    # §3.1 bounding boxes: while no point moves further than `reach`, the highest ground in the
+    # cells next to a motion's start bounds the ground under it, and the scanned segments cover
+    # it. A faster step tests every free point and catches the fastest ones below (far).
+    slow = np.abs(nx - x).max() >= ground.reach
+    maybe = free if slow else free & (np.minimum(y, ny) <= ground.cell_top_near[cell])
     cand = np.flatnonzero(maybe)
     if cand.size == 0:
-        return
-    px, py = x.ravel()[cand], y.ravel()[cand]
-    qx, qy = nx.ravel()[cand], ny.ravel()[cand]
-    who = plan.individual_of_point[cand]
-    lo = np.minimum(px, qx)
-    seg0 = ground.segment_of(lo, ground.cell_of(lo) + who * ground.n_cells)
-    last = who * ground.stride + ground.stride - 2
-    seg = np.minimum(seg0[:, None] + np.arange(params.terrain_segments), last[:, None])
-
-    ax, ay = ground.xs[seg], ground.ys[seg]
-    ex, ey = ground.xs[seg + 1] - ax, ground.ys[seg + 1] - ay
-    dx, dy = (qx - px)[:, None], (qy - py)[:, None]
-    wx, wy = px[:, None] - ax, py[:, None] - ay
+        return None
+    p, q = old[:2].take(cand, axis=1), new[:2].take(cand, axis=1)
+    seg = ground.first_segment[cell[cand]][:, None] + ground.scan
+    geometry = ground.segments.take(seg, axis=1)
+    ax, ay, ex, ey = geometry[:4]
+    d = q - p
+    dx, dy = d[0][:, None], d[1][:, None]
+    wx, wy = p[0][:, None] - ax, p[1][:, None] - ay
     # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
     # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0.
     cross = dx * ey - dy * ex
-    safe = np.where(cross > 0, cross, 1.0)
+    safe = np.maximum(cross, _TINY)
     t = (ex * wy - ey * wx) / safe
     u = (dx * wy - dy * wx) / safe
-    hit = (cross > 0) & (t >= -_EPS) & (t <= 1) & (u >= -_EPS) & (u <= 1 + _EPS)
-    k = np.argmin(np.where(hit, t, np.inf), axis=1)
-    rows = np.arange(len(cand))
-    stop = hit[rows, k]
-    u_k = np.clip(u[rows, k], 0.0, 1.0)
-    hx = np.where(stop, ax[rows, k] + ex[rows, k] * u_k, qx)
-    hy = np.where(stop, ay[rows, k] + ey[rows, k] * u_k, qy)
-    nrm_x, nrm_y = -ey[rows, k], ex[rows, k]
-    # A point that moved past the tested segments and ends below the ground is put back on it,
-    # straight up: rare (faster than 30 m/s sideways), but the ground must hold at any speed.
-    far = np.flatnonzero(~stop & (np.abs(qx - px) > (params.terrain_segments - 1)
-                                  * ground.min_segment))
-    if far.size:
-        end = ground.segment_of(qx[far], ground.cell_of(qx[far]) + who[far] * ground.n_cells)
-        ground_y = ground.height_on(end, qx[far])
-        below = qy[far] < ground_y
-        far, end = far[below], end[below]
-        hy[far] = ground_y[below]
-        nrm_x[far] = ground.ys[end] - ground.ys[end + 1]
-        nrm_y[far] = ground.xs[end + 1] - ground.xs[end]
-        stop[far] = True
-    if not stop.any():
-        return
-    norm = np.sqrt(nrm_x * nrm_x + nrm_y * nrm_y)
-    idx = cand[stop]
-    pos = new.pos.reshape(2, -1)
-    pos[0, idx] = hx[stop]
-    pos[1, idx] = hy[stop]
-    normal = new.contact_normal.reshape(2, -1)
-    normal[0, idx] = (nrm_x / norm)[stop]
-    normal[1, idx] = (nrm_y / norm)[stop]
-    new.vel.reshape(2, -1)[:, idx] = 0.0
-    new.contact.ravel()[idx] = True
-    if plan.self_contact is not None:
-        # On the ground now, not on a line. (Without self-collision contact_line is the previous
-        # state's own all -1 array, shared rather than copied, so it must not be written.)
-        new.contact_line.ravel()[idx] = -1
+    hit = (cross > _TINY) & (t >= -_EPS) & (t <= 1) & (u >= -_EPS) & (u <= 1 + _EPS)
+    rows = np.flatnonzero(hit.any(axis=1))
+    pick = rows * len(ground.scan) + np.where(hit[rows], t[rows], np.inf).argmin(axis=1)
+    ground_at = geometry.reshape(6, -1).take(pick, axis=1)
+    u_hit = np.minimum(np.maximum(u.ravel().take(pick), 0.0), 1.0)
+    idx, at, normal = cand[rows], ground_at[:2] + ground_at[2:4] * u_hit, ground_at[4:]
+    if slow:
+        # A point that moved past the scanned segments and ends below the ground is put back on
+        # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
+        # speed.
+        missed = np.ones(len(cand), dtype=bool)
+        missed[rows] = False
+        far = np.flatnonzero(missed & (np.abs(d[0]) >= ground.reach))
+        if far.size:
+            who = plan.individual_of_point[cand[far]]
+            end = ground.segment_of(q[0, far], ground.cell_of(q[0, far]) + who * ground.n_cells)
+            ground_y = ground.height_on(end, q[0, far])
+            below = q[1, far] < ground_y
+            end = end[below]
+            idx = np.concatenate([idx, cand[far[below]]])
+            at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below]])], axis=1)
+            normal = np.concatenate([normal, ground.segments[4:, end]], axis=1)
+    if idx.size == 0:
+        return None
+    return idx, at, normal

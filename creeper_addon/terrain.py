@@ -164,16 +164,22 @@ class TerrainBatch:
         self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
         self.inv_cell = 1.0 / self.cell
         cell_edges = self.x0 + self.cell * np.arange(self.n_cells + 1)
-        segs = [np.searchsorted(t.x, cell_edges, side="right") - 1 for t in terrains]
-        per_cell = max(int(np.max(np.diff(np.maximum(seg, 0)))) + 1 for seg in segs)
-        # Pad every polyline with level points far beyond its end, enough that walking a cell's
-        # segments (segment_of) never leaves its own row.
-        stride = n_pts + per_cell
+        # Random terrains share one x grid, so their lookups into the cell grid are found once.
+        lookups, previous = [], None
+        for t in terrains:
+            if previous is None or not np.array_equal(t.x, previous[0]):
+                previous = (t.x, np.searchsorted(t.x, cell_edges, side="right") - 1,
+                            np.searchsorted(cell_edges, t.x, side="right") - 1)
+            lookups.append(previous[1:])
+        per_cell = max(int(np.max(np.diff(np.maximum(seg, 0)))) + 1 for seg, _ in lookups)
+        # Pad every polyline with level points far beyond its end, enough that the segments a
+        # step scans from a cell (scan) never leave their own row.
+        stride = n_pts + per_cell + 1
         xs = np.empty((self.n, stride))
         ys = np.empty((self.n, stride))
         first = np.empty((self.n, self.n_cells), dtype=np.intp)
         top = np.empty((self.n, self.n_cells))
-        for n, (t, seg) in enumerate(zip(terrains, segs)):
+        for n, (t, (seg, inside)) in enumerate(zip(terrains, lookups)):
             k = len(t.points)
             xs[n, :k] = t.x
             ys[n, :k] = t.y
@@ -183,7 +189,6 @@ class TerrainBatch:
             # Highest ground over each cell: the segment ends inside it and its two edges.
             edge_h = np.interp(cell_edges, t.x, t.y)
             top_cell = np.maximum(edge_h[:-1], edge_h[1:])
-            inside = np.searchsorted(cell_edges, t.x, side="right") - 1
             ok = (inside >= 0) & (inside < self.n_cells)
             np.maximum.at(top_cell, inside[ok], t.y[ok])
             top[n] = top_cell
@@ -191,9 +196,19 @@ class TerrainBatch:
         self.xs = xs.ravel()
         self.ys = ys.ravel()
         self.first_segment = first.ravel()
-        self.cell_top = top.ravel()
         self.segments_per_cell = per_cell
         self.min_segment = min_dx
+        # Per flat segment (the one from point k to k + 1): start A, direction E = B - A and the
+        # unit normal pointing up out of the ground, gathered by a step in one take.
+        ex, ey = np.diff(self.xs, append=self.xs[-1]), np.diff(self.ys, append=self.ys[-1])
+        norm = np.maximum(np.sqrt(ex * ex + ey * ey), 1e-300)
+        self.segments = np.stack([self.xs, self.ys, ex, ey, -ey / norm, ex / norm])
+        self.scan = np.arange(per_cell + 1)
+        """Segments tested from a cell's first one: they cover the cell and at least `reach`
+        beyond it."""
+        self.reach = min(self.cell, min_dx)
+        """metres: a motion shorter than this along x stays within the scanned segments and
+        within the cells next to its start cell."""
         # Highest ground within one cell of each cell: bounds the ground under any motion that
         # starts in the cell and moves less than a cell.
         near = top.copy()
@@ -201,6 +216,10 @@ class TerrainBatch:
         near[:, :-1] = np.maximum(near[:, :-1], top[:, 1:])
         self.cell_top_near = near.ravel()
         self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
+
+    def flat_cell(self, x):
+        """Flat cell index of each x (N, P), row n on individual n's ground."""
+        return self.cell_of(x) + self.base_cell
 
     def cell_of(self, x):
         """Cell index of each x (clamped to the grid), not yet offset by the individual."""
@@ -216,8 +235,7 @@ class TerrainBatch:
 
     def height_at(self, x):
         """Ground height (N, P) under positions x (N, P)."""
-        flat_cell = self.cell_of(x) + self.base_cell
-        return self.height_on(self.segment_of(x, flat_cell), x)
+        return self.height_on(self.segment_of(x, self.flat_cell(x)), x)
 
     def height_on(self, seg, x):
         """Height at x of the line through flat segment `seg`."""
