@@ -17,6 +17,7 @@ import numpy as np
 MODELS = Path(__file__).resolve().parent.parent / "models"
 POPULATION = 100
 SECONDS = 10.0
+REPEATS = 3
 
 
 def _rollout_timing(seed: int) -> dict:
@@ -41,18 +42,23 @@ def _rollout_timing(seed: int) -> dict:
             "simulated_s": SECONDS * POPULATION, "points": model.n_points}
 
 
-def run() -> dict:
-    """Time one process alone, then one process per core at once."""
-    one = _rollout_timing(0)
+def run(repeats: int = REPEATS) -> dict:
+    """Time one process alone, then one process per core at once; each the best of `repeats`
+    (the machine's other load only ever adds time)."""
+    one = min((_rollout_timing(0) for _ in range(repeats)), key=lambda m: m["wall_s"])
     cores = os.cpu_count() or 1
-    start = time.perf_counter()
+    walls = []
     with ProcessPoolExecutor(max_workers=cores) as pool:
-        many = list(pool.map(_rollout_timing, range(cores)))
-    wall_all = time.perf_counter() - start
+        list(pool.map(_rollout_timing, range(cores)))      # start the workers before timing
+        for _ in range(repeats):
+            start = time.perf_counter()
+            many = list(pool.map(_rollout_timing, range(cores)))
+            walls.append(time.perf_counter() - start)
+    wall_all = min(walls)
     total_steps = sum(m["particle_steps"] for m in many)
     return {
         "model": "biped", "points": one["points"], "population": POPULATION,
-        "seconds_per_individual": SECONDS,
+        "seconds_per_individual": SECONDS, "repeats": repeats,
         "one_process": {
             "particle_steps_per_s": one["particle_steps"] / one["wall_s"],
             "simulated_s_per_wall_s": one["simulated_s"] / one["wall_s"],
@@ -70,7 +76,8 @@ def format_result(r: dict) -> str:
     one, all_ = r["one_process"], r["all_cores"]
     return "\n".join([
         f"biped ({r['points']} points), population {r['population']}, "
-        f"{r['seconds_per_individual']:g} s each, default time step, terrain collisions on",
+        f"{r['seconds_per_individual']:g} s each, default time step, terrain collisions on, "
+        f"best of {r['repeats']}",
         f"  one process : {one['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s, "
         f"{one['simulated_s_per_wall_s']:8.1f} simulated s per wall s",
         f"  {all_['cores']} cores     : {all_['particle_steps_per_s_per_core'] / 1e6:6.2f} M "

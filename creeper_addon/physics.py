@@ -180,10 +180,14 @@ class StepPlan:
         self.individual_of_point = np.repeat(np.arange(n), p)
         self.movable = np.broadcast_to(body.movable, (n, p)).ravel()
         self.inv_mass = np.broadcast_to(body.inv_mass, (n, p)).ravel()
-        self.weight = np.broadcast_to(body.mass * params.gravity, (n, p)).ravel()
-        """newtons pulling each movable point down (0 for fixed points)."""
-        # Eq. 3's gain r / t² per line: a = gain (d - v t).
-        self.gain = np.broadcast_to(body.gain / params.dt ** 2, (n, n_lines)).ravel()
+        # The step works in impulses (force × t, N s), so that eq. 2 is one product per point.
+        self.weight_impulse = np.broadcast_to(body.mass * params.gravity * params.dt,
+                                              (n, p)).ravel()
+        """N s: gravity's pull on each movable point per step (0 for fixed points)."""
+        # Eq. 3's gain r / t² per line, times t: Δv = gain (d - v t).
+        self.gain = np.broadcast_to(body.gain / params.dt, (n, n_lines)).ravel()
+        self.velocity_kept = 1.0 - params.drag * params.dt
+        """share of its velocity a point keeps through drag in one step."""
         limit = MAX_ERROR * body.rest_length
         limit[body.muscle_lines] = np.minimum(
             limit[body.muscle_lines],
@@ -193,7 +197,7 @@ class StepPlan:
         self.turn_limit2 = (MAX_TURN_PER_STEP / params.dt) ** 2
         # The spin brake of a line, per second, shared out like the gains so that the brakes of
         # all lines at a point never sum to more than the excess.
-        self.brake_gain = np.broadcast_to(1.0 / (body.crowd * params.dt), (n, n_lines)).ravel()
+        self.brake_gain = np.broadcast_to(1.0 / body.crowd, (n, n_lines)).ravel()
         self.self_contact = SelfContactPlan(body, n) if params.self_collision else None
 
 
@@ -210,7 +214,8 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     inv_mass = plan.inv_mass * free
 
     # Eq. 3: per line, the relative acceleration r(d - v t)/t² along it, d the length error and
-    # v the rate of change of length; shared between the two ends by inverse mass.
+    # v the rate of change of length; shared between the two ends by inverse mass. As impulses
+    # per step (N s), f = force × t.
     rel = (state.motion.reshape(4 * n, p) @ plan.incidence).reshape(4, -1)  # dx, dy, dvx, dvy
     sq = rel * rel
     length2 = sq[0] + sq[1]
@@ -234,9 +239,9 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
         f -= dv * (brake * plan.brake_gain * share)
     # A line pulls its first end towards the second (-f) and the second towards the first (+f).
-    point_force = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=1).ravel(),
-                              minlength=2 * plan.n_flat).reshape(2, -1)
-    point_force[1] -= plan.weight
+    impulse = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=1).ravel(),
+                          minlength=2 * plan.n_flat).reshape(2, -1)
+    impulse[1] -= plan.weight_impulse
     contact_line, contact_u = state.contact_line, state.contact_u
     normal = state.contact_normal
     released = None
@@ -246,20 +251,19 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         held_force, stuck, pressing = selfcontact.contact_forces(
             pos, vel, inv_mass, contact_line.ravel(), contact_u.ravel(),
             state.contact_normal.reshape(2, -1), plan.self_contact, dt)
-        point_force += held_force
+        impulse += held_force * dt
         released = stuck[~pressing]
         contact_line.ravel()[released] = -1
 
     # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
     contact = state.contact
     if held.any():
-        pull = point_force * state.contact_normal.reshape(2, -1)
+        pull = impulse * state.contact_normal.reshape(2, -1)
         contact = held & (pull[0] + pull[1] <= 0)
 
-    # Eqs. 1–2; x + v t + a t²/2 is x + (v + v') t/2 with v' = v + a t.
-    acc = point_force * inv_mass - params.drag * vel
+    # Eqs. 1–2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
     new_motion = np.empty_like(motion)
-    new_vel = np.add(vel, acc * dt, out=new_motion[2:])
+    new_vel = np.add(vel * plan.velocity_kept, impulse * inv_mass, out=new_motion[2:])
     new_pos = np.add(pos, (vel + new_vel) * (0.5 * dt), out=new_motion[:2])
     if released is not None and released.size:
         selfcontact.release(new_pos, released, released_from[released],
@@ -292,6 +296,9 @@ _EPS = 1e-9
 ground at its surface or between two segments."""
 _TINY = 1e-30
 """D × E below this is a point that does not move across the segment."""
+_LOW = np.array([-_EPS, -_EPS])[:, None, None]
+_HIGH = np.array([1.0, 1.0 + _EPS])[:, None, None]
+"""Bounds of (t, u) for a hit."""
 
 
 def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
@@ -310,24 +317,23 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     if cand.size == 0:
         return None
     p, q = old[:2].take(cand, axis=1), new[:2].take(cand, axis=1)
-    seg = ground.first_segment[cell[cand]][:, None] + ground.scan
-    geometry = ground.segments.take(seg, axis=1)
-    ax, ay, ex, ey = geometry[:4]
+    # Arrays are (S, C): the scanned segments of each candidate, candidates along the fast axis.
+    seg = ground.scan[:, None] + ground.first_segment[cell[cand]]
+    g = ground.segments.take(seg, axis=1)      # (8, S, C), see TerrainBatch.segments
     d = q - p
-    dx, dy = d[0][:, None], d[1][:, None]
-    wx, wy = p[0][:, None] - ax, p[1][:, None] - ay
+    g[3], g[5] = d
+    wx, wy = p[:, None, :] - g[:2]
     # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
     # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0.
-    cross = dx * ey - dy * ex
-    safe = np.maximum(cross, _TINY)
-    t = (ex * wy - ey * wx) / safe
-    u = (dx * wy - dy * wx) / safe
-    hit = (cross > _TINY) & (t >= -_EPS) & (t <= 1) & (u >= -_EPS) & (u <= 1 + _EPS)
-    rows = np.flatnonzero(hit.any(axis=1))
-    pick = rows * len(ground.scan) + np.where(hit[rows], t[rows], np.inf).argmin(axis=1)
-    ground_at = geometry.reshape(6, -1).take(pick, axis=1)
-    u_hit = np.minimum(np.maximum(u.ravel().take(pick), 0.0), 1.0)
-    idx, at, normal = cand[rows], ground_at[:2] + ground_at[2:4] * u_hit, ground_at[4:]
+    cross = g[3] * g[4] - g[5] * g[2]
+    tu = (g[2:4] * wy - g[4:6] * wx) / np.maximum(cross, _TINY)
+    hit = ((tu >= _LOW) & (tu <= _HIGH)).all(axis=0) & (cross > _TINY)
+    rows = np.flatnonzero(hit.any(axis=0))
+    first_hit = np.where(hit[:, rows], tu[0][:, rows], np.inf).argmin(axis=0)
+    pick = first_hit * len(cand) + rows
+    ground_at = g.reshape(8, -1).take(pick, axis=1)
+    u_hit = np.minimum(np.maximum(tu[1].ravel().take(pick), 0.0), 1.0)
+    idx, at, normal = cand[rows], ground_at[:2] + ground_at[2:5:2] * u_hit, ground_at[6:]
     if slow:
         # A point that moved past the scanned segments and ends below the ground is put back on
         # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
@@ -343,7 +349,7 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
             end = end[below]
             idx = np.concatenate([idx, cand[far[below]]])
             at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below]])], axis=1)
-            normal = np.concatenate([normal, ground.segments[4:, end]], axis=1)
+            normal = np.concatenate([normal, ground.segments[6:, end]], axis=1)
     if idx.size == 0:
         return None
     return idx, at, normal

@@ -115,7 +115,8 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
 
 def _line_lengths(state: State, body: Body, lines):
     i, j = body.line_i[lines], body.line_j[lines]
-    return np.hypot(state.x[:, j] - state.x[:, i], state.y[:, j] - state.y[:, i])
+    dx, dy = state.x[:, j] - state.x[:, i], state.y[:, j] - state.y[:, i]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 class _Recorder:

@@ -159,19 +159,25 @@ class TerrainBatch:
         n_pts = max(len(t.points) for t in terrains)
         self.x0 = min(float(t.x[0]) for t in terrains)
         x1 = max(float(t.x[-1]) for t in terrains)
-        min_dx = min(float(np.min(np.diff(t.x))) for t in terrains)
+        # Random terrains share one x grid, so what depends on x alone is found once per grid.
+        grids, grid_of = [], []
+        for t in terrains:
+            if not grids or not np.array_equal(t.x, grids[-1]):
+                grids.append(t.x)
+            grid_of.append(len(grids) - 1)
+        min_dx = min(float(np.min(np.diff(x))) for x in grids)
         self.cell = max(min(TERRAIN_SPACING, min_dx), (x1 - self.x0) / 2_000_000)
         self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
         self.inv_cell = 1.0 / self.cell
         cell_edges = self.x0 + self.cell * np.arange(self.n_cells + 1)
-        # Random terrains share one x grid, so their lookups into the cell grid are found once.
-        lookups, previous = [], None
-        for t in terrains:
-            if previous is None or not np.array_equal(t.x, previous[0]):
-                previous = (t.x, np.searchsorted(t.x, cell_edges, side="right") - 1,
-                            np.searchsorted(cell_edges, t.x, side="right") - 1)
-            lookups.append(previous[1:])
-        per_cell = max(int(np.max(np.diff(np.maximum(seg, 0)))) + 1 for seg, _ in lookups)
+        per_cell, grid_lookups = 1, []
+        for x in grids:
+            seg = np.searchsorted(x, cell_edges, side="right") - 1
+            inside = np.searchsorted(cell_edges, x, side="right") - 1
+            ok = (inside >= 0) & (inside < self.n_cells)
+            grid_lookups.append((np.clip(seg[:-1], 0, len(x) - 2), ok, inside[ok]))
+            per_cell = max(per_cell, int(np.max(np.diff(np.maximum(seg, 0)))) + 1)
+        lookups = [grid_lookups[g] for g in grid_of]
         # Pad every polyline with level points far beyond its end, enough that the segments a
         # step scans from a cell (scan) never leave their own row.
         stride = n_pts + per_cell + 1
@@ -179,18 +185,17 @@ class TerrainBatch:
         ys = np.empty((self.n, stride))
         first = np.empty((self.n, self.n_cells), dtype=np.intp)
         top = np.empty((self.n, self.n_cells))
-        for n, (t, (seg, inside)) in enumerate(zip(terrains, lookups)):
+        for n, (t, (first_in_row, ok, inside)) in enumerate(zip(terrains, lookups)):
             k = len(t.points)
             xs[n, :k] = t.x
             ys[n, :k] = t.y
             xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
             ys[n, k:] = t.y[-1]
-            first[n] = np.clip(seg[:-1], 0, k - 2) + n * stride
+            first[n] = first_in_row + n * stride
             # Highest ground over each cell: the segment ends inside it and its two edges.
             edge_h = np.interp(cell_edges, t.x, t.y)
             top_cell = np.maximum(edge_h[:-1], edge_h[1:])
-            ok = (inside >= 0) & (inside < self.n_cells)
-            np.maximum.at(top_cell, inside[ok], t.y[ok])
+            np.maximum.at(top_cell, inside, t.y[ok])
             top[n] = top_cell
         self.stride = stride
         self.xs = xs.ravel()
@@ -198,11 +203,20 @@ class TerrainBatch:
         self.first_segment = first.ravel()
         self.segments_per_cell = per_cell
         self.min_segment = min_dx
-        # Per flat segment (the one from point k to k + 1): start A, direction E = B - A and the
-        # unit normal pointing up out of the ground, gathered by a step in one take.
-        ex, ey = np.diff(self.xs, append=self.xs[-1]), np.diff(self.ys, append=self.ys[-1])
+        # Per flat segment (the one from point k to k + 1), gathered by a step in one take:
+        # rows start A (x, y), direction E = B - A as x, spare, y, spare (the step writes a
+        # point's motion into the spares and takes cross products of the pairs), and the unit
+        # normal pointing up out of the ground (x, y).
+        table = np.zeros((8, len(self.xs)))
+        table[0], table[1] = self.xs, self.ys
+        ex, ey = table[2], table[4]
+        np.subtract(self.xs[1:], self.xs[:-1], out=ex[:-1])
+        np.subtract(self.ys[1:], self.ys[:-1], out=ey[:-1])
         norm = np.maximum(np.sqrt(ex * ex + ey * ey), 1e-300)
-        self.segments = np.stack([self.xs, self.ys, ex, ey, -ey / norm, ex / norm])
+        np.divide(ey, norm, out=table[6])
+        np.negative(table[6], out=table[6])
+        np.divide(ex, norm, out=table[7])
+        self.segments = table
         self.scan = np.arange(per_cell + 1)
         """Segments tested from a cell's first one: they cover the cell and at least `reach`
         beyond it."""
@@ -216,10 +230,20 @@ class TerrainBatch:
         near[:, :-1] = np.maximum(near[:, :-1], top[:, 1:])
         self.cell_top_near = near.ravel()
         self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
+        self._point_cells = {}
 
     def flat_cell(self, x):
-        """Flat cell index of each x (N, P), row n on individual n's ground."""
-        return self.cell_of(x) + self.base_cell
+        """Flat cell index of each x (N, P), row n on individual n's ground (clamped to it)."""
+        p = x.shape[1]
+        if p not in self._point_cells:
+            # cell + base = x / cell + offset, clamped to the row: per point, so that every
+            # operation runs over one flat array (broadcasting a row over short rows is slow).
+            first = np.repeat(self.base_cell.ravel(), p).astype(np.float64)
+            self._point_cells[p] = (first - self.x0 * self.inv_cell, first,
+                                    first + (self.n_cells - 1))
+        offset, first, last = self._point_cells[p]
+        s = x.reshape(-1) * self.inv_cell + offset
+        return np.minimum(np.maximum(s, first), last).astype(np.intp).reshape(x.shape)
 
     def cell_of(self, x):
         """Cell index of each x (clamped to the grid), not yet offset by the individual."""
