@@ -68,18 +68,30 @@ def function_choice(codes: np.ndarray) -> np.ndarray:
     return (codes.astype(np.int64) * N_FUNCTIONS) >> 16
 
 
+def _sum_in_order(terms: np.ndarray) -> np.ndarray:
+    """Σ over the first axis, added in index order, so that every individual's sum is the same
+    whatever the batch (numpy adds a lone contiguous axis pairwise, in another order, and a BLAS
+    product's order can depend on the batch's size and alignment)."""
+    flat = terms.reshape(len(terms), -1)
+    if flat.shape[1] == 1:
+        return np.add.reduce(np.repeat(flat, 2, axis=1), axis=0)[:1].reshape(terms.shape[1:])
+    return np.add.reduce(flat, axis=0).reshape(terms.shape[1:])
+
+
 class _Layer:
-    """K neurons per individual reading J inputs; arrays carry the population axis first."""
+    """K neurons per individual reading J inputs. Arrays put the population axis last, (K, N),
+    so that every operation runs over the population in one flat loop."""
 
     def __init__(self, weight_codes: np.ndarray, param_codes: np.ndarray):
         w = decode(weight_codes)                                  # (N, K, J)
         total = np.sum(np.abs(w), axis=-1, keepdims=True)
         # Scaling by the summed magnitudes once here is the §4.2 normalisation; a zero sum cannot
         # come from 16-bit codes (0 is not a code point) but would mean "no input", hence 0.
-        self.weights = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
-        self.kind = function_choice(param_codes[..., 0])          # (N, K)
-        p = decode(param_codes[..., 1:])
-        self.theta, self.a, self.s, f = (p[..., i] for i in range(4))
+        w = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+        self.weights = np.ascontiguousarray(w.transpose(2, 1, 0))  # (J, K, N)
+        self.kind = function_choice(param_codes[..., 0]).T        # (K, N)
+        p = decode(param_codes[..., 1:]).transpose(2, 1, 0)
+        self.theta, self.a, self.s, f = (np.ascontiguousarray(p[i]) for i in range(4))
         self.omega = 0.63 * CLOCK_SCALE * f
         self.phase = math.pi * self.s
         # Per-neuron constants of eqs. 9-12, so that a call is a few operations per function.
@@ -91,8 +103,8 @@ class _Layer:
         self.tanh_shift = self.tanh_gain * self.s
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
-        # One matrix-vector product per individual, each the same call whatever the batch size.
-        u = np.matmul(self.weights, x[:, :, None])[..., 0]
+        """(J, N) inputs -> (K, N) outputs."""
+        u = _sum_in_order(self.weights * x[:, None, :])
         f9 = u * self.twice_a + self.s
         f10 = 1.0 - np.exp(np.minimum(np.maximum(u * self.exp_gain, -_MAX_LOG), _MAX_LOG))
         f11 = np.where(u > self.step_high, 1.0, (u < self.step_low) * -1.0)
@@ -124,14 +136,14 @@ class Network:
 
     @property
     def n(self) -> int:
-        return len(self.hidden.kind)
+        return self.hidden.kind.shape[1]
 
     def forward(self, inputs, time_s: float) -> np.ndarray:
         """(N, I) inputs at simulated time `time_s` -> (N, M) outputs in [-1, 1]."""
         x = np.asarray(inputs, dtype=np.float64)
         if x.shape != (self.n, self.n_in):
             raise ValueError(f"expected inputs of shape {(self.n, self.n_in)}, got {x.shape}")
-        return self.output(self.hidden(x, time_s), time_s)
+        return self.output(self.hidden(x.T, time_s), time_s).T
 
 
 def network_for(model, genes, n_hidden: int = DEFAULT_HIDDEN) -> Network:

@@ -240,3 +240,14 @@ def test_a_genome_for_another_model_says_so(stick):
     moved = parse_model(BIPED.replace("point 0 1.6", "point 0.1 1.6"))[0]
     replay = genome_from_dict(genome, moved)
     assert len(replay.warnings) == 1 and "differs in shape" in replay.warnings[0]
+
+
+def test_weighted_sums_are_added_in_input_order_whatever_the_batch():
+    from creeper_addon.controller import _sum_in_order
+    rng = np.random.default_rng(5)
+    for shape in [(9, 1, 1), (16, 1, 1), (23, 8, 100), (8, 1, 2), (40, 3, 1)]:
+        terms = rng.standard_normal(shape) * 10.0 ** rng.uniform(-6, 6, shape)
+        in_order = np.zeros(shape[1:])
+        for term in terms:
+            in_order = in_order + term
+        assert np.array_equal(_sum_in_order(terms), in_order)
