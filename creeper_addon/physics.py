@@ -170,20 +170,22 @@ class StepPlan:
         incidence[body.line_j, np.arange(n_lines)] = 1.0
         self.incidence = incidence
         self.incidence_abs = np.abs(incidence)
-        # Line forces are summed into points by bincount over both ends of every line, x then y:
-        # in line order, first-end lines before second-end ones, the same sums whatever the
-        # batch. (A matrix product would sum in an order BLAS picks by the batch's shape.)
+        # Line forces are added into points by ufunc.at over every line's first ends, then its
+        # second ends, x then y: in line order, the same sums whatever the batch. (A matrix
+        # product would add in an order BLAS picks by the batch's shape.)
         base = (np.arange(n) * p)[:, None]
-        ends = np.concatenate([(base + body.line_i).ravel(), (base + body.line_j).ravel()])
-        self.ends_xy = np.concatenate([ends, ends + n * p])
+        first, second = (base + body.line_i).ravel(), (base + body.line_j).ravel()
+        self.first_ends = np.concatenate([first, first + n * p])
+        self.second_ends = np.concatenate([second, second + n * p])
         self.n_flat = n * p
         self.individual_of_point = np.repeat(np.arange(n), p)
         self.movable = np.broadcast_to(body.movable, (n, p)).ravel()
         self.inv_mass = np.broadcast_to(body.inv_mass, (n, p)).ravel()
         # The step works in impulses (force × t, N s), so that eq. 2 is one product per point.
-        self.weight_impulse = np.broadcast_to(body.mass * params.gravity * params.dt,
-                                              (n, p)).ravel()
-        """N s: gravity's pull on each movable point per step (0 for fixed points)."""
+        self.gravity_impulse = np.zeros((2, n * p))
+        self.gravity_impulse[1] = -np.broadcast_to(body.mass * params.gravity * params.dt,
+                                                   (n, p)).ravel()
+        """N s: gravity's pull on each movable point per step (0 for fixed points), x and y."""
         # Eq. 3's gain r / t² per line, times t: Δv = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt, (n, n_lines)).ravel()
         self.velocity_kept = 1.0 - params.drag * params.dt
@@ -239,9 +241,9 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
         f -= dv * (brake * plan.brake_gain * share)
     # A line pulls its first end towards the second (-f) and the second towards the first (+f).
-    impulse = np.bincount(plan.ends_xy, np.concatenate([-f, f], axis=1).ravel(),
-                          minlength=2 * plan.n_flat).reshape(2, -1)
-    impulse[1] -= plan.weight_impulse
+    impulse = plan.gravity_impulse.copy()
+    np.subtract.at(impulse.reshape(-1), plan.first_ends, f.reshape(-1))
+    np.add.at(impulse.reshape(-1), plan.second_ends, f.reshape(-1))
     contact_line, contact_u = state.contact_line, state.contact_u
     normal = state.contact_normal
     released = None
