@@ -75,13 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        parser = build_parser()
-        args, rest = parser.parse_known_args(argv)
-        if args.command == "bench" and args.gait:
-            args.rest = rest
-        elif rest:
-            parser.error(f"unrecognized arguments: {' '.join(rest)}")
+        if argv[:1] == ["bench"] and "--gait" in argv:
+            # The gait benchmark has options (and a --help) of its own.
+            from . import gaitbench
+            return gaitbench.main([a for a in argv[1:] if a != "--gait"])
+        args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
     except BadInput as e:
         print(str(e), file=sys.stderr)
@@ -161,9 +161,6 @@ def cmd_evolve(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    if args.gait:
-        from . import gaitbench
-        return gaitbench.main(args.rest)
     from . import bench
     result = bench.run()
     print(json.dumps(result) if args.json else bench.format_result(result))
