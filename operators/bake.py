@@ -398,6 +398,13 @@ def build_body(creature, rig, radius):
     circle.inputs["Resolution"].default_value = 8
     circle.inputs["Radius"].default_value = radius
     join = nodes.new("GeometryNodeJoinGeometry")
+
+    def paint_and_join(geometry, material):
+        paint = nodes.new("GeometryNodeSetMaterial")
+        paint.inputs["Material"].default_value = material
+        links.new(geometry, paint.inputs["Geometry"])
+        links.new(paint.outputs["Geometry"], join.inputs["Geometry"])
+
     red = _material(creature, "Muscle", (0.75, 0.06, 0.04, 1.0))
     body_color = _material(creature, "Body", (0.85, 0.55, 0.15, 1.0))
     # Muscles and the other lines as separate tubes: the selection is exact on edges, whereas an
@@ -409,10 +416,7 @@ def build_body(creature, rig, radius):
         tubes = nodes.new("GeometryNodeCurveToMesh")
         links.new(to_curve.outputs["Curve"], tubes.inputs["Curve"])
         links.new(circle.outputs["Curve"], tubes.inputs["Profile Curve"])
-        paint = nodes.new("GeometryNodeSetMaterial")
-        paint.inputs["Material"].default_value = material
-        links.new(tubes.outputs["Mesh"], paint.inputs["Geometry"])
-        links.new(paint.outputs["Geometry"], join.inputs["Geometry"])
+        paint_and_join(tubes.outputs["Mesh"], material)
     ball = nodes.new("GeometryNodeMeshUVSphere")
     ball.inputs["Segments"].default_value = 12
     ball.inputs["Rings"].default_value = 6
@@ -422,10 +426,7 @@ def build_body(creature, rig, radius):
     links.new(ball.outputs["Mesh"], joints.inputs["Instance"])
     real = nodes.new("GeometryNodeRealizeInstances")
     links.new(joints.outputs["Instances"], real.inputs["Geometry"])
-    paint = nodes.new("GeometryNodeSetMaterial")
-    paint.inputs["Material"].default_value = body_color
-    links.new(real.outputs["Geometry"], paint.inputs["Geometry"])
-    links.new(paint.outputs["Geometry"], join.inputs["Geometry"])
+    paint_and_join(real.outputs["Geometry"], body_color)
     out = nodes.new("NodeGroupOutput")
     links.new(join.outputs["Geometry"], out.inputs["Geometry"])
     body = _link(_tag(bpy.data.objects.new(f"{creature.name} Body", creature.data), creature),
@@ -532,6 +533,20 @@ def bake(context, creature, settings) -> dict:
     return run
 
 
+def creature_poll(cls, context, select_message: str, previewing_message: str,
+                  object_mode: bool = False) -> bool:
+    """Poll of the operators that run a creature: its mesh is active (in Object Mode if asked)
+    and not previewing; otherwise say which, through the operator's poll message."""
+    obj = context.active_object
+    if obj is None or obj.type != 'MESH' or (object_mode and context.mode != 'OBJECT'):
+        cls.poll_message_set(select_message)
+        return False
+    if obj.session_uid in previews:
+        cls.poll_message_set(previewing_message)
+        return False
+    return True
+
+
 class CREEPER_OT_bake(bpy.types.Operator):
     """Simulate the creature's best gait and bake it as keyframed armature animation"""
 
@@ -541,14 +556,8 @@ class CREEPER_OT_bake(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        if obj is None or obj.type != 'MESH':
-            cls.poll_message_set("Select the creature's mesh")
-            return False
-        if obj.session_uid in previews:
-            cls.poll_message_set("Stop the creature's preview first (Esc)")
-            return False
-        return True
+        return creature_poll(cls, context, "Select the creature's mesh",
+                             "Stop the creature's preview first (Esc)")
 
     def execute(self, context):
         creature = context.active_object

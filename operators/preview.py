@@ -19,7 +19,7 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty
 from ..creeper_addon.simulate import simulate_trajectory
 from bpy.app.handlers import persistent
 
-from .bake import BakeError, build_ground, creature_size, previews, replay
+from .bake import BakeError, build_ground, creature_poll, creature_size, previews, replay
 
 
 class _Session:
@@ -118,14 +118,8 @@ class CREEPER_OT_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        if obj is None or obj.type != 'MESH' or context.mode != 'OBJECT':
-            cls.poll_message_set("Select the creature's mesh, in Object Mode")
-            return False
-        if obj.session_uid in previews:
-            cls.poll_message_set("The creature is already previewing")
-            return False
-        return True
+        return creature_poll(cls, context, "Select the creature's mesh, in Object Mode",
+                             "The creature is already previewing", object_mode=True)
 
     def _start(self, context):
         creature = context.active_object
