@@ -197,8 +197,8 @@ class StepPlan:
         self.error_high = np.broadcast_to(limit, (n, n_lines)).ravel()
         self.error_low = -self.error_high
         self.turn_limit2 = (MAX_TURN_PER_STEP / params.dt) ** 2
-        # The spin brake of a line, per second, shared out like the gains so that the brakes of
-        # all lines at a point never sum to more than the excess.
+        # The share of a line's excess spin its brake takes out per step, shared out like the
+        # gains so that the brakes of all lines at a point never sum to more than the excess.
         self.brake_gain = np.broadcast_to(1.0 / body.crowd, (n, n_lines)).ravel()
         self.self_contact = SelfContactPlan(body, n) if params.self_collision else None
 
