@@ -44,6 +44,9 @@ DEFAULT_ENERGY_WEIGHT = 0.001
 on the biped spends 10-300 units in 30 s, so this costs a wasteful one at most ~0.3 m."""
 
 
+DEFAULT_FALL_ANGLE = 60.0
+"""Eq. 14 rewards distance however it is made: without a fall rule the biped learned to fall and
+crawl, and the quadruped and crawler to roll over and squirm on their backs."""
 MUSCLE_MAX_DELTA = 0.1
 """The control setting evolution uses by default: a muscle may change by up to 10% of its drawn
 length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s whatever the
@@ -62,6 +65,9 @@ class EvolveSettings:
     seed: int = 0
     hidden: int = DEFAULT_HIDDEN
     energy_weight: float = DEFAULT_ENERGY_WEIGHT
+    fall_angle: float = DEFAULT_FALL_ANGLE
+    """degrees: a creature whose body turns further than this from its drawn pose has fallen,
+    and its trial counts the distance and energy up to then (0: never)."""
     mu_cross: float = ga.MU_CROSS
     mu_mut: float = ga.MU_MUT
     elites: int = ga.ELITES
@@ -127,6 +133,7 @@ class EvolveSettings:
              f"elites ({self.elites}) cannot exceed the population ({self.population})")
         number("seconds", 1e-3, 3600.0)
         number("energy_weight", 0.0)
+        number("fall_angle", 0.0, 180.0)
         number("mu_cross", 0.0, 1.0)
         number("mu_mut", 0.0, 1.0)
         if self.target_fitness is not None:
@@ -193,7 +200,7 @@ class _Task:
         terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
                     for k in range(len(genes))]
         result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
-                         s.seconds, s.physics, s.control)
+                         s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
         ok = broken_free(self.model, result, s.seconds)
         return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
 
@@ -467,6 +474,9 @@ _OPTIONS = (
     ("--hidden", "hidden", int, f"hidden neurons (default {DEFAULT_HIDDEN})"),
     ("--energy-weight", "energy_weight", float,
      f"w_e of eq. 14 (default {DEFAULT_ENERGY_WEIGHT})"),
+    ("--fall-angle", "fall_angle", float,
+     f"degrees a body may turn from its drawn pose before it has fallen and its trial stops "
+     f"counting (default {DEFAULT_FALL_ANGLE:g}; 0 = never)"),
     ("--mutation", "mu_mut", float, "per-weight mutation probability (default 0.1)"),
     ("--crossover", "mu_cross", float, "per-weight crossover switch probability (default 0.001)"),
     ("--elites", "elites", int, "best individuals kept unchanged (default 3)"),

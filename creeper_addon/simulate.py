@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from .params import Params
@@ -61,13 +63,19 @@ class Rollout:
     """(F, N, P, 2) metres: positions at each recorded frame, frame 0 = the start."""
     touch: np.ndarray | None = None
     """(F, N, P) bool: touch sensors at each recorded frame."""
+    fell: np.ndarray | None = None
+    """(N,) bool: individuals that fell (see rollout's fall_angle); None if not watched."""
 
 
 def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
-            record_fps: float | None = None) -> Rollout:
+            record_fps: float | None = None, fall_angle: float | None = None) -> Rollout:
     """Simulate len(terrains) individuals for `seconds`; `controller.forward(inputs, t)` drives
-    the muscles of all of them at once (None: muscles hold their drawn length)."""
+    the muscles of all of them at once (None: muscles hold their drawn length).
+
+    With `fall_angle` (degrees), an individual whose body turns further than that from its drawn
+    pose (see tilt) has fallen: its distance and energy are the ones at the control step it fell
+    (it is not stopped, so recorded frames go on)."""
     body = Body(model)
     ground = TerrainBatch(terrains)
     n = ground.n
@@ -85,10 +93,23 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     previous_out = None
     energy = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
+    standing = np.ones(n, dtype=bool)
+    fall_distance = np.zeros(n)
+    watch_fall = bool(fall_angle) and body.mass.sum() > 0
+    if watch_fall:
+        max_tilt = math.radians(fall_angle)
+        centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
+        drawn = body.model.points - centre
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
     for s in range(n_steps):
-        if controller is not None and len(muscles) and s % steps_per_control == 0:
+        control_step = s % steps_per_control == 0
+        if watch_fall and control_step:
+            fell = standing & (np.abs(tilt(state, body.mass, drawn)) > max_tilt)
+            if fell.any():
+                fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell]
+                standing &= ~fell
+        if controller is not None and len(muscles) and control_step:
             measured = _line_lengths(state, body, muscles)
             new_filtered = filtered + control.length_filter * (measured - filtered)
             inputs = np.concatenate([(new_filtered - rest) / length_scale,
@@ -97,7 +118,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             filtered = new_filtered
             out = controller.forward(inputs, s * dt)
             if previous_out is not None:
-                energy += np.abs(out - previous_out).sum(axis=1)
+                energy += np.abs(out - previous_out).sum(axis=1) * standing
             previous_out = out
             target = state.target_length.copy()
             target[:, muscles] = np.clip(target[:, muscles] + out * delta_scale, low, high)
@@ -106,11 +127,26 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         state = step(state, plan, ground, physics)
         if recorder:
             recorder.add(s, previous, state)
-    distance = body.centre_of_mass_x(state.x) - start_x
+    distance = np.where(standing, body.centre_of_mass_x(state.x) - start_x, fall_distance)
+    fell = ~standing if watch_fall else None
     if recorder:
         frames, touch = recorder.result()
-        return Rollout(distance, energy, state, frames, touch)
-    return Rollout(distance, energy, state)
+        return Rollout(distance, energy, state, frames, touch, fell)
+    return Rollout(distance, energy, state, fell=fell)
+
+
+def tilt(state: State, mass, drawn) -> np.ndarray:
+    """(N,) radians: each body's turn from its drawn pose, the rotation that best maps the drawn
+    points (`drawn`, (P, 2) about their centre of mass) onto the present ones (2D Procrustes,
+    weighted by mass): a walker stays within a few tens of degrees, a creature on its face or
+    its back is near ±90° or 180°."""
+    # Row sums, not matrix products: their order of additions never depends on the batch.
+    total = mass.sum()
+    rx = state.x - ((state.x * mass).sum(axis=1) / total)[:, None]
+    ry = state.y - ((state.y * mass).sum(axis=1) / total)[:, None]
+    across = ((drawn[:, 0] * ry - drawn[:, 1] * rx) * mass).sum(axis=1)
+    along = ((drawn[:, 0] * rx + drawn[:, 1] * ry) * mass).sum(axis=1)
+    return np.arctan2(across, along)
 
 
 def _line_lengths(state: State, body: Body, lines):

@@ -31,7 +31,8 @@ TIMER_SECONDS = 0.25
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
 SETTINGS_FLAGS = {
     "population": "--population", "generations": "--generations", "seconds": "--seconds",
-    "energy_weight": "--energy-weight", "bump_height": "--bump-height",
+    "energy_weight": "--energy-weight", "fall_angle": "--fall-angle",
+    "bump_height": "--bump-height",
     "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",

@@ -243,3 +243,30 @@ def test_self_collision_conserves_momentum():
     height = [e[0] * (state.y[0, k] - a[1]) - e[1] * (state.x[0, k] - a[0]) for k in (2, 3)]
     assert min(height) > -0.01, "and did not pass through it"
     assert kinetic(state) < 0.9 * energy0, "an inelastic collision loses energy"
+
+
+def test_tilt_is_the_rotation_from_the_drawn_pose():
+    from creeper_addon.simulate import tilt
+    model = biped()
+    body, ground, params, plan, state = world(model, [flat_terrain()] * 3)
+    mass = body.mass
+    centre = (mass[:, None] * model.points).sum(axis=0) / mass.sum()
+    drawn = model.points - centre
+    for k, degrees in enumerate((0.0, 35.0, -120.0)):
+        a = math.radians(degrees)
+        turned = drawn @ np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
+        state.pos[0, k] = turned[:, 0] + 7.0
+        state.pos[1, k] = turned[:, 1] + 3.0
+    assert np.allclose(np.degrees(tilt(state, mass, drawn)), [0.0, 35.0, -120.0], atol=1e-9)
+
+
+def test_a_toppling_body_has_fallen_and_keeps_the_distance_it_fell_at():
+    # A tall triangle on a 10 cm base with its centre of mass beyond the base: it topples.
+    model, _ = parse_model("point 0 0\npoint 0.1 0\npoint 0.5 1.5\nline 0 1\nline 1 2\nline 2 0\n")
+    standing, _ = parse_model("point 0 0\npoint 1 0\npoint 0.5 0.3\nline 0 1\nline 1 2\nline 2 0\n")
+    toppled = rollout(model, None, [flat_terrain()], 6.0, fall_angle=60.0)
+    assert toppled.fell[0]
+    moved = Body(model).centre_of_mass_x(toppled.final.x)[0] - model.points[:, 0].mean()
+    assert 0.3 < toppled.distance[0] < moved, "distance is counted up to the fall, not after it"
+    assert not rollout(standing, None, [flat_terrain()], 6.0, fall_angle=60.0).fell[0]
+    assert rollout(model, None, [flat_terrain()], 6.0).fell is None

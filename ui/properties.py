@@ -44,6 +44,10 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, soft_max=0.1, precision=4,
         description="w_e of eq. 14: fitness = distance walked - w_e x the summed change of "
                     "the muscle outputs")
+    fall_angle: FloatProperty(
+        name="Fall Angle", default=_DEFAULT.fall_angle, min=0.0, max=180.0, precision=0,
+        description="Degrees the body may turn from its drawn pose before the creature has "
+                    "fallen; its trial then counts the distance up to the fall (0: never)")
     bump_height: FloatProperty(
         name="Bump Height", default=_TERRAIN.bump_height, min=0.0, soft_max=0.5,
         unit='LENGTH', description="Typical height of the random terrain's bumps")

@@ -3,7 +3,7 @@
 import bpy
 import pytest
 
-SETTINGS = ("population", "generations", "seconds", "energy_weight", "bump_height",
+SETTINGS = ("population", "generations", "seconds", "energy_weight", "fall_angle", "bump_height",
             "bump_length", "roughness", "slope", "mutation", "crossover", "elites", "hidden",
             "seed", "workers")
 
@@ -15,7 +15,8 @@ def test_defaults_are_the_papers_and_the_engines(walker, ext):
     assert s.mutation == pytest.approx(0.1) and s.crossover == pytest.approx(0.001)
     for name, field in (("population", "population"), ("generations", "generations"),
                         ("seconds", "seconds"), ("hidden", "hidden"), ("seed", "seed"),
-                        ("energy_weight", "energy_weight"), ("mutation", "mu_mut"),
+                        ("energy_weight", "energy_weight"), ("fall_angle", "fall_angle"),
+                        ("mutation", "mu_mut"),
                         ("crossover", "mu_cross"), ("elites", "elites")):
         assert getattr(s, name) == pytest.approx(getattr(engine, field)), name
     for name in ("bump_height", "bump_length", "roughness", "slope"):
