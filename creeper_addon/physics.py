@@ -58,8 +58,10 @@ class PhysicsParams(Params):
 
 MAX_JOINT_GAIN = 1.6
 """Largest sum of eq. 3 rigidities at one point (see Body.gain)."""
-MAX_ERROR = 0.1
-"""Largest length error eq. 3 acts on, as a share of the drawn length: the strength of a line."""
+MAX_ERROR = 0.2
+"""Largest length error eq. 3 acts on, as a share of the drawn length: the strength of a line. At
+0.1 the muscles of the bundled creatures, pushing together at full strength, stretched thighs by
+half and the gaits learned to use it; at 0.2 bones stay within about 20%."""
 MAX_TURN_PER_STEP = 0.5
 """radians: the fastest a line may turn in one step (see step)."""
 
