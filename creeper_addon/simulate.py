@@ -74,8 +74,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     the muscles of all of them at once (None: muscles hold their drawn length).
 
     With `fall_angle` (degrees), an individual whose body turns further than that from its drawn
-    pose (see tilt) has fallen: its distance and energy are the ones at the control step it fell
-    (it is not stopped, so recorded frames go on)."""
+    pose (see tilt) has fallen: its energy is the one at the control step it fell, and its distance
+    the one it had made by then times the share of the trial it stayed up, so that a gait that
+    lasts beats a dash that ends on the ground (it is not stopped, so recorded frames go on)."""
     body = Body(model)
     ground = TerrainBatch(terrains)
     n = ground.n
@@ -107,7 +108,8 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         if watch_fall and control_step:
             fell = standing & (np.abs(tilt(state, body.mass, drawn)) > max_tilt)
             if fell.any():
-                fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell]
+                stood = s / n_steps
+                fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell] * stood
                 standing &= ~fell
         if controller is not None and len(muscles) and control_step:
             measured = _line_lengths(state, body, muscles)

@@ -260,13 +260,16 @@ def test_tilt_is_the_rotation_from_the_drawn_pose():
     assert np.allclose(np.degrees(tilt(state, mass, drawn)), [0.0, 35.0, -120.0], atol=1e-9)
 
 
-def test_a_toppling_body_has_fallen_and_keeps_the_distance_it_fell_at():
+def test_a_toppling_body_has_fallen_and_is_credited_the_share_it_stayed_up():
     # A tall triangle on a 10 cm base with its centre of mass beyond the base: it topples.
     model, _ = parse_model("point 0 0\npoint 0.1 0\npoint 0.5 1.5\nline 0 1\nline 1 2\nline 2 0\n")
     standing, _ = parse_model("point 0 0\npoint 1 0\npoint 0.5 0.3\nline 0 1\nline 1 2\nline 2 0\n")
-    toppled = rollout(model, None, [flat_terrain()], 6.0, fall_angle=60.0)
-    assert toppled.fell[0]
-    moved = Body(model).centre_of_mass_x(toppled.final.x)[0] - model.points[:, 0].mean()
-    assert 0.3 < toppled.distance[0] < moved, "distance is counted up to the fall, not after it"
+    short, long = (rollout(model, None, [flat_terrain()], seconds, fall_angle=60.0)
+                   for seconds in (6.0, 12.0))
+    assert short.fell[0] and long.fell[0]
+    moved = Body(model).centre_of_mass_x(short.final.x)[0] - model.points[:, 0].mean()
+    assert 0 < short.distance[0] < moved
+    # The same fall at the same moment is worth half as much in a trial twice as long.
+    assert long.distance[0] == pytest.approx(short.distance[0] / 2, rel=1e-12)
     assert not rollout(standing, None, [flat_terrain()], 6.0, fall_angle=60.0).fell[0]
     assert rollout(model, None, [flat_terrain()], 6.0).fell is None
