@@ -202,7 +202,6 @@ class TerrainBatch:
         self.ys = ys.ravel()
         self.first_segment = first.ravel()
         self.segments_per_cell = per_cell
-        self.min_segment = min_dx
         # Per flat segment (the one from point k to k + 1), gathered by a step in one take:
         # rows start A (x, y), direction E = B - A as x, spare, y, spare (the step writes a
         # point's motion into the spares and takes cross products of the pairs), and the unit
