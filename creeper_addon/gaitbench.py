@@ -2,7 +2,8 @@
 
 For each creature in models/ and each seed, evolve with the default settings, then let the
 champion of the last generation walk on fresh random terrain (never used in training) and report
-the centre of mass distance in metres and in body lengths. Then time a paper-scale run (population
+the centre of mass distance in metres and in body lengths, credited as evolution credits it (a
+creature that falls counts the share of the trial before its fall; see EvolveSettings.fall_angle). Then time a paper-scale run (population
 100, 30 s, 150 generations, the biped) and report generations per minute.
 """
 
@@ -29,7 +30,8 @@ TARGET_BODY_LENGTHS = 5.0
 
 
 def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
-    """Distance (m) the run's champion walks on `n` fresh terrains, in the run's settings."""
+    """Distance (m) the run's champion walks on `n` fresh terrains, in the run's settings (and
+    credited by its fall rule)."""
     genes = np.tile(run.best["genes"], (n, 1))
     _, distance, _ = Evaluator(run.model, run.settings, workers=1).evaluate(genes,
                                                                              FRESH_GENERATION)
