@@ -47,7 +47,8 @@ on the biped spends 10-300 units in 30 s, so this costs a wasteful one at most ~
 DEFAULT_FALL_ANGLE = 60.0
 """Eq. 14 rewards distance however it is made: without a fall rule the biped learned to fall and
 crawl, and the quadruped and crawler to roll over and squirm on their backs. Counting the whole
-distance up to a fall, the biped learned to dash 3 m and fall after 4-7 s, hence the share."""
+distance up to a fall, the biped learned to dash 3 m and fall after 4-7 s, hence the share. With
+the tilt test alone the biped's champions sat on their tails and shuffled, hence the body test."""
 MUSCLE_MAX_DELTA = 0.1
 """The control setting evolution uses by default: a muscle may change by up to 10% of its drawn
 length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s whatever the
@@ -67,9 +68,9 @@ class EvolveSettings:
     hidden: int = DEFAULT_HIDDEN
     energy_weight: float = DEFAULT_ENERGY_WEIGHT
     fall_angle: float = DEFAULT_FALL_ANGLE
-    """degrees: a creature whose body turns further than this from its drawn pose has fallen;
-    its trial counts the energy up to then and the distance made by then times the share of the
-    trial it stayed up (0: never)."""
+    """degrees: a creature whose body turns further than this from its drawn pose, or whose
+    upper half touches the ground, has fallen; its trial counts the energy up to then and the
+    distance made by then times the share of the trial it stayed up (0: no fall rule)."""
     mu_cross: float = ga.MU_CROSS
     mu_mut: float = ga.MU_MUT
     elites: int = ga.ELITES
@@ -478,7 +479,8 @@ _OPTIONS = (
      f"w_e of eq. 14 (default {DEFAULT_ENERGY_WEIGHT})"),
     ("--fall-angle", "fall_angle", float,
      f"degrees a body may turn from its drawn pose before it has fallen and its trial stops "
-     f"counting (default {DEFAULT_FALL_ANGLE:g}; 0 = never)"),
+     f"counting; so has one whose upper half touches the ground (default "
+     f"{DEFAULT_FALL_ANGLE:g}; 0 = no fall rule)"),
     ("--mutation", "mu_mut", float, "per-weight mutation probability (default 0.1)"),
     ("--crossover", "mu_cross", float, "per-weight crossover switch probability (default 0.001)"),
     ("--elites", "elites", int, "best individuals kept unchanged (default 3)"),

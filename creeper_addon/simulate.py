@@ -73,10 +73,12 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     """Simulate len(terrains) individuals for `seconds`; `controller.forward(inputs, t)` drives
     the muscles of all of them at once (None: muscles hold their drawn length).
 
-    With `fall_angle` (degrees), an individual whose body turns further than that from its drawn
-    pose (see tilt) has fallen: its energy is the one at the control step it fell, and its distance
-    the one it had made by then times the share of the trial it stayed up, so that a gait that
-    lasts beats a dash that ends on the ground (it is not stopped, so recorded frames go on)."""
+    With `fall_angle` (degrees), an individual has fallen when its body turns further than that
+    from its drawn pose (see tilt) or when a point drawn in the upper two thirds of its height
+    (see upper_points) touches the ground: its energy is the one at the control step it fell, and
+    its distance the one it had made by then times the share of the trial it stayed up, so that a
+    gait that lasts beats a dash that ends on the ground (it is not stopped, so recorded frames
+    go on)."""
     body = Body(model)
     ground = TerrainBatch(terrains)
     n = ground.n
@@ -101,12 +103,14 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         max_tilt = math.radians(fall_angle)
         centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
         drawn = body.model.points - centre
+        upper = upper_points(body.model)
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
     for s in range(n_steps):
         control_step = s % steps_per_control == 0
         if watch_fall and control_step:
-            fell = standing & (np.abs(tilt(state, body.mass, drawn)) > max_tilt)
+            fell = standing & ((np.abs(tilt(state, body.mass, drawn)) > max_tilt)
+                               | state.contact[:, upper].any(axis=1))
             if fell.any():
                 stood = s / n_steps
                 fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell] * stood
@@ -149,6 +153,19 @@ def tilt(state: State, mass, drawn) -> np.ndarray:
     across = ((drawn[:, 0] * ry - drawn[:, 1] * rx) * mass).sum(axis=1)
     along = ((drawn[:, 0] * rx + drawn[:, 1] * ry) * mass).sum(axis=1)
     return np.arctan2(across, along)
+
+
+UPPER_SHARE = 0.5
+"""Points drawn higher than this share of a model's height above its lowest point are its body:
+a biped's hip and body, a quadruped's back, a crawler's hips. Feet, and knees drawn low, may."""
+
+
+def upper_points(model: Model) -> np.ndarray:
+    """Indices of a model's body points (see UPPER_SHARE), which touch the ground only when it
+    has fallen or drags itself: the biped's champions sat on their tails and shuffled, turned
+    too little for the tilt test to see."""
+    y = model.points[:, 1]
+    return np.flatnonzero(y - y.min() > UPPER_SHARE * np.ptp(y)) if len(y) else np.zeros(0, int)
 
 
 def _line_lengths(state: State, body: Body, lines):

@@ -273,3 +273,26 @@ def test_a_toppling_body_has_fallen_and_is_credited_the_share_it_stayed_up():
     assert long.distance[0] == pytest.approx(short.distance[0] / 2, rel=1e-12)
     assert not rollout(standing, None, [flat_terrain()], 6.0, fall_angle=60.0).fell[0]
     assert rollout(model, None, [flat_terrain()], 6.0).fell is None
+
+
+def test_a_body_that_sinks_onto_its_belly_has_fallen_though_it_never_turns():
+    from creeper_addon.simulate import upper_points
+    table = ("point 0 0\npoint 1 0\npoint 0 0.3\npoint 1 0.3\nline 0 1\nline 2 3\n"
+             "line 0 2 {r}\nline 1 3 {r}\nline 0 3 {r}\nline 1 2 {r}\n")
+    sagging, _ = parse_model(table.format(r=0.001))
+    stiff, _ = parse_model(table.format(r=0.5))
+    assert list(upper_points(sagging)) == [2, 3]
+    sank = rollout(sagging, None, [flat_terrain()], 6.0, fall_angle=60.0)
+    assert sank.final.contact[0, 2:].all(), "the board lies on the ground"
+    assert abs(sank.final.y[0, 2] - sank.final.y[0, 3]) < 1e-6, "level, never turned"
+    assert sank.fell[0]
+    assert not rollout(stiff, None, [flat_terrain()], 6.0, fall_angle=60.0).fell[0]
+
+
+def test_the_body_of_the_bundled_creatures_is_their_upper_half():
+    from creeper_addon.simulate import upper_points
+    from creeper_addon.model import read_model
+    from pathlib import Path
+    quadruped = read_model(Path(__file__).parent.parent / "models" / "quadruped.txt")[0]
+    assert list(upper_points(quadruped)) == [0, 1, 2, 3, 4]    # hips, back and head, not knees
+    assert list(upper_points(biped())) == [0, 1, 2, 3, 7]      # hip, body and knees, not feet
