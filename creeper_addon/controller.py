@@ -26,7 +26,7 @@ edge cases open; these are the choices made here:
 - eq. 12 equals a·tanh((6+3θ)(x+s)·ln2/2) exactly; tanh cannot overflow, unlike 2^-(...).
 - eq. 13, a·cos(0.63·t·f + sπ) + θ: with f in [-1, 1] literally, the fastest clock would have a period
   of 10 s, far slower than a stride, so the f gene is scaled by CLOCK_SCALE (periods down to 1/CLOCK_SCALE
-  of that). t is simulated time in seconds.
+  of that: 1/3 s). t is simulated time in seconds.
 """
 
 from __future__ import annotations
@@ -41,8 +41,10 @@ N_FUNCTIONS = 5
 """Transfer functions, in gene order: eqs. 9, 10, 11, 12, 13."""
 N_PARAMS = 5
 """Per-neuron parameter genes: function choice, θ, a, s, f."""
-CLOCK_SCALE = 10.0
-"""Multiplier of the f gene in eq. 13: |f| <= 10 makes periods from 1 s up."""
+CLOCK_SCALE = 30.0
+"""Multiplier of the f gene in eq. 13: periods from 1/3 s up (3 Hz). Open-loop sine drives tuned by
+random search walk fastest at 2.5-3 Hz (the quadruped 19-29 body lengths in 30 s, 7-17 at 1 Hz or
+less); at 10 (1 Hz) the quadruped's champions walked 2.5-8 body lengths, at 30 7.6-18."""
 DEFAULT_HIDDEN = 8
 
 _MIN_BASE = 2.0 ** -20

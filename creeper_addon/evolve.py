@@ -38,7 +38,8 @@ from .terrain import TerrainError, TerrainParams, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
-VERSION = 1
+VERSION = 2
+"""Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
 DEFAULT_ENERGY_WEIGHT = 0.001
 """w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; a random network
 on the biped spends 10-300 units in 30 s, so this costs a wasteful one at most ~0.3 m."""

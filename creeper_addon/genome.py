@@ -25,7 +25,9 @@ from .model import format_model
 
 CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
-VERSION = 1
+VERSION = 2
+"""Version 1 genomes clocked eq. 13 three times slower (see controller.CLOCK_SCALE): they would
+drive their creature differently now, so they are refused, not misread."""
 MAX_HIDDEN = 4096
 
 
