@@ -44,7 +44,8 @@ N_PARAMS = 5
 CLOCK_SCALE = 30.0
 """Multiplier of the f gene in eq. 13: periods from 1/3 s up (3 Hz). Open-loop sine drives tuned by
 random search walk fastest at 2.5-3 Hz (the quadruped 19-29 body lengths in 30 s, 7-17 at 1 Hz or
-less); at 10 (1 Hz) the quadruped's champions walked 2.5-8 body lengths, at 30 7.6-18."""
+less); in two seeds the quadruped's champions walked 8.1 and 2.5 body lengths at 10 (1 Hz), 7.6
+and 17.9 at 30."""
 DEFAULT_HIDDEN = 8
 
 _MIN_BASE = 2.0 ** -20
