@@ -3,8 +3,9 @@
 For each creature in models/ and each seed, evolve with the default settings, then let the
 champion of the last generation walk on fresh random terrain (never used in training) and report
 the centre of mass distance in metres and in body lengths, credited as evolution credits it (a
-creature that falls counts the share of the trial before its fall; see EvolveSettings.fall_angle). Then time a paper-scale run (population
-100, 30 s, 150 generations, the biped) and report generations per minute.
+creature that falls counts the share of the trial before its fall; see EvolveSettings.fall_angle).
+Then time a paper-scale run (population 100, 30 s, 150 generations, the biped) and report
+generations per minute.
 """
 
 from __future__ import annotations

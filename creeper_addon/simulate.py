@@ -74,8 +74,8 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     the muscles of all of them at once (None: muscles hold their drawn length).
 
     With `fall_angle` (degrees), an individual has fallen when its body turns further than that
-    from its drawn pose (see tilt) or when a point drawn in the upper two thirds of its height
-    (see upper_points) touches the ground: its energy is the one at the control step it fell, and
+    from its drawn pose (see tilt) or when a point drawn in the upper half of its height (see
+    upper_points) touches the ground: its energy is the one at the control step it fell, and
     its distance the one it had made by then times the share of the trial it stayed up, so that a
     gait that lasts beats a dash that ends on the ground (it is not stopped, so recorded frames
     go on)."""
