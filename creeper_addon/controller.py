@@ -71,7 +71,7 @@ def function_choice(codes: np.ndarray) -> np.ndarray:
     return (codes.astype(np.int64) * N_FUNCTIONS) >> 16
 
 
-def _sum_in_order(terms: np.ndarray) -> np.ndarray:
+def sum_in_order(terms: np.ndarray) -> np.ndarray:
     """Σ over the first axis, added in index order, so that every individual's sum is the same
     whatever the batch (numpy adds a lone contiguous axis pairwise, in another order, and a BLAS
     product's order can depend on the batch's size and alignment)."""
@@ -107,7 +107,7 @@ class _Layer:
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
         """(J, N) inputs -> (K, N) outputs."""
-        u = _sum_in_order(self.weights * x[:, None, :])
+        u = sum_in_order(self.weights * x[:, None, :])
         f9 = u * self.twice_a + self.s
         f10 = 1.0 - np.exp(np.minimum(np.maximum(u * self.exp_gain, -_MAX_LOG), _MAX_LOG))
         f11 = np.where(u > self.step_high, 1.0, (u < self.step_low) * -1.0)

@@ -14,6 +14,7 @@ import numpy as np
 
 from .params import Params
 
+from .controller import sum_in_order
 from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
 from .terrain import Terrain, TerrainBatch
@@ -124,7 +125,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             filtered = new_filtered
             out = controller.forward(inputs, s * dt)
             if previous_out is not None:
-                energy += np.abs(out - previous_out).sum(axis=1) * standing
+                # Summed over the muscles in their order: `out` is a transposed view, and
+                # numpy's sum over its rows adds in another order for a batch of one.
+                energy += sum_in_order(np.abs(out - previous_out).T) * standing
             previous_out = out
             target = state.target_length.copy()
             target[:, muscles] = np.clip(target[:, muscles] + out * delta_scale, low, high)

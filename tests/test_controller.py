@@ -243,11 +243,11 @@ def test_a_genome_for_another_model_says_so(stick):
 
 
 def test_weighted_sums_are_added_in_input_order_whatever_the_batch():
-    from creeper_addon.controller import _sum_in_order
+    from creeper_addon.controller import sum_in_order
     rng = np.random.default_rng(5)
     for shape in [(9, 1, 1), (16, 1, 1), (23, 8, 100), (8, 1, 2), (40, 3, 1)]:
         terms = rng.standard_normal(shape) * 10.0 ** rng.uniform(-6, 6, shape)
         in_order = np.zeros(shape[1:])
         for term in terms:
             in_order = in_order + term
-        assert np.array_equal(_sum_in_order(terms), in_order)
+        assert np.array_equal(sum_in_order(terms), in_order)
