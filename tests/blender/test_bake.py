@@ -35,7 +35,7 @@ def engine(*args, cwd=ROOT):
 @pytest.fixture(scope="session")
 def best_json(tmp_path_factory):
     """A genome from a short real evolution of the bundled biped, over the 8 s the tests bake
-    (its champions walk 0.55-1.4 m in them, seeds 1-7)."""
+    (its champions walk 0.8-1.5 m in them, seeds 1-7)."""
     out = tmp_path_factory.mktemp("evolved")
     engine("evolve", BIPED, "--out", str(out), "--population", "20", "--generations", "8",
            "--seconds", "8", "--seed", "5", "--workers", "1")
