@@ -168,7 +168,7 @@ def upper_points(model: Model) -> np.ndarray:
     has fallen or drags itself: the biped's champions sat on their tails and shuffled, turned
     too little for the tilt test to see."""
     y = model.points[:, 1]
-    return np.flatnonzero(y - y.min() > UPPER_SHARE * np.ptp(y)) if len(y) else np.zeros(0, int)
+    return np.flatnonzero(y - y.min() > UPPER_SHARE * np.ptp(y))
 
 
 def _line_lengths(state: State, body: Body, lines):
