@@ -74,8 +74,9 @@ def function_choice(codes: np.ndarray) -> np.ndarray:
 def sum_in_order(terms: np.ndarray) -> np.ndarray:
     """Σ over the first axis, added in index order, so that every individual's sum is the same
     whatever the batch (numpy adds a lone contiguous axis pairwise, in another order, and a BLAS
-    product's order can depend on the batch's size and alignment)."""
-    flat = terms.reshape(len(terms), -1)
+    product's order can depend on the batch's size and alignment). In C order, so that the first
+    axis is never the contiguous one whatever the layout of `terms`."""
+    flat = np.ascontiguousarray(terms).reshape(len(terms), -1)
     if flat.shape[1] == 1:
         return np.add.reduce(np.repeat(flat, 2, axis=1), axis=0)[:1].reshape(terms.shape[1:])
     return np.add.reduce(flat, axis=0).reshape(terms.shape[1:])
@@ -92,29 +93,39 @@ class _Layer:
         # come from 16-bit codes (0 is not a code point) but would mean "no input", hence 0.
         w = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
         self.weights = np.ascontiguousarray(w.transpose(2, 1, 0))  # (J, K, N)
-        self.kind = function_choice(param_codes[..., 0]).T        # (K, N)
-        p = decode(param_codes[..., 1:]).transpose(2, 1, 0)
-        self.theta, self.a, self.s, f = (np.ascontiguousarray(p[i]) for i in range(4))
-        self.omega = 0.63 * CLOCK_SCALE * f
-        self.phase = math.pi * self.s
-        # Per-neuron constants of eqs. 9-12, so that a call is a few operations per function.
-        self.twice_a = 2.0 * self.a
-        self.exp_gain = 2.0 * (self.a + 1.0) * np.log(np.maximum(self.theta + 1.0, _MIN_BASE))
-        self.step_high = self.s + self.theta
-        self.step_low = self.s - self.theta
-        self.tanh_gain = (6.0 + 3.0 * self.theta) * _HALF_LN2
-        self.tanh_shift = self.tanh_gain * self.s
+        kind = function_choice(param_codes[..., 0]).T.ravel()     # (K·N,)
+        theta, a, s, f = decode(param_codes[..., 1:]).transpose(2, 1, 0).reshape(4, -1)
+        # Each function runs only on the neurons whose genes chose it: the neurons that chose
+        # function k, and the per-neuron constants of its equation over them.
+        def chosen(k):
+            return np.flatnonzero(kind == k)
+        self.eq9 = chosen(0), 2.0 * a[chosen(0)], s[chosen(0)]
+        self.eq10 = chosen(1), 2.0 * (a + 1.0)[chosen(1)] * np.log(
+            np.maximum(theta + 1.0, _MIN_BASE))[chosen(1)]
+        self.eq11 = chosen(2), (s + theta)[chosen(2)], (s - theta)[chosen(2)]
+        tanh_gain = (6.0 + 3.0 * theta) * _HALF_LN2
+        self.eq12 = chosen(3), a[chosen(3)], tanh_gain[chosen(3)], (tanh_gain * s)[chosen(3)]
+        self.eq13 = (chosen(4), a[chosen(4)], (0.63 * CLOCK_SCALE * f)[chosen(4)],
+                     (math.pi * s)[chosen(4)], theta[chosen(4)])
+        self.shape = self.weights.shape[1:]
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
         """(J, N) inputs -> (K, N) outputs."""
-        u = sum_in_order(self.weights * x[:, None, :])
-        f9 = u * self.twice_a + self.s
-        f10 = 1.0 - np.exp(np.minimum(np.maximum(u * self.exp_gain, -_MAX_LOG), _MAX_LOG))
-        f11 = np.where(u > self.step_high, 1.0, (u < self.step_low) * -1.0)
-        f12 = self.a * np.tanh(u * self.tanh_gain + self.tanh_shift)
-        f13 = self.a * np.cos(self.omega * time_s + self.phase) + self.theta
-        out = np.choose(self.kind, (f9, f10, f11, f12, f13))
-        return np.minimum(np.maximum(out, -1.0), 1.0)
+        u = sum_in_order(self.weights * x[:, None, :]).ravel()
+        out = np.empty_like(u)
+        chosen, twice_a, s = self.eq9
+        out[chosen] = u.take(chosen) * twice_a + s
+        chosen, gain = self.eq10
+        out[chosen] = 1.0 - np.exp(np.minimum(np.maximum(u.take(chosen) * gain, -_MAX_LOG),
+                                              _MAX_LOG))
+        chosen, high, low = self.eq11
+        v = u.take(chosen)
+        out[chosen] = np.where(v > high, 1.0, (v < low) * -1.0)
+        chosen, a, gain, shift = self.eq12
+        out[chosen] = a * np.tanh(u.take(chosen) * gain + shift)
+        chosen, a, omega, phase, theta = self.eq13
+        out[chosen] = a * np.cos(omega * time_s + phase) + theta
+        return np.minimum(np.maximum(out, -1.0), 1.0, out=out).reshape(self.shape)
 
 
 class Network:
@@ -139,7 +150,7 @@ class Network:
 
     @property
     def n(self) -> int:
-        return self.hidden.kind.shape[1]
+        return self.hidden.shape[1]
 
     def forward(self, inputs, time_s: float) -> np.ndarray:
         """(N, I) inputs at simulated time `time_s` -> (N, M) outputs in [-1, 1]."""

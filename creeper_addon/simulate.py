@@ -93,7 +93,12 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     low, high = control.min_ratio * rest, control.max_ratio * rest
     length_scale = (control.max_ratio - 1.0) * rest
     delta_scale = control.max_delta * rest
-    filtered = _line_lengths(state, body, muscles)
+    # Flat indices (N, M) of every muscle's two ends, and of its target among the (N, L) lines.
+    per_point = (np.arange(n) * body.n_points)[:, None]
+    muscle_ends = per_point + body.line_i[muscles], per_point + body.line_j[muscles]
+    muscle_targets = ((np.arange(n) * body.n_lines)[:, None] + muscles).ravel()
+    filtered = _line_lengths(state, *muscle_ends)
+    muscle_target = state.target_length[:, muscles]
     previous_out = None
     energy = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
@@ -117,7 +122,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
                 fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell] * stood
                 standing &= ~fell
         if controller is not None and len(muscles) and control_step:
-            measured = _line_lengths(state, body, muscles)
+            measured = _line_lengths(state, *muscle_ends)
             new_filtered = filtered + control.length_filter * (measured - filtered)
             inputs = np.concatenate([(new_filtered - rest) / length_scale,
                                      (new_filtered - filtered) / delta_scale,
@@ -129,8 +134,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
                 # numpy's sum over its rows adds in another order for a batch of one.
                 energy += sum_in_order(np.abs(out - previous_out).T) * standing
             previous_out = out
+            muscle_target = np.minimum(np.maximum(muscle_target + out * delta_scale, low), high)
             target = state.target_length.copy()
-            target[:, muscles] = np.clip(target[:, muscles] + out * delta_scale, low, high)
+            target.reshape(-1)[muscle_targets] = muscle_target.reshape(-1)
             state.target_length = target
         previous = state
         state = step(state, plan, ground, physics)
@@ -171,9 +177,10 @@ def upper_points(model: Model) -> np.ndarray:
     return np.flatnonzero(y - y.min() > UPPER_SHARE * np.ptp(y))
 
 
-def _line_lengths(state: State, body: Body, lines):
-    i, j = body.line_i[lines], body.line_j[lines]
-    dx, dy = state.x[:, j] - state.x[:, i], state.y[:, j] - state.y[:, i]
+def _line_lengths(state: State, first_end, second_end):
+    """Lengths of the lines between flat point indices `first_end` and `second_end`."""
+    x, y = state.x, state.y
+    dx, dy = x.take(second_end) - x.take(first_end), y.take(second_end) - y.take(first_end)
     return np.sqrt(dx * dx + dy * dy)
 
 
