@@ -222,7 +222,7 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     # per step (N s), f = force × t.
     rel = (state.motion.reshape(4 * n, p) @ plan.incidence).reshape(4, -1)  # dx, dy, dvx, dvy
     sq = rel * rel
-    length2 = sq[0] + sq[1]
+    length2, spin2 = sq[0::2] + sq[1::2]
     length = np.sqrt(length2)
     u = rel[:2] / (length + 1e-300)
     dv = rel[2:]
@@ -237,7 +237,6 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     # The explicit step cannot follow a line turning by more than about a radian per step: brake
     # any line spinning faster than MAX_TURN_PER_STEP back to that rate (equal and opposite, so
     # momentum is kept). Gaits never come near it; random drives that pump energy in would.
-    spin2 = sq[2] + sq[3]
     limit2 = plan.turn_limit2 * length2
     if (spin2 > limit2).any():
         brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
@@ -325,11 +324,12 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     seg = ground.scan[:, None] + ground.first_segment[cell[cand]]
     g = ground.segments.take(seg, axis=1)      # (8, S, C), see TerrainBatch.segments
     d = q - p
-    g[3], g[5] = d
+    g[3:6:2] = d[:, None, :]
     wx, wy = p[:, None, :] - g[:2]
     # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
     # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0.
-    cross = g[3] * g[4] - g[5] * g[2]
+    ex_dy, dx_ey = g[2:4] * g[5:3:-1]
+    cross = dx_ey - ex_dy
     tu = (g[2:4] * wy - g[4:6] * wx) / np.maximum(cross, _TINY)
     hit = ((tu >= _LOW) & (tu <= _HIGH)).all(axis=0) & (cross > _TINY)
     rows = np.flatnonzero(hit.any(axis=0))
