@@ -95,18 +95,15 @@ class _Layer:
         self.weights = np.ascontiguousarray(w.transpose(2, 1, 0))  # (J, K, N)
         kind = function_choice(param_codes[..., 0]).T.ravel()     # (K·N,)
         theta, a, s, f = decode(param_codes[..., 1:]).transpose(2, 1, 0).reshape(4, -1)
-        # Each function runs only on the neurons whose genes chose it: the neurons that chose
-        # function k, and the per-neuron constants of its equation over them.
-        def chosen(k):
-            return np.flatnonzero(kind == k)
-        self.eq9 = chosen(0), 2.0 * a[chosen(0)], s[chosen(0)]
-        self.eq10 = chosen(1), 2.0 * (a + 1.0)[chosen(1)] * np.log(
-            np.maximum(theta + 1.0, _MIN_BASE))[chosen(1)]
-        self.eq11 = chosen(2), (s + theta)[chosen(2)], (s - theta)[chosen(2)]
+        # Each function runs only on the neurons whose genes chose it: per equation, those
+        # neurons (flat indices) and the per-neuron constants it needs, gathered over them.
+        c9, c10, c11, c12, c13 = (np.flatnonzero(kind == k) for k in range(N_FUNCTIONS))
         tanh_gain = (6.0 + 3.0 * theta) * _HALF_LN2
-        self.eq12 = chosen(3), a[chosen(3)], tanh_gain[chosen(3)], (tanh_gain * s)[chosen(3)]
-        self.eq13 = (chosen(4), a[chosen(4)], (0.63 * CLOCK_SCALE * f)[chosen(4)],
-                     (math.pi * s)[chosen(4)], theta[chosen(4)])
+        self.eq9 = c9, (2.0 * a)[c9], s[c9]
+        self.eq10 = c10, (2.0 * (a + 1.0) * np.log(np.maximum(theta + 1.0, _MIN_BASE)))[c10]
+        self.eq11 = c11, (s + theta)[c11], (s - theta)[c11]
+        self.eq12 = c12, a[c12], tanh_gain[c12], (tanh_gain * s)[c12]
+        self.eq13 = c13, a[c13], (0.63 * CLOCK_SCALE * f)[c13], (math.pi * s)[c13], theta[c13]
         self.shape = self.weights.shape[1:]
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
