@@ -122,8 +122,9 @@ def watch_generations(progress, runs_root, before, total, stop):
             best, mean = history.get("best", []), history.get("mean", [])
             if len(best) > seen:
                 seen = len(best)
+                # The latest generation's, as the engine, the panel and best.json have it.
                 progress.say(f"evolving: generation {seen}/{total}, best fitness "
-                             f"{max(best):.2f} m, mean {mean[-1]:.2f} m")
+                             f"{best[-1]:.2f} m, mean {mean[-1]:.2f} m")
 
 
 def operator(call, what):
