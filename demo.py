@@ -111,7 +111,8 @@ def watch_generations(progress, runs_root, before, total, stop):
     """Report each finished generation from the run folder's history.json (the engine's file;
     the operator is busy waiting on the process, so the disk is where progress shows)."""
     seen = 0
-    while not stop.wait(1.0):
+    while True:
+        stopping = stop.wait(1.0)      # then one last look, for the generation that ended the run
         runs = [os.path.join(runs_root, d) for d in os.listdir(runs_root) if d not in before]
         for run in runs:
             try:
@@ -125,6 +126,8 @@ def watch_generations(progress, runs_root, before, total, stop):
                 # The latest generation's, as the engine, the panel and best.json have it.
                 progress.say(f"evolving: generation {seen}/{total}, best fitness "
                              f"{best[-1]:.2f} m, mean {mean[-1]:.2f} m")
+        if stopping:
+            return
 
 
 def operator(call, what):
