@@ -70,9 +70,12 @@ def check_model(info: dict, model, what: str = "genome", strict: bool = False) -
     if info["hash"] == mine["hash"]:
         return []
     counts = ("points", "lines", "muscles")
-    if strict or any(info[k] != mine[k] for k in counts):
+    same_counts = all(info[k] == mine[k] for k in counts)
+    if strict or not same_counts:
         raise GenomeError(f"this {what} was evolved for model {_describe(info)}, "
-                          f"not for {_describe(mine)}")
+                          f"not for {_describe(mine)}"
+                          + (", which differs in its name, shape or settings" if same_counts
+                             else ""))
     return [f"warning: this {what} was evolved for model {_describe(info)}; '{mine['name']}' has "
             "the same numbers of points, lines and muscles but differs in shape or settings, "
             "so the gait may not replay as evolved"]

@@ -10,6 +10,7 @@ they are saved with the .blend; the checkpoint stays in the run folder for Resum
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import datetime
 import os
 import re
@@ -19,6 +20,7 @@ import bpy
 
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.evolve import EvolveSettings
+from ..creeper_addon.genome import model_hash
 from . import graph, mesh_model
 from .evolve_process import EvolveProcess
 
@@ -131,11 +133,13 @@ def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -
 
 
 def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
-    """Write the model into the run folder and start the engine on it; the object's state says
-    RUNNING from here on. Raises OSError if the file or the process cannot be made."""
+    """Write the model into a new run's folder (a resumed run goes on with the one its folder
+    has) and start the engine on it; the object's state says RUNNING from here on. Raises OSError
+    if the file or the process cannot be made."""
     settings = obj.creeper
     model_path = os.path.join(run_dir, MODEL_FILE)
-    engine_model.write_model(model, model_path)
+    if not resume:
+        engine_model.write_model(model, model_path)
     process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
     settings.run_dir = run_dir
     settings.status = 'RUNNING'
@@ -308,6 +312,13 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             self.report({'ERROR'}, f"{obj.name}: the mesh no longer matches its run "
                                    f"({mesh_model.mesh_terms(previous.summary())}); Evolve "
                                    "starts a new run")
+            return None
+        # The same counts, so the same network, but a gait evolved for another shape: a moved
+        # vertex, another mass or rigidity. The name may change: the run keeps its own.
+        if model_hash(dataclasses.replace(previous, name=model.name)) != model_hash(model):
+            self.report({'ERROR'}, f"{obj.name}: the mesh no longer matches its run (a vertex, "
+                                   "mass or edge setting has changed since); Evolve starts a new "
+                                   "run")
             return None
         return run_dir
 

@@ -310,6 +310,12 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     other.write_text(WORM.replace("name worm", "name slug") + "point 0.3 -0.2\nmuscle 4 1\n")
     one_line_error(cli(other, "--out", out, "--resume"),
                    "evolved for model 'worm' (4 points, 6 lines, 2 muscles), not for 'slug'")
+    moved = tmp_path / "moved.txt"
+    moved.write_text(WORM.replace("point 0 0", "point 0.01 0", 1))
+    assert moved.read_text() != WORM
+    one_line_error(cli(moved, "--out", out, "--resume"),
+                   "not for 'worm' (4 points, 6 lines, 2 muscles), which differs in its name, "
+                   "shape or settings")
     ckpt.write_text(good[: len(good) // 3])
     one_line_error(cli(worm_file, "--out", out, "--resume"), "checkpoint.json:1",
                    "not a valid checkpoint file")

@@ -135,6 +135,33 @@ def test_resume_refuses_a_mesh_that_no_longer_matches_its_run(walker):
     assert obj.creeper.status == 'DONE' and obj.creeper.generation == 2
 
 
+def test_resume_refuses_a_moved_vertex_and_keeps_the_runs_model(walker):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    model_file = os.path.join(obj.creeper.run_dir, "model.txt")
+    with open(model_file) as f:
+        drawn = f.read()
+    obj.data.vertices[2].co.x += 0.05
+    with pytest.raises(RuntimeError, match=r"the mesh no longer matches its run \(a vertex"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert obj.creeper.status == 'DONE' and obj.creeper.generation == 2
+    obj.data.vertices[2].co.x -= 0.05
+    with open(model_file) as f:
+        assert f.read() == drawn
+    obj.creeper.generations = 3
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert obj.creeper.generation == 3
+
+
+def test_a_renamed_creature_resumes_its_run(walker):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    obj.name = "strider"
+    obj.creeper.generations = 3
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert obj.creeper.status == 'DONE' and obj.creeper.generation == 3
+
+
 def test_a_failing_evolution_is_reported_with_the_engines_message(walker):
     obj = tiny(walker())
     bpy.ops.creeper.evolve()
