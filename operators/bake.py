@@ -533,7 +533,8 @@ def bake(context, creature, settings) -> dict:
     return run
 
 
-def creature_poll(cls, context, select_message: str, previewing_message: str,
+def creature_poll(cls, context, select_message: str = "Select the creature's mesh",
+                  previewing_message: str = "Stop the creature's preview first (Esc)",
                   object_mode: bool = False) -> bool:
     """Poll of the operators that run a creature: its mesh is active (in Object Mode if asked)
     and not previewing; otherwise say which, through the operator's poll message."""
@@ -556,8 +557,7 @@ class CREEPER_OT_bake(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return creature_poll(cls, context, "Select the creature's mesh",
-                             "Stop the creature's preview first (Esc)")
+        return creature_poll(cls, context)
 
     def execute(self, context):
         creature = context.active_object

@@ -8,6 +8,7 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..creeper_addon import model as engine_model
 from . import mesh_model
+from .bake import creature_poll
 from .muscle_view import ensure_muscle_view
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
@@ -113,7 +114,7 @@ class CREEPER_OT_export_model(bpy.types.Operator, ExportHelper):
 
     @classmethod
     def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == 'MESH'
+        return creature_poll(cls, context)
 
     def execute(self, context):
         model = mesh_model.model_or_report(self, context.active_object)

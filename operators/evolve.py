@@ -22,6 +22,7 @@ from ..creeper_addon import model as engine_model
 from ..creeper_addon.evolve import EvolveSettings
 from ..creeper_addon.genome import model_hash
 from . import graph, mesh_model
+from .bake import creature_poll
 from .evolve_process import EvolveProcess
 
 ADDON_PACKAGE = __package__.rpartition(".")[0]
@@ -251,8 +252,9 @@ class CREEPER_OT_evolve(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        return obj is not None and obj.type == 'MESH' and run_of(obj) is None
+        # A previewing mesh shows a simulated frame, not the drawn creature.
+        return (creature_poll(cls, context)
+                and run_of(context.active_object) is None)
 
     @classmethod
     def description(cls, context, properties):

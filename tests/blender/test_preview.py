@@ -73,12 +73,14 @@ def test_preview_of_a_baked_creature_mutes_its_rig_and_restores_it(best_json, wa
     bake(creature, seconds=1.0, ground='FLAT')
     rest = mesh_co(creature).copy()
     recorder = watch(creature)
-    can_bake = []
-    recorder.also = lambda: can_bake.append(bpy.ops.creeper.bake.poll())
+    readers = (bpy.ops.creeper.bake, bpy.ops.creeper.evolve, bpy.ops.export_scene.creeper_model)
+    can_read = []
+    recorder.also = lambda: can_read.append([op.poll() for op in readers])
     assert bpy.ops.creeper.preview(seconds=1.0, frames=10) == {'FINISHED'}
     assert len(recorder.seen) >= 10
-    # While the mesh shows a simulated frame, nothing may bake from it.
-    assert can_bake and not any(can_bake[1:-1]) and bpy.ops.creeper.bake.poll()
+    # While the mesh shows a simulated frame, nothing may bake, evolve or export it.
+    assert can_read and not any(any(polls) for polls in can_read[1:-1])
+    assert all(op.poll() for op in readers)
     assert not np.array_equal(recorder.seen[5], rest)
     assert np.array_equal(mesh_co(creature), rest)
     assert creature.modifiers[0].type == 'ARMATURE' and creature.modifiers[0].show_viewport
