@@ -17,6 +17,7 @@ import re
 import secrets
 
 import bpy
+import numpy as np
 
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.evolve import EvolveSettings
@@ -60,7 +61,9 @@ def settings_flags(settings, resume=False) -> list[str]:
         value = getattr(settings, name)
         if (resume and name not in EvolveSettings.RESUMABLE) or (name == "workers" and value == 0):
             continue
-        out += [flag, repr(value)]
+        # A float property holds 32 bits: pass the shortest decimal it reads back as, the number
+        # shown and typed (0.1), not the float32's exact value (0.10000000149011612).
+        out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
     return out
 
 

@@ -58,3 +58,15 @@ def test_settings_become_the_engines_flags(walker, ext):
     assert flags[flags.index("--workers") + 1] == "2"
     # A resumed run keeps what its checkpoint says, except how long and on how many cores.
     assert flags_of(s, resume=True) == ["--generations", str(s.generations), "--workers", "2"]
+
+
+def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
+    flags = ext("operators.evolve").settings_flags(walker().creeper)
+    engine = ext("creeper_addon.evolve").EvolveSettings()
+    given = {flag: flags[k + 1] for k, flag in enumerate(flags) if flag.startswith("--")}
+    assert given["--mutation"] == "0.1" and float(given["--mutation"]) == engine.mu_mut
+    assert float(given["--crossover"]) == engine.mu_cross
+    assert float(given["--energy-weight"]) == engine.energy_weight
+    assert float(given["--bump-height"]) == engine.terrain.bump_height
+    assert float(given["--roughness"]) == engine.terrain.roughness
+    assert float(given["--seconds"]) == engine.seconds
