@@ -197,8 +197,18 @@ def run(args, out, progress) -> int:
     operator(lambda: bpy.ops.creeper.add_model(model=args.creature), "adding the creature")
     creature = bpy.context.active_object
     settings = creature.creeper
-    settings.population, settings.generations = args.population, args.generations
-    settings.seconds, settings.seed, settings.workers = args.trial_seconds, args.seed, args.workers
+    # The add-on's properties clamp what they are given: refuse what they would change.
+    for flag, name, value in (("--population", "population", args.population),
+                              ("--generations", "generations", args.generations),
+                              ("--trial-seconds", "seconds", args.trial_seconds),
+                              ("--seed", "seed", args.seed), ("--workers", "workers", args.workers)):
+        prop = settings.bl_rna.properties[name]
+        if value < prop.hard_min or value > prop.hard_max:
+            side, bound = ("least", prop.hard_min) if value < prop.hard_min else ("most",
+                                                                               prop.hard_max)
+            raise SystemExit(f"demo: {flag} {value:g}: the {side} the add-on's {prop.name} "
+                             f"takes is {bound:g}")
+        setattr(settings, name, value)
 
     runs_root = importlib.import_module(package.__name__ + ".operators.evolve").runs_root()
     before = set(os.listdir(runs_root))
