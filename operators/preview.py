@@ -218,5 +218,11 @@ def register_properties():
 
 
 def unregister_properties():
+    # Disabling the add-on frees a running preview without cancelling it: put its creature back.
+    for session in list(previews.values()):
+        try:
+            session.restore()
+        except ReferenceError:
+            session.abandon()
     bpy.app.handlers.save_post.remove(_previews_on_after_saving)
     bpy.app.handlers.save_pre.remove(_drawn_mesh_for_saving)

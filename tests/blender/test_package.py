@@ -9,6 +9,7 @@ import sys
 import zipfile
 
 import bpy
+import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -98,3 +99,24 @@ def test_the_extension_has_its_own_user_folder_for_runs(ext, installed):
     assert os.path.samefile(root, bpy.utils.extension_path_user(installed, path="runs"))
     extension_dir = os.path.dirname(importlib.import_module(installed).__file__)
     assert not os.path.realpath(root).startswith(os.path.realpath(extension_dir) + os.sep)
+
+
+def test_disabling_during_a_preview_puts_the_creature_back(installed, walker):
+    """Blender frees a running modal operator of a class it unregisters without cancelling it."""
+    bake = importlib.import_module(f"{installed}.operators.bake")
+    preview = importlib.import_module(f"{installed}.operators.preview")
+    obj = walker()
+    drawn = [tuple(v.co) for v in obj.data.vertices]
+    frames = np.array([[[x + 0.3, z + 0.1] for x, _, z in drawn]])
+    bake.previews[obj.session_uid] = preview._Session(obj, frames, np.array([[-5.0, 0.0],
+                                                                              [5.0, 0.0]]), 1.0)
+    bake.previews[obj.session_uid].show(0)
+    assert [tuple(v.co) for v in obj.data.vertices] != drawn
+    objects = sorted(bpy.data.objects.keys())
+    bpy.ops.preferences.addon_disable(module=installed)
+    try:
+        assert [tuple(v.co) for v in obj.data.vertices] == drawn
+        assert len(bpy.data.objects) == len(objects) - 1, "the preview's ground is gone"
+        assert not bake.previews
+    finally:
+        bpy.ops.preferences.addon_enable(module=installed)
