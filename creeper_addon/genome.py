@@ -193,6 +193,7 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
           "\"generation\" must be a whole number")
     settings = d.get("settings", {})
     _need(isinstance(settings, dict), where, "\"settings\" must be an object")
+    _check_settings(settings, where)
     expected = genome_length(2 * info["muscles"] + info["points"], hidden, info["muscles"])
     genes = genes_from_list(d.get("genes"), where, expected)
     genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
@@ -205,6 +206,23 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
         except GenomeError as e:
             raise GenomeError(f"{where}: {e}") from None
     return genome
+
+
+def _check_settings(settings: dict, where: str) -> None:
+    """The settings a replay uses, each as a run of `evolve` would have them."""
+    from .simulate import ControlParams, PhysicsParams
+    from .terrain import TerrainParams
+    for key, params in (("physics", PhysicsParams), ("control", ControlParams),
+                        ("terrain", TerrainParams)):
+        try:
+            params.from_dict(settings.get(key, {}))
+        except ValueError as e:
+            raise GenomeError(f"{where}: settings.{key}: {e}") from None
+    for key, low in (("energy_weight", 0.0), ("seconds", 1e-3)):
+        v = settings.get(key, low)
+        _need(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+              and v >= low, where, f"settings.{key} must be a number of at least {low:g}, "
+                                   f"not {v!r}")
 
 
 def load_genome(path, model=None) -> Genome:

@@ -2,18 +2,36 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, fields
 
 
 class Params:
-    """Mixin for a frozen dataclass whose fields are numbers or flags with defaults."""
+    """Mixin for a frozen dataclass whose fields are numbers or flags with defaults, and whose
+    check() raises ValueError naming a value out of range."""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict):
-        """Known keys only, each converted to its default's type (JSON has no int/float split)."""
-        defaults = cls()
-        return cls(**{f.name: type(getattr(defaults, f.name))(d[f.name])
-                      for f in fields(cls) if f.name in d})
+        """Known keys only, each of its default's kind (JSON has no int/float split: a whole
+        number is an int), checked; ValueError names the first bad one."""
+        if not isinstance(d, dict):
+            raise ValueError(f"must be an object, not {d!r}")
+        defaults, values = cls(), {}
+        for f in fields(cls):
+            if f.name not in d:
+                continue
+            v, default = d[f.name], getattr(defaults, f.name)
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ValueError(f"{f.name} must be true or false, not {v!r}")
+            elif not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                      and (isinstance(default, float) or float(v).is_integer())):
+                kind = "a number" if isinstance(default, float) else "a whole number"
+                raise ValueError(f"{f.name} must be {kind}, not {v!r}")
+            values[f.name] = type(default)(v)
+        params = cls(**values)
+        params.check()
+        return params

@@ -209,6 +209,17 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     (lambda d: d.update(hidden=0), "\"hidden\" must be"),
     (lambda d: d.update(fitness="fast"), "\"fitness\" must be a number"),
     (lambda d: d.pop("model"), "\"model\" must be an object"),
+    (lambda d: d["settings"].update(physics={"dt": "x"}), r"settings\.physics: dt must be a number"),
+    (lambda d: d["settings"].update(physics=5), r"settings\.physics: must be an object"),
+    (lambda d: d["settings"].update(physics={"self_collision": "false"}),
+     "self_collision must be true or false"),
+    (lambda d: d["settings"].update(physics={"terrain_segments": 2.5}),
+     "terrain_segments must be a whole number"),
+    (lambda d: d["settings"].update(control={"rate_hz": 0}), r"control rate 0(\.0)? Hz"),
+    (lambda d: d["settings"].update(control={"max_delta": 1e300}), "max_delta"),
+    (lambda d: d["settings"].update(terrain={"roughness": float("nan")}), "roughness must be"),
+    (lambda d: d["settings"].update(energy_weight="heavy"), "settings.energy_weight must be"),
+    (lambda d: d["settings"].update(seconds=-1), "settings.seconds must be"),
 ])
 def test_bad_genome_objects_say_what_is_wrong(stick, edit, message):
     d = stick_genome(stick).to_dict()
