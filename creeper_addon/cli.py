@@ -25,22 +25,41 @@ class _Parser(argparse.ArgumentParser):
         raise BadInput(f"{self.prog}: {message}")
 
 
-def _finite(kind, low=None, low_open=False):
+def _finite(kind, low=None, low_open=False, high=math.inf):
     def convert(text):
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not math.isfinite(value) or (low is not None and (value <= low if low_open
-                                                            else value < low)):
+        if not math.isfinite(value) or value > high or (low is not None and (
+                value <= low if low_open else value < low)):
             bound = f"{'>' if low_open else '>='} {low:g}" if low is not None else "finite"
+            bound += f" and <= {high:g}" if high < math.inf else ""
             raise argparse.ArgumentTypeError(f"{kind} must be a number {bound}, not {text!r}")
         return value
     return convert
 
 
+def _whole(kind, low, high):
+    def convert(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{kind} must be a whole number from {low} to "
+                                             f"{high}, not {text!r}")
+        return value
+    return convert
+
+
+MAX_FRAMES = 1_000_000
+"""Frames a simulate may record (--seconds × --fps): a trajectory file beyond is no use."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import evolve
+    from .genome import MAX_HIDDEN
     parser = _Parser(prog="python -m creeper_addon",
                      description="Creeper: evolve neural gaits for 2D creatures of points and lines.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -53,14 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL")
     p.add_argument("--genome", metavar="FILE", help="best.json from evolve (default: a random "
                    "network from --seed)")
-    p.add_argument("--seconds", type=_finite("seconds", 0, True), default=10.0)
-    p.add_argument("--fps", type=_finite("fps", 0, True), default=30.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seconds", type=_finite("seconds", 0, True, 3600.0), default=10.0)
+    p.add_argument("--fps", type=_finite("fps", 0, True, 1000.0), default=30.0)
+    p.add_argument("--seed", type=_whole("seed", 0, 2 ** 63 - 1), default=0)
     p.add_argument("--terrain", default="flat", metavar="flat|rough|FILE")
     p.add_argument("--gravity", type=_finite("gravity", 0), help="m/s² (default 9.81)")
     p.add_argument("--drag", type=_finite("drag", 0), help="1/s (0 = off; default 0.1)")
     p.add_argument("--self-collision", action="store_true", default=None)
-    p.add_argument("--hidden", type=int, help="hidden neurons of a random network")
+    p.add_argument("--hidden", type=_whole("hidden", 1, MAX_HIDDEN),
+                   help="hidden neurons of a random network")
     p.add_argument("--out", metavar="TRAJ.json")
 
     p = sub.add_parser("evolve", help="the paper's training mode: evolve a gait")
@@ -116,6 +136,9 @@ def cmd_simulate(args) -> int:
     from .simulate import ControlParams, simulate_trajectory
     from .terrain import TerrainError, TerrainParams, terrain_from_spec
 
+    if args.seconds * args.fps > MAX_FRAMES:
+        raise BadInput(f"--seconds {args.seconds:g} at --fps {args.fps:g} is "
+                       f"{args.seconds * args.fps:,.0f} frames; at most {MAX_FRAMES:,}")
     model = _load_model(args.model)
     physics, control, terrain_params, energy_weight = (PhysicsParams(), ControlParams(),
                                                        TerrainParams(), 0.0)
@@ -129,16 +152,13 @@ def cmd_simulate(args) -> int:
         terrain_params, energy_weight = genome.terrain_params, genome.energy_weight
     else:
         hidden = DEFAULT_HIDDEN if args.hidden is None else args.hidden
-        if hidden < 1:
-            raise BadInput(f"--hidden must be at least 1, not {hidden}")
         rng = np.random.default_rng(args.seed)
         length = genome_length(2 * model.n_muscles + model.n_points, hidden, model.n_muscles)
         controller = network_for(model, random_genes(rng, 1, length), hidden)
     overrides = {k: v for k, v in (("gravity", args.gravity), ("drag", args.drag),
                                    ("self_collision", args.self_collision)) if v is not None}
-    physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
     try:
-        physics.check()
+        physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
         terrain = terrain_from_spec(args.terrain, args.seed, terrain_params)
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None

@@ -60,6 +60,10 @@ def test_simulate_with_gravity_off_floats(tmp_path):
     (["simulate", BIPED, "--terrain", "nowhere.json"], "nowhere.json: cannot read terrain"),
     (["simulate", BIPED, "--genome", "nowhere.json"], "nowhere.json"),
     (["simulate", BIPED, "--gravity", "nan"], "gravity must be a number"),
+    (["simulate", BIPED, "--seed", "-1"], "seed must be a whole number from 0"),
+    (["simulate", BIPED, "--seconds", "1e9"], "seconds must be a number > 0 and <= 3600"),
+    (["simulate", BIPED, "--hidden", "100000000"], "hidden must be a whole number from 1 to 4096"),
+    (["simulate", BIPED, "--seconds", "3600", "--fps", "1000"], "frames; at most 1,000,000"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
