@@ -389,9 +389,11 @@ def load_checkpoint(path, model) -> Run:
 def write_outputs(run: Run, out: str) -> None:
     """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
     write_json_atomic(os.path.join(out, "history.json"), run.history_dict())
-    genome = run.best_genome()
+    genome, best = run.best_genome(), os.path.join(out, "best.json")
     if genome is not None:
-        save_genome(genome, os.path.join(out, "best.json"))
+        save_genome(genome, best)
+    elif os.path.exists(best):
+        os.remove(best)     # an overwritten run's champion, not this run's: it has none yet
     write_bytes_atomic(os.path.join(out, "fitness.png"),
                        encode_png(render_fitness_graph(run.history)))
     write_json_atomic(os.path.join(out, "checkpoint.json"), run.checkpoint())
@@ -568,6 +570,9 @@ class _Output:
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, from generation "
                   f"{event['generation']} to {event['generations']}, into {event['out']}",
+                  flush=True)
+        elif event["event"] == "done" and event["best"] is None:
+            print(f"done after {event['generation']} generations: nothing evolved yet",
                   flush=True)
         elif event["event"] == "done":
             print(f"done after {event['generation']} generations, best fitness "

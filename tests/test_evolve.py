@@ -224,6 +224,18 @@ def test_json_lines_and_exit_code(worm_file, tmp_path):
     assert [e.get("generation") for e in lines] == [2, 3, 3]
 
 
+def test_an_overwritten_run_keeps_nothing_of_the_old_one(worm_file, tmp_path):
+    out = tmp_path / "run"
+    assert cli(worm_file, "--out", out, "--population", 4, "--generations", 1, "--seconds", 0.5,
+               "--hidden", 3, "--workers", 1).returncode == 0
+    assert (out / "best.json").exists()
+    p = cli(worm_file, "--out", out, "--population", 4, "--generations", 0, "--overwrite")
+    assert p.returncode == 0 and "done after 0 generations: nothing evolved yet" in p.stdout
+    assert "Traceback" not in p.stderr
+    assert not (out / "best.json").exists(), "the old run's champion is not this run's"
+    assert json.loads((out / "history.json").read_text())["fitness"] == []
+
+
 def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
     args = ["--population", 6, "--generations", 6, "--seconds", 1.0, "--hidden", 3,
             "--seed", 9, "--json"]
