@@ -68,6 +68,7 @@ def main(argv=None) -> int:
         base = EvolveSettings(generations=args.generations, population=args.population,
                               seconds=args.seconds, workers=workers)
         base.check()
+        _check_runs(args, models)
     except (ModelError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -113,6 +114,25 @@ def main(argv=None) -> int:
                   f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
                   "generations/minute")
     return 0
+
+
+def _check_runs(args, models) -> None:
+    """Refuse, before anything runs, what the runs could not do or would overwrite."""
+    if args.generations < 1 or args.seeds < 1 or args.timing_generations < 1:
+        raise ValueError("--generations, --seeds and --timing-generations must be at least 1: "
+                         "a champion needs a generation")
+    for model in models:
+        if model.n_muscles == 0:
+            raise ValueError(f"{model.name} has no muscles: it cannot learn to walk")
+    if args.out is None:
+        return
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out} is a file, not a folder")
+    for model in models:
+        for seed in range(1, args.seeds + 1):
+            folder = os.path.join(args.out, f"{model.name}-seed{seed}")
+            if os.path.exists(os.path.join(folder, "checkpoint.json")):
+                raise ValueError(f"{folder} already holds a run; choose another --out")
 
 
 def _row_text(row) -> str:

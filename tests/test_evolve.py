@@ -354,3 +354,25 @@ def test_gait_bench_reports_distance_in_body_lengths(worm_file, capsys):
         assert r["distance_min"] <= r["distance"]
     assert result["timing"] is None
     assert gaitbench.main(["--models", worm_file, "--population", "0"]) == 2
+
+
+def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp_path, capsys):
+    from creeper_addon import gaitbench
+    quick = ["--models", worm_file, "--seeds", "1", "--generations", "1", "--population", "4",
+             "--seconds", "0.5", "--workers", "1", "--no-timing"]
+    out = tmp_path / "runs"
+    assert gaitbench.main([*quick, "--out", str(out)]) == 0
+    checkpoint = (out / "worm-seed1" / "checkpoint.json").read_bytes()
+    capsys.readouterr()
+    stiff = tmp_path / "stiff.txt"
+    stiff.write_text("name stiff\npoint 0 0\npoint 1 0\nline 0 1\n")
+    for extra, message in (([], "worm-seed1 already holds a run"),
+                           (["--generations", "0"], "must be at least 1"),
+                           (["--models", str(stiff)], "stiff has no muscles")):
+        assert gaitbench.main([*quick, "--out", str(out), *extra]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+    assert (out / "worm-seed1" / "checkpoint.json").read_bytes() == checkpoint
+    (tmp_path / "file").write_text("")
+    assert gaitbench.main([*quick, "--out", str(tmp_path / "file")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
