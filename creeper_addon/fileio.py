@@ -52,7 +52,7 @@ def read_json(path, kind: str) -> dict:
     """Read a JSON object written by this engine; `kind` names it in messages ("genome", …)."""
     path = os.fspath(path)
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding="utf-8-sig") as f:
             text = f.read()
     except (OSError, UnicodeDecodeError) as e:
         raise JsonFileError(f"{path}: cannot read {kind}: {getattr(e, 'strerror', None) or e}")

@@ -176,7 +176,7 @@ def read_model(path) -> tuple[Model, list[str]]:
     """Read and validate a model file; unreadable files raise ModelError too."""
     path = str(path)
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding="utf-8-sig") as f:
             text = f.read()
     except (OSError, UnicodeDecodeError) as e:
         raise ModelError(f"cannot read model: {getattr(e, 'strerror', None) or e}", where=path)

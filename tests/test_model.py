@@ -100,3 +100,12 @@ def test_unreadable_file_is_a_model_error(tmp_path):
     (tmp_path / "binary.txt").write_bytes(b"\xff\xfe\x00point")
     with pytest.raises(ModelError, match="binary.txt"):
         read_model(tmp_path / "binary.txt")
+
+
+def test_a_file_saved_by_windows_tools_reads_the_same(tmp_path):
+    """A UTF-8 byte-order mark and CRLF line ends, as Notepad writes them."""
+    text = "name tri\npoint 0 0\npoint 1 0\npoint 0.5 1\nline 0 1\nline 1 2\nmuscle 2 0\n"
+    path = tmp_path / "tri.txt"
+    path.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode("utf-8"))
+    model, _ = read_model(path)
+    assert format_model(model) == format_model(parse_model(text, "tri.txt")[0])

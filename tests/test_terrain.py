@@ -38,6 +38,9 @@ def test_terrain_files_load_and_bad_ones_say_why(tmp_path):
     good.write_text(json.dumps({"points": [[-5, 0], [0, 0.5], [10, -1]]}))
     t = terrain_from_spec(str(good), 0)
     assert t.height_at(5.0) == pytest.approx(-0.25)
+    marked = tmp_path / "marked.json"       # with the byte-order mark Windows editors write
+    marked.write_bytes(b"\xef\xbb\xbf" + good.read_bytes())
+    assert np.array_equal(load_terrain(marked).points, t.points)
     cases = {"notjson.json": ("{points", "not a valid terrain file"),
              "order.json": ('{"points": [[0, 0], [0, 1]]}', "x must increase"),
              "shape.json": ('{"points": [[0, 0, 1]]}', 'expected {"points"'),
