@@ -134,7 +134,7 @@ def cmd_simulate(args) -> int:
     from .genome import GenomeError, load_genome
     from .physics import PhysicsParams
     from .simulate import ControlParams, simulate_trajectory
-    from .terrain import TerrainError, TerrainParams, terrain_from_spec
+    from .terrain import TerrainError, TerrainParams, check_under, terrain_from_spec
 
     if args.seconds * args.fps > MAX_FRAMES:
         raise BadInput(f"--seconds {args.seconds:g} at --fps {args.fps:g} is "
@@ -160,6 +160,7 @@ def cmd_simulate(args) -> int:
     try:
         physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
         terrain = terrain_from_spec(args.terrain, args.seed, terrain_params)
+        check_under(terrain, model.points[~model.fixed, 0])
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None
     traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control)

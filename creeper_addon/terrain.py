@@ -89,6 +89,16 @@ class Terrain:
         return {"points": self.points.tolist()}
 
 
+def check_under(terrain: Terrain, x) -> None:
+    """Refuse a ground that does not reach under every point at `x` (metres, the creature as
+    drawn): beyond its ends there is nothing to stand on."""
+    lo, hi = float(np.min(x)), float(np.max(x))
+    if lo < terrain.x[0] or hi > terrain.x[-1]:
+        raise TerrainError(f"{terrain.source} covers x = {terrain.x[0]:g} to {terrain.x[-1]:g} m, "
+                           f"but the creature's points span x = {lo:g} to {hi:g} m: draw it "
+                           "over the ground or make the ground longer")
+
+
 def flat_terrain() -> Terrain:
     """The line y = 0, as a polyline long enough for any walk."""
     return Terrain([[TERRAIN_START, 0.0], [TERRAIN_END, 0.0]], source="flat")

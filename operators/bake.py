@@ -29,8 +29,8 @@ from ..creeper_addon.controller import (DEFAULT_HIDDEN, genome_length, n_inputs,
                                         network_for, random_genes)
 from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
-from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, flat_terrain,
-                                     random_terrain)
+from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
+                                     flat_terrain, random_terrain)
 from .mesh_model import MUSCLE, MeshModelError, model_from_object
 
 BAKE_OF = "creeper_bake_of"
@@ -168,9 +168,13 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
         control.check()
     except ValueError as e:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
+    terrain = bake_terrain(settings, terrain_params, creature, depsgraph)
+    try:
+        check_under(terrain, model.points[~model.fixed, 0])
+    except TerrainError as e:
+        raise BakeError(str(e)) from None
     return {"model": model, "warnings": warnings, "controller": controller,
-            "terrain": bake_terrain(settings, terrain_params, creature, depsgraph),
-            "physics": physics, "control": control}
+            "terrain": terrain, "physics": physics, "control": control}
 
 
 def simulate(creature, settings, scene, depsgraph) -> dict:

@@ -54,6 +54,15 @@ def test_simulate_with_gravity_off_floats(tmp_path):
     assert min(frames[-1][1::2]) > 0
 
 
+def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
+    ground = tmp_path / "beside.json"
+    ground.write_text(json.dumps({"points": [[1, 0], [10, 0]]}))
+    out = tmp_path / "t.json"
+    r = run("simulate", BIPED, "--terrain", str(ground), "--out", str(out))
+    assert r.returncode == 2 and not out.exists()
+    assert "beside.json covers x = 1 to 10 m, but the creature's points span" in r.stderr
+
+
 @pytest.mark.parametrize("args,message", [
     (["simulate", "nope.txt"], "nope.txt: cannot read model"),
     (["simulate", BIPED, "--seconds", "-3"], "seconds must be a number > 0"),

@@ -415,11 +415,13 @@ def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind)
     ("none", "ground is set to an object, but no ground object is chosen"),
     ("itself", "biped cannot be its own ground"),
     ("flat mesh", "ground object hills has no extent along biped's X axis"),
+    ("beside", "ground object strip covers x = 1 to 9 m, but the creature's points span"),
 ])
 def test_a_missing_or_unusable_ground_object_is_refused(best_json, make_mesh, choice, message):
     creature = add_biped(best_json)
     ground = {"none": None, "itself": creature,
-              "flat mesh": make_mesh("hills", [(0, 0, 0), (0, 1, 0.5)], [(0, 1)])}[choice]
+              "flat mesh": make_mesh("hills", [(0, 0, 0), (0, 1, 0.5)], [(0, 1)]),
+              "beside": make_mesh("strip", [(1, 0, 0), (9, 0, 0)], [(0, 1)])}[choice]
     bpy.context.view_layer.objects.active = creature
     creature.creeper_bake.ground = 'OBJECT'
     creature.creeper_bake.ground_object = ground
