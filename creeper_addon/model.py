@@ -233,6 +233,12 @@ def _stem(filename: str) -> str:
 
 # --- validation ------------------------------------------------------------------------------
 
+MAX_COORDINATE = 1e4
+"""metres: points farther from the origin are refused (the ground spans -20 to 420 m)."""
+MIN_MASS, MAX_MASS = 1e-6, 1e6
+"""kg: masses beyond these are refused; eq. 3 shares a line's correction by inverse mass, and a
+mass of 1e-320 has an infinite one."""
+
 def validate_model(model: Model, end_lineno: int = 0) -> list[str]:
     """Check that the model can be simulated; raise ModelError or return warnings.
 
@@ -251,9 +257,16 @@ def validate_model(model: Model, end_lineno: int = 0) -> list[str]:
         if not np.all(np.isfinite(xy)):
             raise ModelError(f"point {p} has a coordinate that is not a finite number",
                              where=where_point(p), points=[p])
+        if np.any(np.abs(xy) > MAX_COORDINATE):
+            raise ModelError(f"point {p} lies {np.max(np.abs(xy)):g} m from the origin; "
+                             f"draw creatures within {MAX_COORDINATE:g} m of it",
+                             where=where_point(p), points=[p])
         if not (mass > 0) or math.isnan(mass):
             raise ModelError(f"point {p} has mass {mass:g}; a mass must be positive "
                              "(or 'fixed')", where=where_point(p), points=[p])
+        if not (model.fixed[p] or MIN_MASS <= mass <= MAX_MASS):
+            raise ModelError(f"point {p} has mass {mass:g}; a mass must be from {MIN_MASS:g} "
+                             f"to {MAX_MASS:g} kg (or 'fixed')", where=where_point(p), points=[p])
     if model.n_lines == 0:
         raise ModelError("the model has no lines", where=end)
     seen = {}

@@ -34,7 +34,7 @@ def test_round_trip_is_exact_for_bundled_and_odd_values(path, tmp_path):
     model, _ = read_model(path)
     again, _ = parse_model(format_model(model), "again.txt")
     assert again == model
-    odd = Model("odd", [[0.1 + 0.2, 1 / 3], [1e-7, -2.5e10 / 7]], [[0, 1]], mass=[0.3, np.inf],
+    odd = Model("odd", [[0.1 + 0.2, 1 / 3], [1e-7, -2.5e3 / 7]], [[0, 1]], mass=[0.3, np.inf],
                 muscle=[True], rigidity=[0.123456789])
     write_model(odd, tmp_path / "odd.txt")
     assert read_model(tmp_path / "odd.txt")[0] == odd
@@ -66,6 +66,8 @@ ERRORS = [
     ("point 0 0\npoint 0 0\nline 0 1\n", 3, "line 0 between points 0 and 1 has zero length"),
     ("point 0 0\npoint 1 0 -2\nline 0 1\n", 2, "point 1 has mass -2; a mass must be positive"),
     ("point 0 0 0\npoint 1 0\nline 0 1\n", 1, "point 0 has mass 0"),
+    ("point 0 0 1e-320\npoint 1 0\nline 0 1\n", 1, "a mass must be from 1e-06 to 1e+06 kg"),
+    ("point 0 0\npoint 1e308 0\nline 0 1\n", 2, "point 1 lies 1e+308 m from the origin"),
     ("# nothing\n\n", 2, "the model has no points"),
     ("point 0 0\npoint 1 0\n", 2, "the model has no lines"),
     ("point 0 0\npoint 1 0\npoint 3 0\npoint 4 0\nline 0 1\nline 2 3\n", 3,
