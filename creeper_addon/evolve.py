@@ -357,8 +357,8 @@ class Run:
              f"\"history\" must hold one list per generation ({generation})")
         for k, h in enumerate(history):
             need(isinstance(h, list) and len(h) == settings.population
-                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in h),
-                 f"history of generation {k} must list {settings.population} numbers")
+                 and all(_finite_number(v) for v in h),
+                 f"history of generation {k} must list {settings.population} finite numbers")
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = d.get("rng")
@@ -367,6 +367,9 @@ class Run:
         best = d.get("best")
         if generation:
             need(isinstance(best, dict), "\"best\" is missing")
+            need(_finite_number(best.get("fitness")), "\"best\" needs a finite fitness")
+            need(isinstance(best.get("generation"), int) and not isinstance(best["generation"], bool),
+                 "\"best\" needs the whole number of its generation")
             try:
                 best = {"genes": genes_from_list(best.get("genes"), f"{where}: best", length),
                         "fitness": float(best["fitness"]), "generation": int(best["generation"])}
@@ -376,6 +379,10 @@ class Run:
             best = None
         return cls(model, settings, generation, genes, rng,
                    [np.array(h, dtype=np.float64) for h in history], best)
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def load_checkpoint(path, model) -> Run:
