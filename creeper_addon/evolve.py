@@ -32,6 +32,7 @@ from .fileio import JsonFileError, read_json, write_bytes_atomic, write_json_ato
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
                      model_info, save_genome)
 from .model import ModelError, read_model
+from .params import finite_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, rollout
 from .terrain import TerrainError, TerrainParams, random_terrain
@@ -124,7 +125,7 @@ class EvolveSettings:
 
         def number(name, low, high=math.inf):
             v = getattr(self, name)
-            need(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            need(finite_number(v)
                  and low <= v <= high, f"{name} must be a number from {low:g} to {high:g}, "
                                        f"not {v!r}")
 
@@ -357,7 +358,7 @@ class Run:
              f"\"history\" must hold one list per generation ({generation})")
         for k, h in enumerate(history):
             need(isinstance(h, list) and len(h) == settings.population
-                 and all(_finite_number(v) for v in h),
+                 and all(finite_number(v) for v in h),
                  f"history of generation {k} must list {settings.population} finite numbers")
         rng = np.random.Generator(np.random.PCG64())
         try:
@@ -367,7 +368,7 @@ class Run:
         best = d.get("best")
         if generation:
             need(isinstance(best, dict), "\"best\" is missing")
-            need(_finite_number(best.get("fitness")), "\"best\" needs a finite fitness")
+            need(finite_number(best.get("fitness")), "\"best\" needs a finite fitness")
             need(isinstance(best.get("generation"), int) and not isinstance(best["generation"], bool),
                  "\"best\" needs the whole number of its generation")
             try:
@@ -379,10 +380,6 @@ class Run:
             best = None
         return cls(model, settings, generation, genes, rng,
                    [np.array(h, dtype=np.float64) for h in history], best)
-
-
-def _finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def load_checkpoint(path, model) -> Run:

@@ -22,6 +22,7 @@ import numpy as np
 
 from .fileio import JsonFileError, read_json, write_json_atomic
 from .model import format_model
+from .params import finite_number
 
 CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
@@ -186,8 +187,7 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     _need(_is_int(hidden) and 1 <= hidden <= MAX_HIDDEN, where,
           f"\"hidden\" must be a whole number from 1 to {MAX_HIDDEN}")
     fitness = d.get("fitness")
-    _need(fitness is None or (isinstance(fitness, (int, float)) and not isinstance(fitness, bool)
-                              and math.isfinite(fitness)), where, "\"fitness\" must be a number")
+    _need(fitness is None or finite_number(fitness), where, "\"fitness\" must be a number")
     generation = d.get("generation", 0)
     _need(_is_int(generation) and generation >= 0, where,
           "\"generation\" must be a whole number")
@@ -220,8 +220,7 @@ def _check_settings(settings: dict, where: str) -> None:
             raise GenomeError(f"{where}: settings.{key}: {e}") from None
     for key, low in (("energy_weight", 0.0), ("seconds", 1e-3)):
         v = settings.get(key, low)
-        _need(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-              and v >= low, where, f"settings.{key} must be a number of at least {low:g}, "
+        _need(finite_number(v) and v >= low, where, f"settings.{key} must be a number of at least {low:g}, "
                                    f"not {v!r}")
 
 

@@ -6,6 +6,11 @@ import math
 from dataclasses import asdict, fields
 
 
+def finite_number(v) -> bool:
+    """A finite JSON number: an int or a float, not a bool, NaN or an infinity."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 class Params:
     """Mixin for a frozen dataclass whose fields are numbers or flags with defaults, and whose
     check() raises ValueError naming a value out of range."""
@@ -27,8 +32,7 @@ class Params:
             if isinstance(default, bool):
                 if not isinstance(v, bool):
                     raise ValueError(f"{f.name} must be true or false, not {v!r}")
-            elif not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                      and (isinstance(default, float) or float(v).is_integer())):
+            elif not (finite_number(v) and (isinstance(default, float) or float(v).is_integer())):
                 kind = "a number" if isinstance(default, float) else "a whole number"
                 raise ValueError(f"{f.name} must be {kind}, not {v!r}")
             values[f.name] = type(default)(v)
