@@ -108,7 +108,10 @@ class EvolveSettings:
             except (TypeError, ValueError, AttributeError) as e:
                 raise SettingsError(f"settings.{f.name}: {e}") from None
         settings = cls(**values)
-        settings.check()
+        try:
+            settings.check()
+        except SettingsError as e:
+            raise SettingsError(f"settings: {e}") from None
         return settings
 
     def check(self) -> None:

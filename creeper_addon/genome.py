@@ -14,7 +14,6 @@ A genome file is JSON (never pickle):
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -209,19 +208,12 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
 
 
 def _check_settings(settings: dict, where: str) -> None:
-    """The settings a replay uses, each as a run of `evolve` would have them."""
-    from .simulate import ControlParams, PhysicsParams
-    from .terrain import TerrainParams
-    for key, params in (("physics", PhysicsParams), ("control", ControlParams),
-                        ("terrain", TerrainParams)):
-        try:
-            params.from_dict(settings.get(key, {}))
-        except ValueError as e:
-            raise GenomeError(f"{where}: settings.{key}: {e}") from None
-    for key, low in (("energy_weight", 0.0), ("seconds", 1e-3)):
-        v = settings.get(key, low)
-        _need(finite_number(v) and v >= low, where, f"settings.{key} must be a number of at least {low:g}, "
-                                   f"not {v!r}")
+    """The settings a replay uses, checked as `evolve` checks a checkpoint's."""
+    from .evolve import EvolveSettings
+    try:
+        EvolveSettings.from_dict(settings)
+    except ValueError as e:
+        raise GenomeError(f"{where}: {e}") from None
 
 
 def load_genome(path, model=None) -> Genome:

@@ -218,8 +218,9 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     (lambda d: d["settings"].update(control={"rate_hz": 0}), r"control rate 0(\.0)? Hz"),
     (lambda d: d["settings"].update(control={"max_delta": 1e300}), "max_delta"),
     (lambda d: d["settings"].update(terrain={"roughness": float("nan")}), "roughness must be"),
-    (lambda d: d["settings"].update(energy_weight="heavy"), "settings.energy_weight must be"),
-    (lambda d: d["settings"].update(seconds=-1), "settings.seconds must be"),
+    (lambda d: d["settings"].update(energy_weight="heavy"),
+     "settings: energy_weight must be a number"),
+    (lambda d: d["settings"].update(seconds=-1), "settings: seconds must be a number"),
 ])
 def test_bad_genome_objects_say_what_is_wrong(stick, edit, message):
     d = stick_genome(stick).to_dict()
