@@ -32,7 +32,7 @@ from .fileio import JsonFileError, read_json, write_bytes_atomic, write_json_ato
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
                      model_info, save_genome)
 from .model import ModelError, read_model
-from .params import finite_number
+from .params import finite_number, whole_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, rollout
 from .terrain import TerrainError, TerrainParams, random_terrain
@@ -121,7 +121,7 @@ class EvolveSettings:
 
         def whole(name, low, high=None):
             v = getattr(self, name)
-            need(isinstance(v, int) and not isinstance(v, bool) and v >= low
+            need(whole_number(v) and v >= low
                  and (high is None or v <= high),
                  f"{name} must be a whole number >= {low}" + (f" and <= {high}" if high else "")
                  + f", not {v!r}")
@@ -345,7 +345,7 @@ class Run:
         except (GenomeError, SettingsError) as e:
             raise CheckpointError(f"{where}: {e}") from None
         generation = d.get("generation")
-        need(isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0,
+        need(whole_number(generation) and generation >= 0,
              "\"generation\" must be a whole number")
         length = genome_length(n_inputs(model), settings.hidden, n_outputs(model))
         population = d.get("population")
@@ -372,7 +372,7 @@ class Run:
         if generation:
             need(isinstance(best, dict), "\"best\" is missing")
             need(finite_number(best.get("fitness")), "\"best\" needs a finite fitness")
-            need(isinstance(best.get("generation"), int) and not isinstance(best["generation"], bool),
+            need(whole_number(best.get("generation")),
                  "\"best\" needs the whole number of its generation")
             try:
                 best = {"genes": genes_from_list(best.get("genes"), f"{where}: best", length),

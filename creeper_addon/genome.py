@@ -21,7 +21,7 @@ import numpy as np
 
 from .fileio import JsonFileError, read_json, write_json_atomic
 from .model import format_model
-from .params import finite_number
+from .params import finite_number, whole_number
 
 CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
@@ -148,10 +148,6 @@ def make_genome(model, genes, hidden: int, fitness=None, generation: int = 0,
                   generation=int(generation), settings=dict(settings or {}))
 
 
-def _is_int(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool)
-
-
 def _need(cond, where, message):
     if not cond:
         raise GenomeError(f"{where}: {message}")
@@ -163,7 +159,7 @@ def genes_from_list(values, where: str, expected: int | None = None) -> np.ndarr
     if expected is not None:
         _need(len(values) == expected, where,
               f"{len(values)} genes, but the network needs {expected} (truncated or edited?)")
-    bad = next((i for i, v in enumerate(values) if not (_is_int(v) and 0 <= v <= CODE_MAX)), None)
+    bad = next((i for i, v in enumerate(values) if not (whole_number(v) and 0 <= v <= CODE_MAX)), None)
     _need(bad is None, where, f"gene {bad} is {values[bad]!r}, not a code from 0 to {CODE_MAX}"
           if bad is not None else "")
     return np.array(values, dtype=np.uint16)
@@ -181,14 +177,14 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     _need(isinstance(info.get("name"), str) and isinstance(info.get("hash"), str), where,
           "\"model\" needs a name and a hash")
     for k in ("points", "lines", "muscles"):
-        _need(_is_int(info.get(k)) and info[k] >= 0, where, f"model.{k} must be a whole number")
+        _need(whole_number(info.get(k)) and info[k] >= 0, where, f"model.{k} must be a whole number")
     hidden = d.get("hidden")
-    _need(_is_int(hidden) and 1 <= hidden <= MAX_HIDDEN, where,
+    _need(whole_number(hidden) and 1 <= hidden <= MAX_HIDDEN, where,
           f"\"hidden\" must be a whole number from 1 to {MAX_HIDDEN}")
     fitness = d.get("fitness")
     _need(fitness is None or finite_number(fitness), where, "\"fitness\" must be a number")
     generation = d.get("generation", 0)
-    _need(_is_int(generation) and generation >= 0, where,
+    _need(whole_number(generation) and generation >= 0, where,
           "\"generation\" must be a whole number")
     settings = d.get("settings", {})
     _need(isinstance(settings, dict), where, "\"settings\" must be an object")

@@ -11,6 +11,11 @@ def finite_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def whole_number(v) -> bool:
+    """A JSON whole number: an int, not a bool."""
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
 class Params:
     """Mixin for a frozen dataclass whose fields are numbers or flags with defaults, and whose
     check() raises ValueError naming a value out of range."""
