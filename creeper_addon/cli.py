@@ -160,7 +160,7 @@ def cmd_simulate(args) -> int:
     try:
         physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
         terrain = terrain_from_spec(args.terrain, args.seed, terrain_params)
-        check_under(terrain, model.points[~model.fixed, 0])
+        check_under(terrain, model)
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None
     traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control)

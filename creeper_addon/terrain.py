@@ -89,9 +89,10 @@ class Terrain:
         return {"points": self.points.tolist()}
 
 
-def check_under(terrain: Terrain, x) -> None:
-    """Refuse a ground that does not reach under every point at `x` (metres, the creature as
-    drawn): beyond its ends there is nothing to stand on."""
+def check_under(terrain: Terrain, model) -> None:
+    """Refuse a ground that does not reach under every movable point of `model` as drawn:
+    beyond its ends there is nothing to stand on."""
+    x = model.points[~model.fixed, 0]
     lo, hi = float(np.min(x)), float(np.max(x))
     if lo < terrain.x[0] or hi > terrain.x[-1]:
         raise TerrainError(f"{terrain.source} covers x = {terrain.x[0]:g} to {terrain.x[-1]:g} m, "

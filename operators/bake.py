@@ -170,7 +170,7 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
     terrain = bake_terrain(settings, terrain_params, creature, depsgraph)
     try:
-        check_under(terrain, model.points[~model.fixed, 0])
+        check_under(terrain, model)
     except TerrainError as e:
         raise BakeError(str(e)) from None
     return {"model": model, "warnings": warnings, "controller": controller,
