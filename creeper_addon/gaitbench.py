@@ -67,8 +67,7 @@ def main(argv=None) -> int:
         models = [read_model(p)[0] for p in paths]
         base = EvolveSettings(generations=args.generations, population=args.population,
                               seconds=args.seconds, workers=workers)
-        base.check()
-        _check_runs(args, models)
+        _check_runs(args, models, base)
     except (ModelError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -116,14 +115,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def _check_runs(args, models) -> None:
+def _check_runs(args, models, settings: EvolveSettings) -> None:
     """Refuse, before anything runs, what the runs could not do or would overwrite."""
     if args.generations < 1 or args.seeds < 1 or args.timing_generations < 1:
         raise ValueError("--generations, --seeds and --timing-generations must be at least 1: "
                          "a champion needs a generation")
     for model in models:
-        if model.n_muscles == 0:
-            raise ValueError(f"{model.name} has no muscles: it cannot learn to walk")
+        Run.start(model, settings)      # refuses what evolve would: a model without muscles
     if args.out is None:
         return
     if os.path.exists(args.out) and not os.path.isdir(args.out):

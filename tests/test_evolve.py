@@ -375,7 +375,7 @@ def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp
     stiff.write_text("name stiff\npoint 0 0\npoint 1 0\nline 0 1\n")
     for extra, message in (([], "worm-seed1 already holds a run"),
                            (["--generations", "0"], "must be at least 1"),
-                           (["--models", str(stiff)], "stiff has no muscles")):
+                           (["--models", str(stiff)], "'stiff' has no muscles")):
         assert gaitbench.main([*quick, "--out", str(out), *extra]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
