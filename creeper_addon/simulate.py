@@ -98,7 +98,6 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     muscle_ends = per_point + body.line_i[muscles], per_point + body.line_j[muscles]
     muscle_targets = ((np.arange(n) * body.n_lines)[:, None] + muscles).ravel()
     filtered = _line_lengths(state, *muscle_ends)
-    muscle_target = state.target_length[:, muscles]
     previous_out = None
     energy = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
@@ -134,9 +133,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
                 # numpy's sum over its rows adds in another order for a batch of one.
                 energy += sum_in_order(np.abs(out - previous_out).T) * standing
             previous_out = out
-            muscle_target = np.minimum(np.maximum(muscle_target + out * delta_scale, low), high)
             target = state.target_length.copy()
-            target.reshape(-1)[muscle_targets] = muscle_target.reshape(-1)
+            moved = target.take(muscle_targets).reshape(out.shape) + out * delta_scale
+            target.reshape(-1)[muscle_targets] = np.minimum(np.maximum(moved, low), high).ravel()
             state.target_length = target
         previous = state
         state = step(state, plan, ground, physics)
