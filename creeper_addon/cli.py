@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL")
     p.add_argument("--genome", metavar="FILE", help="best.json from evolve (default: a random "
                    "network from --seed)")
-    p.add_argument("--seconds", type=_finite("seconds", 0, True, 3600.0), default=10.0)
+    p.add_argument("--seconds", type=_finite("seconds", 0, True, evolve.MAX_SECONDS),
+                   default=10.0)
     p.add_argument("--fps", type=_finite("fps", 0, True, 1000.0), default=30.0)
     p.add_argument("--seed", type=_whole("seed", 0, 2 ** 63 - 1), default=0)
     p.add_argument("--terrain", default="flat", metavar="flat|rough|FILE")

@@ -57,6 +57,10 @@ length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s 
 generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
 
 
+MAX_SECONDS = 3600.0
+"""Longest trial (simulated seconds) evolve runs, and simulate records."""
+
+
 class SettingsError(ValueError):
     """Settings that cannot run; str() names the setting."""
 
@@ -139,7 +143,7 @@ class EvolveSettings:
         whole("elites", 0)
         need(self.elites <= self.population,
              f"elites ({self.elites}) cannot exceed the population ({self.population})")
-        number("seconds", 1e-3, 3600.0)
+        number("seconds", 1e-3, MAX_SECONDS)
         number("energy_weight", 0.0)
         number("fall_angle", 0.0, 180.0)
         number("mu_cross", 0.0, 1.0)
