@@ -36,10 +36,6 @@ class PhysicsParams(Params):
     creatures at small steps jump and tumble instead of walking."""
     self_collision: bool = False
     """also collide points with the body's own lines (the lines they don't belong to)."""
-    terrain_segments: int = 3
-    """terrain segments each moving point is tested against per step, from the one under the left
-    end of its motion (a point at 100 m/s moves 0.83 m per default step; generated segments are
-    0.25 m). A point that would still end below the ground is put back on it."""
     clearance: float = 0.001
     """metres: the creature starts this far above the highest ground under its points."""
 
@@ -52,8 +48,6 @@ class PhysicsParams(Params):
             raise ValueError(f"drag {self.drag} must be in [0, 1/dt) 1/s")
         if not (0 < self.muscle_strength < 1e6):
             raise ValueError(f"muscle strength {self.muscle_strength} must be in (0, 1e6) m/s²")
-        if not (1 <= self.terrain_segments <= 64):
-            raise ValueError("terrain_segments must be between 1 and 64")
 
 
 MAX_JOINT_GAIN = 1.6
@@ -259,10 +253,9 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         contact_line.ravel()[released] = -1
 
     # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
-    contact = state.contact
-    if held.any():
-        pull = impulse * state.contact_normal.reshape(2, -1)
-        contact = held & (pull[0] + pull[1] <= 0)
+    # A new array (flat, N·P), which the hits below may mark.
+    pull = impulse * state.contact_normal.reshape(2, -1)
+    contact = held & (pull[0] + pull[1] <= 0)
 
     # Eqs. 1–2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
     new_motion = np.empty_like(motion)
@@ -282,7 +275,6 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         idx, at, ground_normal = hits
         new_motion[:2, idx] = at
         new_motion[2:, idx] = 0.0
-        contact = (contact.copy() if contact is state.contact else contact).reshape(-1)
         contact[idx] = True
         if normal is state.contact_normal:
             normal = normal.copy()
@@ -308,30 +300,30 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
     from `old` to `new`: the flat indices of the points that hit, where (2, H) and the ground's
     unit normals there (2, H); None if none did."""
-    x, y, nx, ny = old[0], old[1], new[0], new[1]
-    lo_x = np.minimum(x, nx)
+    lo_x, lo_y = np.minimum(old[:2], new[:2])
     cell = ground.flat_cell(lo_x.reshape(plan.n, -1)).ravel()
     # §3.1 bounding boxes: while no point moves further than `reach`, the highest ground in the
     # cells next to a motion's start bounds the ground under it, and the scanned segments cover
     # it. A faster step tests every free point and catches the fastest ones below (far).
-    slow = np.abs(nx - x).max() >= ground.reach
-    maybe = free if slow else free & (np.minimum(y, ny) <= ground.cell_top_near[cell])
+    slow = np.abs(new[0] - old[0]).max() >= ground.reach
+    maybe = free if slow else free & (lo_y <= ground.cell_top_near.take(cell))
     cand = np.flatnonzero(maybe)
     if cand.size == 0:
         return None
     p, q = old[:2].take(cand, axis=1), new[:2].take(cand, axis=1)
     # Arrays are (S, C): the scanned segments of each candidate, candidates along the fast axis.
-    seg = ground.scan[:, None] + ground.first_segment[cell[cand]]
+    seg = ground.scan[:, None] + ground.first_segment.take(cell.take(cand))
     g = ground.segments.take(seg, axis=1)      # (8, S, C), see TerrainBatch.segments
     d = q - p
     g[3:6:2] = d[:, None, :]
     wx, wy = p[:, None, :] - g[:2]
     # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
-    # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0.
+    # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0,
+    # and any other D × E becomes NaN, which fails every bound.
     ex_dy, dx_ey = g[2:4] * g[5:3:-1]
     cross = dx_ey - ex_dy
-    tu = (g[2:4] * wy - g[4:6] * wx) / np.maximum(cross, _TINY)
-    hit = ((tu >= _LOW) & (tu <= _HIGH)).all(axis=0) & (cross > _TINY)
+    tu = (g[2:4] * wy - g[4:6] * wx) / np.where(cross > _TINY, cross, np.nan)
+    hit = ((tu >= _LOW) & (tu <= _HIGH)).all(axis=0)
     rows = np.flatnonzero(hit.any(axis=0))
     first_hit = np.where(hit[:, rows], tu[0][:, rows], np.inf).argmin(axis=0)
     pick = first_hit * len(cand) + rows

@@ -11,6 +11,7 @@ from creeper_addon.controller import CLOCK_SCALE, Network, genome_length, random
 from creeper_addon.genome import (CODE_MAX, GenomeError, decode, encode, genome_from_dict,
                                   load_genome, make_genome, save_genome)
 from creeper_addon.model import parse_model
+from creeper_addon.physics import PhysicsParams
 
 # Corners of a parameter's gene space: both ends and the two codes next to 0.
 CORNERS = [0, 1, 32767, 32768, CODE_MAX - 1, CODE_MAX]
@@ -213,8 +214,7 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     (lambda d: d["settings"].update(physics=5), r"settings\.physics: must be an object"),
     (lambda d: d["settings"].update(physics={"self_collision": "false"}),
      "self_collision must be true or false"),
-    (lambda d: d["settings"].update(physics={"terrain_segments": 2.5}),
-     "terrain_segments must be a whole number"),
+    (lambda d: d["settings"].update(elites=2.5), "settings: elites must be a whole number"),
     (lambda d: d["settings"].update(control={"rate_hz": 0}), r"control rate 0(\.0)? Hz"),
     (lambda d: d["settings"].update(control={"max_delta": 1e300}), "max_delta"),
     (lambda d: d["settings"].update(terrain={"roughness": float("nan")}), "roughness must be"),
@@ -227,6 +227,13 @@ def test_bad_genome_objects_say_what_is_wrong(stick, edit, message):
     edit(d)
     with pytest.raises(GenomeError, match=message):
         genome_from_dict(d, stick)
+
+
+def test_a_genome_from_an_older_version_loads_without_its_retired_setting(stick):
+    """Files written before the terrain scan sized itself carry physics.terrain_segments."""
+    d = stick_genome(stick).to_dict()
+    d["settings"]["physics"] = {"dt": 1 / 240, "terrain_segments": 3}
+    assert genome_from_dict(d, stick).physics == PhysicsParams(dt=1 / 240)
 
 
 def test_truncated_or_foreign_files_give_clear_messages(stick, tmp_path):
