@@ -109,6 +109,18 @@ class Run:
 
 _runs: dict[int, Run] = {}
 
+RUN_STATE = ("run_dir", "status", "message", "generation", "generations_total", "best", "mean",
+             "elapsed", "eta", "best_genome", "history")
+"""The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
+undo steps, so an undo would put back older ones: see _on_undo_redo."""
+
+_written: dict[int, dict] = {}
+"""Object session_uid -> its run state as a run last wrote it (undo keeps session_uid)."""
+
+
+def _remember(obj) -> None:
+    _written[obj.session_uid] = {name: getattr(obj.creeper, name) for name in RUN_STATE}
+
 
 def active_runs() -> list[Run]:
     return list(_runs.values())
@@ -154,6 +166,7 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
         settings.best_genome = settings.history = ""
     settings.generations_total = settings.generations
     run = _runs[obj.session_uid] = Run(obj, process, run_dir)
+    _remember(obj)
     return run
 
 
@@ -167,6 +180,9 @@ def pump(run: Run, timeout: float = 0.0) -> bool:
     for event in events:
         _apply(run, event)
     if events:
+        obj = run.find_object()
+        if obj is not None:
+            _remember(obj)
         _redraw_all()
     return _runs.get(run.object_uid) is run
 
@@ -408,6 +424,24 @@ def stop_all() -> None:
 @bpy.app.handlers.persistent
 def _on_load_pre(*_args):
     stop_all()
+    _written.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_undo_redo(*_args):
+    """Undo and redo put the scene back as it was at a step, runs and their results included;
+    but the runs went on outside it. Put back what they wrote last, so that Ctrl+Z takes back
+    the user's edit and never a run's progress or its results."""
+    for obj in bpy.data.objects:
+        written = _written.get(obj.session_uid)
+        settings = getattr(obj, "creeper", None)
+        if written is None or settings is None:
+            continue
+        changed = [name for name, value in written.items() if getattr(settings, name) != value]
+        for name in changed:
+            setattr(settings, name, written[name])
+        if changed:
+            graph.update_graph(obj, graph.history_fitness(settings))
 
 
 @bpy.app.handlers.persistent
@@ -423,16 +457,21 @@ def _on_load_post(*_args):
 CLASSES = (CREEPER_OT_evolve, CREEPER_OT_evolve_stop, CREEPER_OT_settings_preset)
 
 
+_HANDLERS = (("load_pre", _on_load_pre), ("load_post", _on_load_post),
+             ("undo_post", _on_undo_redo), ("redo_post", _on_undo_redo))
+
+
 def register_properties():
-    bpy.app.handlers.load_pre.append(_on_load_pre)
-    bpy.app.handlers.load_post.append(_on_load_post)
+    for kind, handler in _HANDLERS:
+        getattr(bpy.app.handlers, kind).append(handler)
     atexit.register(stop_all)
 
 
 def unregister_properties():
     stop_all()
+    _written.clear()
     atexit.unregister(stop_all)
-    for handlers, handler in ((bpy.app.handlers.load_post, _on_load_post),
-                              (bpy.app.handlers.load_pre, _on_load_pre)):
+    for kind, handler in reversed(_HANDLERS):
+        handlers = getattr(bpy.app.handlers, kind)
         if handler in handlers:
             handlers.remove(handler)

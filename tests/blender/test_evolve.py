@@ -407,3 +407,50 @@ def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evol
     s.generations = len(reached) + 1
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert s.status == 'DONE' and s.generation == len(reached) + 1
+
+
+def _run_state(obj):
+    s = obj.creeper
+    return (s.run_dir, s.status, s.message, s.generation, s.generations_total, s.best, s.mean,
+            s.best_genome, s.history)
+
+
+def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
+    """A run writes into its creature from outside Blender's undo steps: Ctrl+Z on an edit made
+    during the run (or after it) takes back the edit, not the run's state and results."""
+    walker("busy")
+    other = walker("other")
+    bpy.ops.ed.undo_push(message="Add creatures")
+    busy = bpy.data.objects["busy"]
+    run = _long_run(evolve_module, busy)
+    deadline = time.monotonic() + 60
+    while busy.creeper.generation < 1:
+        assert time.monotonic() < deadline
+        evolve_module.pump(run, timeout=0.5)
+    other.location.x = 2.0
+    bpy.ops.ed.undo_push(message="Move")
+
+    live = _run_state(busy)
+    assert bpy.ops.ed.undo() == {'FINISHED'}
+    busy, other = bpy.data.objects["busy"], bpy.data.objects["other"]
+    assert other.location.x == 0.0
+    assert _run_state(busy) == live and busy.creeper.status == 'RUNNING'
+
+    bpy.context.view_layer.objects.active = busy
+    bpy.ops.creeper.evolve_stop()
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
+    ended = _run_state(busy)
+    assert busy.creeper.status == 'STOPPED' and busy.creeper.best_genome
+    assert bpy.ops.ed.redo() == {'FINISHED'}
+    busy, other = bpy.data.objects["busy"], bpy.data.objects["other"]
+    assert other.location.x == 2.0
+    assert _run_state(busy) == ended
+    assert bpy.ops.ed.undo() == {'FINISHED'}
+    busy = bpy.data.objects["busy"]
+    assert _run_state(busy) == ended
+    assert busy.creeper.graph is not None
+    bpy.context.view_layer.objects.active = busy
+    busy.creeper.generations = ended[3] + 1
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert busy.creeper.generation == ended[3] + 1
