@@ -31,7 +31,7 @@ from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_
 from .fileio import JsonFileError, read_json, write_bytes_atomic, write_json_atomic
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
                      model_info, save_genome)
-from .model import ModelError, read_model
+from .model import Model, ModelError, read_model
 from .params import finite_number, whole_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, rollout
@@ -544,9 +544,39 @@ def _settings_from_args(args) -> EvolveSettings:
     given, terrain = _given(args)
     settings = EvolveSettings(**given)
     if terrain:
-        settings.terrain = TerrainParams.from_dict({**settings.terrain.to_dict(), **terrain})
+        try:
+            settings.terrain = TerrainParams.from_dict({**settings.terrain.to_dict(), **terrain})
+        except TerrainError as e:
+            raise SettingsError(str(e)) from None
     settings.check()
     return settings
+
+
+class _FlagParser(argparse.ArgumentParser):
+    def error(self, message):
+        raise SettingsError(message)
+
+
+def _parse_flags(flags: list[str]):
+    parser = _FlagParser(add_help=False)
+    add_evolve_arguments(parser)
+    return parser.parse_args(["MODEL", "--out", "DIR", *flags])
+
+
+def settings_from_flags(flags: list[str]) -> EvolveSettings:
+    """The settings a new run of `evolve` with these options would have, checked as the command
+    checks them: a program that starts the command can refuse bad ones before it starts it.
+    SettingsError names the first bad one."""
+    return _settings_from_args(_parse_flags(flags))
+
+
+def check_resume(path, model: Model, flags: list[str]) -> Run:
+    """The run in the checkpoint at `path` as `evolve --resume` with these options would go on
+    with it; or, as it would, CheckpointError for the checkpoint and SettingsError naming a
+    setting the run was not made with."""
+    run = load_checkpoint(path, model)
+    _resume_settings(run, _parse_flags(flags), path)
+    return run
 
 
 def _resume_settings(run: Run, args, path) -> None:
@@ -556,11 +586,12 @@ def _resume_settings(run: Run, args, path) -> None:
     for name, value in given.items():
         if name not in EvolveSettings.RESUMABLE and value != current[name]:
             raise SettingsError(f"{path} was made with {name} {current[name]!r}; cannot resume "
-                                f"with {value!r} (omit it to resume, or start a new run)")
+                                f"with {value!r}: resume with the run's own, or start a new run")
     for name, value in terrain.items():
         if value != current["terrain"][name]:
             raise SettingsError(f"{path} was made with terrain {name} "
-                                f"{current['terrain'][name]!r}; cannot resume with {value!r}")
+                                f"{current['terrain'][name]!r}; cannot resume with {value!r}: "
+                                "resume with the run's own, or start a new run")
     for name in EvolveSettings.RESUMABLE:
         if name in given:
             setattr(run.settings, name, given[name])

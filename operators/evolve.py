@@ -20,7 +20,8 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.evolve import EvolveSettings
+from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, SettingsError, check_resume,
+                                    settings_from_flags)
 from ..creeper_addon.genome import model_hash
 from . import graph, mesh_model
 from .bake import creature_poll
@@ -151,7 +152,7 @@ def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -
 def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
     """Write the model into a new run's folder (a resumed run goes on with the one its folder
     has) and start the engine on it; the object's state says RUNNING from here on. Raises OSError
-    if the file or the process cannot be made."""
+    if the file or the process cannot be made. The settings are the caller's to check."""
     settings = obj.creeper
     model_path = os.path.join(run_dir, MODEL_FILE)
     if not resume:
@@ -161,9 +162,11 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
     settings.status = 'RUNNING'
     settings.message = ""
     if not resume:
+        # The best genome, history and graph of the creature's previous run stay until this
+        # run's first generation replaces them: Bake works meanwhile, and a run that fails at
+        # its start takes nothing away.
         settings.generation = 0
         settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
-        settings.best_genome = settings.history = ""
     settings.generations_total = settings.generations
     run = _runs[obj.session_uid] = Run(obj, process, run_dir)
     _remember(obj)
@@ -293,6 +296,12 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         if run_of(obj) is not None:
             self.report({'ERROR'}, f"{obj.name} is already evolving; stop it first")
             return {'CANCELLED'}
+        if not self.resume:
+            try:
+                settings_from_flags(settings_flags(obj.creeper))
+            except SettingsError as e:
+                self.report({'ERROR'}, f"{obj.name}: {e}")
+                return {'CANCELLED'}
         run_dir = self._resume_dir(obj, model) if self.resume else self._new_dir(obj)
         if run_dir is None:
             return {'CANCELLED'}
@@ -340,6 +349,17 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             self.report({'ERROR'}, f"{obj.name}: the mesh no longer matches its run (a vertex, "
                                    "mass or edge setting has changed since); Evolve starts a new "
                                    "run")
+            return None
+        # The run goes on with its own settings: refuse a panel that says otherwise.
+        try:
+            run = check_resume(os.path.join(run_dir, CHECKPOINT_FILE), previous,
+                               settings_flags(obj.creeper))
+        except (CheckpointError, SettingsError) as e:
+            self.report({'ERROR'}, f"{obj.name}: cannot resume: {e}")
+            return None
+        if run.generation >= obj.creeper.generations:
+            self.report({'ERROR'}, f"{obj.name}: its run has {run.generation} generations "
+                                   "already; raise Generations above that to resume")
             return None
         return run_dir
 

@@ -81,14 +81,56 @@ def test_resume_continues_the_run_and_the_graph_changes(walker):
     assert not np.array_equal(pixels(s.graph), before)
 
 
-def test_resume_with_changed_settings_keeps_the_runs_own(walker):
-    """Settings that would make another run are the checkpoint's; the population stays 6."""
+def test_resume_refuses_settings_its_run_was_not_made_with(walker, mesh_state):
+    """A resumed run goes on with its own settings, so a panel that says otherwise is refused
+    rather than ignored; so is a resume with nothing left to evolve."""
     obj = tiny(walker())
     bpy.ops.creeper.evolve()
     obj.creeper.population = 9
     obj.creeper.generations = 3
-    bpy.ops.creeper.evolve(resume=True)
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="made with population 6; cannot resume with 9"):
+        bpy.ops.creeper.evolve(resume=True)
+    obj.creeper.population = 6
+    obj.creeper.generations = 2
+    with pytest.raises(RuntimeError, match="has 2 generations already; raise Generations"):
+        bpy.ops.creeper.evolve(resume=True)
+    obj.creeper.population, obj.creeper.generations = 9, 3
+    assert mesh_state(obj) == before
+
+    obj.creeper.population = 6
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert [len(g) for g in json.loads(obj.creeper.history)["fitness"]] == [6, 6, 6]
+
+
+def test_settings_the_engine_would_refuse_start_nothing(walker, mesh_state):
+    """Checked before anything starts, so the creature keeps its run, results and folder."""
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    obj.creeper.elites = 7
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match=r"walker: elites \(7\) cannot exceed the population "
+                                           r"\(6\)"):
+        bpy.ops.creeper.evolve()
+    assert mesh_state(obj) == before
+
+
+def test_a_new_run_keeps_the_previous_gait_until_its_first_generation(walker, evolve_module):
+    obj = tiny(walker())
+    bpy.ops.creeper.evolve()
+    kept = (obj.creeper.best_genome, obj.creeper.history)
+    run = _long_run(evolve_module, obj, seconds=4.0)
+    assert obj.creeper.generation == 0
+    assert (obj.creeper.best_genome, obj.creeper.history) == kept
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+    deadline = time.monotonic() + 60
+    while obj.creeper.generation < 1:
+        assert time.monotonic() < deadline
+        evolve_module.pump(run, timeout=0.5)
+    assert obj.creeper.best_genome != kept[0] and len(json.loads(obj.creeper.history)["fitness"]) == 1
+    bpy.ops.creeper.evolve_stop()
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
 
 
 def test_two_creatures_keep_separate_runs(walker):
@@ -162,20 +204,33 @@ def test_a_renamed_creature_resumes_its_run(walker):
     assert obj.creeper.status == 'DONE' and obj.creeper.generation == 3
 
 
-def test_a_failing_evolution_is_reported_with_the_engines_message(walker):
+def test_a_broken_checkpoint_is_refused_before_anything_starts(walker, mesh_state):
     obj = tiny(walker())
     bpy.ops.creeper.evolve()
     checkpoint = os.path.join(obj.creeper.run_dir, "checkpoint.json")
     with open(checkpoint, "w") as f:
         f.write('{"format": "creeper-checkpoint", "vers')
     obj.creeper.generations = 3
-    with pytest.raises(RuntimeError, match=r"walker: Evolution failed \(exit code 2\): .*"
-                                           r"checkpoint\.json"):
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match=r"walker: cannot resume: .*checkpoint\.json:1: not a "
+                                           r"valid checkpoint file"):
         bpy.ops.creeper.evolve(resume=True)
-    assert obj.creeper.status == 'ERROR' and "checkpoint" in obj.creeper.message
-    assert obj.creeper.generation == 2
+    assert mesh_state(obj) == before and obj.creeper.status == 'DONE'
     with open(checkpoint) as f:
         assert f.read() == '{"format": "creeper-checkpoint", "vers'
+
+
+def test_a_failing_evolution_is_reported_with_the_engines_message(walker, evolve_module):
+    """What the child says when it refuses to run reaches the creature's state."""
+    obj = tiny(walker(), elites=7)
+    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+    deadline = time.monotonic() + 30
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
+    assert obj.creeper.status == 'ERROR'
+    assert obj.creeper.message == ("Evolution failed (exit code 2): elites (7) cannot exceed "
+                                   "the population (6)")
 
 
 def _long_run(evolve_module, obj, **settings):
@@ -451,6 +506,6 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
     assert _run_state(busy) == ended
     assert busy.creeper.graph is not None
     bpy.context.view_layer.objects.active = busy
-    busy.creeper.generations = ended[3] + 1
+    tiny(busy, generations=ended[3] + 1)     # the undo took back the settings typed for the run
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert busy.creeper.generation == ended[3] + 1
