@@ -275,8 +275,12 @@ class CREEPER_OT_evolve(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         # A previewing mesh shows a simulated frame, not the drawn creature.
-        return (creature_poll(cls, context)
-                and run_of(context.active_object) is None)
+        if not creature_poll(cls, context):
+            return False
+        if run_of(context.active_object) is not None:
+            cls.poll_message_set("The creature is already evolving: Stop it first")
+            return False
+        return True
 
     @classmethod
     def description(cls, context, properties):
@@ -427,7 +431,14 @@ class CREEPER_OT_settings_preset(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == 'MESH'
+        obj = context.active_object
+        if obj is None or obj.type != 'MESH':
+            cls.poll_message_set("Select the creature's mesh")
+            return False
+        if run_of(obj) is not None:
+            cls.poll_message_set("The creature is evolving: its settings are the run's")
+            return False
+        return True
 
     def execute(self, context):
         apply_preset(context.active_object.creeper, self.preset)

@@ -129,17 +129,26 @@ def _model_from_mesh(obj, mesh):
     return model, warnings
 
 
+def check_attribute(obj, mesh, name) -> None:
+    """MeshModelError if the mesh has Creeper's attribute `name` with another domain or type (a
+    Spreadsheet or a Store Named Attribute node can make one): Creeper neither reads nor
+    overwrites it."""
+    domain, data_type, _, _ = _ATTRIBUTES[name]
+    attribute = mesh.attributes.get(name)
+    if attribute is not None and (attribute.domain != domain or attribute.data_type != data_type):
+        raise MeshModelError(
+            f"{obj.name}: attribute {name} is {attribute.data_type.lower()} on the "
+            f"{attribute.domain.lower()} domain; Creeper needs {data_type.lower()} on "
+            f"{domain.lower()} (remove it or recreate it)")
+
+
 def _read_attribute(obj, mesh, name, n_vertices, n_edges):
     domain, data_type, dtype, default = _ATTRIBUTES[name]
     n = n_vertices if domain == "POINT" else n_edges
     attribute = mesh.attributes.get(name)
     if attribute is None:
         return np.full(n, default, dtype=dtype)
-    if attribute.domain != domain or attribute.data_type != data_type:
-        raise MeshModelError(
-            f"{obj.name}: attribute {name} is {attribute.data_type.lower()} on the "
-            f"{attribute.domain.lower()} domain; Creeper needs {data_type.lower()} on "
-            f"{domain.lower()} (remove it or recreate it)")
+    check_attribute(obj, mesh, name)
     values = np.empty(n, dtype=dtype)
     attribute.data.foreach_get("value", values)
     return values

@@ -20,7 +20,10 @@ class CREEPER_OT_check_model(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return _active_mesh(context) is not None
+        if _active_mesh(context) is None:
+            cls.poll_message_set("Select the creature's mesh")
+            return False
+        return True
 
     def execute(self, context):
         obj = context.active_object
@@ -53,6 +56,8 @@ class _SetMuscle:
         # Blender's Python bmesh has no boolean layers in 4.2, so write through the mesh data.
         bpy.ops.object.mode_set(mode='OBJECT')
         try:
+            for obj in objects:
+                mesh_model.check_attribute(obj, obj.data, mesh_model.MUSCLE)
             changed = selected_any = 0
             for obj in objects:
                 mesh = obj.data
@@ -68,6 +73,9 @@ class _SetMuscle:
                 mesh.update()
                 ensure_muscle_view(obj)
             total = sum(int(mesh_model.read_muscles(o.data).sum()) for o in objects)
+        except mesh_model.MeshModelError as e:
+            self.report({'ERROR'}, e.message)
+            return {'CANCELLED'}
         finally:
             bpy.ops.object.mode_set(mode='EDIT')
         if not selected_any:

@@ -277,8 +277,14 @@ def test_one_creature_evolves_while_another_is_edited(walker, evolve_module):
     bpy.context.view_layer.objects.active = other
     assert bpy.ops.creeper.evolve_stop.poll() is False
     assert bpy.ops.creeper.check_model() == {'FINISHED'}
+    assert bpy.ops.creeper.settings_preset(preset='QUICK') == {'FINISHED'}
     bpy.context.view_layer.objects.active = busy
-    assert not bpy.ops.creeper.evolve.poll()
+    with pytest.raises(RuntimeError, match="The creature is already evolving: Stop it first"):
+        bpy.ops.creeper.evolve()
+    population = busy.creeper.population
+    with pytest.raises(RuntimeError, match="The creature is evolving"):
+        bpy.ops.creeper.settings_preset(preset='LONG')
+    assert busy.creeper.population == population
     bpy.ops.creeper.evolve_stop()
     while evolve_module.pump(run, timeout=0.5):
         pass

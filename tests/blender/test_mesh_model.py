@@ -72,6 +72,12 @@ def test_check_model_reports_a_valid_creature(walker, capfd):
     assert "OK, walker: 5 vertices, 7 edges, 2 muscles" in capfd.readouterr().out
 
 
+def test_check_model_on_another_kind_of_object_says_what_to_select():
+    bpy.ops.object.camera_add()
+    with pytest.raises(RuntimeError, match="Select the creature's mesh"):
+        bpy.ops.creeper.check_model()
+
+
 BAD_MESHES = {
     # name: (vertices, edges, the message, the vertices and edges check_model selects)
     "empty": ([], [], "the mesh has no vertices", set(), set()),

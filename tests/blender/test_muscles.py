@@ -56,6 +56,23 @@ def test_marking_needs_a_selection(walker, muscles):
     assert muscles(obj) == {5, 6}
 
 
+@pytest.mark.parametrize("data_type, domain", [('FLOAT', 'EDGE'), ('BOOLEAN', 'POINT')])
+def test_a_muscle_attribute_of_another_kind_is_named_and_kept(make_mesh, data_type, domain):
+    """As a Spreadsheet edit or a Store Named Attribute node can leave it."""
+    obj = make_mesh("odd", [(0, 1), (0.4, 1), (0.2, 0)], [(0, 1), (1, 2), (2, 0)])
+    obj.data.attributes.new("creeper_muscle", data_type, domain)
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_all(action='SELECT')
+    with pytest.raises(RuntimeError, match=f"odd: attribute creeper_muscle is {data_type.lower()} "
+                                           f"on the {domain.lower()} domain; Creeper needs "
+                                           "boolean on edge"):
+        bpy.ops.creeper.mark_muscle()
+    assert obj.mode == 'EDIT'
+    bpy.ops.object.mode_set(mode='OBJECT')
+    attribute = obj.data.attributes["creeper_muscle"]
+    assert (attribute.data_type, attribute.domain) == (data_type, domain)
+
+
 def test_mark_muscle_only_in_edit_mode(walker):
     walker()
     assert not bpy.ops.creeper.mark_muscle.poll()
