@@ -10,9 +10,10 @@ The rig is exact, not approximate: every bone is unparented and keyed with locat
 its drawn head to point i's simulated position and its drawn tail to point j's. Each vertex is
 weighted fully to one bone it is an end of, so it lands on its simulated point at every key.
 
-Every object and datablock a bake creates carries the custom property BAKE_OF pointing at its
-creature: re-baking removes exactly those, plus the creature's Armature modifier and the vertex
-groups named after the bones.
+Every object and datablock a bake creates is listed in its creature's bake settings and carries
+the custom property BAKE_OF pointing at its creature: re-baking removes exactly those that are both
+(a copy of a baked object is listed nowhere; a copy of the creature lists blocks that say they are
+its original's), plus the creature's Armature modifier and the vertex groups named after the bones.
 """
 
 from __future__ import annotations
@@ -35,9 +36,6 @@ from .mesh_model import MUSCLE, MeshModelError, model_from_object
 
 BAKE_OF = "creeper_bake_of"
 MODIFIER = "Creeper Bake"
-_DATA_KINDS = ("objects", "armatures", "meshes", "cameras", "lights", "actions", "node_groups",
-               "materials")
-"""bpy.data collections a bake creates datablocks in."""
 
 GROUND_BINS = 4000
 """Most points of a ground profile taken from an object (its top surface, binned along X)."""
@@ -195,27 +193,32 @@ def simulate(creature, settings, scene, depsgraph) -> dict:
 # --- removing a previous bake ----------------------------------------------------------------
 
 def bake_ids(creature) -> list:
-    """Every datablock an earlier bake of `creature` created."""
-    found = []
-    for kind in _DATA_KINDS:
-        found += [block for block in getattr(bpy.data, kind) if block.get(BAKE_OF) == creature]
-    return found
+    """Every datablock the last bake of `creature` created that is still there."""
+    return [item.block for item in creature.creeper_bake.created
+            if item.block is not None and item.block.get(BAKE_OF) == creature]
 
 
-def remove_bake(creature) -> None:
-    """Undo what a bake did to the creature and delete what it created; nothing else."""
+def remove_bake(creature, scene) -> None:
+    """Undo what a bake did to the creature and the scene's camera, and delete what it created;
+    nothing else."""
     created = bake_ids(creature)
+    if scene.camera is not None and scene.camera in created:
+        scene.camera = creature.creeper_bake.replaced_camera
     names = set()
     for block in created:
         if isinstance(block, bpy.types.Armature):
             names.update(bone.name for bone in block.bones)
     for modifier in list(creature.modifiers):
-        if modifier.type == 'ARMATURE' and modifier.object in created:
+        # Also a copied creature's binding to its original's rig, or to a rig since removed.
+        copied = modifier.name.startswith(MODIFIER) and (modifier.object is None
+                                                         or BAKE_OF in modifier.object)
+        if modifier.type == 'ARMATURE' and (modifier.object in created or copied):
             creature.modifiers.remove(modifier)
     for group in list(creature.vertex_groups):
         if group.name in names:
             creature.vertex_groups.remove(group)
     bpy.data.batch_remove(created)
+    creature.creeper_bake.created.clear()
 
 
 # --- keys ------------------------------------------------------------------------------------
@@ -258,6 +261,7 @@ _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINE
 
 def _tag(block, creature):
     block[BAKE_OF] = creature
+    creature.creeper_bake.created.add().block = block
     return block
 
 
@@ -483,6 +487,7 @@ def build_camera(context, creature, frames, fps, start, size):
     _tag(action, creature)
     key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
                  start + np.arange(len(frames)))
+    creature.creeper_bake.replaced_camera = context.scene.camera
     context.scene.camera = camera
     return camera
 
@@ -501,6 +506,10 @@ def build_light(creature, frames, size):
 
 def bake(context, creature, settings) -> dict:
     """Simulate and build the bake of `creature`; raises BakeError before changing anything."""
+    if settings.ground == 'OBJECT' and settings.ground_object in bake_ids(creature):
+        raise BakeError(f"ground object {settings.ground_object.name} is part of "
+                        f"{creature.name}'s last bake, which baking again removes: duplicate it "
+                        "(Shift+D) to keep it as a ground of your own")
     began = time.perf_counter()
     run = simulate(creature, settings, context.scene, context.evaluated_depsgraph_get())
     simulated = time.perf_counter()
@@ -510,7 +519,7 @@ def bake(context, creature, settings) -> dict:
     selected = [obj.name for obj in context.selected_objects]
     for obj in context.selected_objects:
         obj.select_set(False)
-    remove_bake(creature)
+    remove_bake(creature, context.scene)
 
     model, frames, start, fps = run["model"], run["frames"], run["start"], run["fps"]
     size = creature_size(model)

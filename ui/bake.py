@@ -1,9 +1,15 @@
 """The Bake panel and the per-creature bake settings (`Object.creeper_bake`), saved in the .blend."""
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty)
 
 from .panels import _Panel
+
+
+class CREEPER_PG_baked(bpy.types.PropertyGroup):
+    """One datablock the creature's last bake made."""
+    block: PointerProperty(type=bpy.types.ID)
 
 
 class CREEPER_PG_bake(bpy.types.PropertyGroup):
@@ -31,6 +37,11 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
                          description="Add a camera that keeps the creature framed, and make it "
                          "the scene camera")
     light: BoolProperty(name="Light", default=True, description="Add a sun lighting the creature")
+    created: CollectionProperty(type=CREEPER_PG_baked, options={'HIDDEN'},
+                                description="What the last bake made, which baking again removes")
+    replaced_camera: PointerProperty(type=bpy.types.Object, options={'HIDDEN'},
+                                     description="The scene camera before the bake's follow "
+                                                 "camera replaced it, put back when that goes")
 
 
 class CREEPER_PT_bake(_Panel, bpy.types.Panel):
@@ -69,7 +80,7 @@ class CREEPER_PT_bake(_Panel, bpy.types.Panel):
                      icon='PLAY').network = 'RANDOM'
 
 
-CLASSES = (CREEPER_PG_bake, CREEPER_PT_bake)
+CLASSES = (CREEPER_PG_baked, CREEPER_PG_bake, CREEPER_PT_bake)
 
 
 def register_properties():

@@ -298,6 +298,59 @@ def test_rebake_replaces_that_creatures_bake_and_nothing_else(best_json):
     assert second.modifiers[0].object == rig_of(second)
 
 
+def _duplicate(obj):
+    bpy.ops.object.select_all(action='DESELECT')
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.duplicate()
+    return bpy.context.active_object
+
+
+def test_rebake_keeps_copies_the_user_made_of_baked_objects(best_json):
+    """Shift+D copies the BAKE_OF property too: a copy of the ground, or of the whole creature
+    and its bake, is the user's and stays."""
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED')
+    ground = _duplicate(bpy.data.objects["biped Ground"])
+    ground.name = "My Ground"
+    twin = _duplicate(creature)
+    twin.location.y = 3.0
+    bake(twin, seconds=2.0, ground='FLAT')
+    mine = baked_objects(creature)
+
+    bpy.context.view_layer.objects.active = creature
+    bake(creature, seconds=3.0, ground='SEED')
+    assert "My Ground" in bpy.data.objects
+    assert baked_objects(creature) == mine
+    assert rig_of(creature).animation_data.action is not None
+    assert [m.object for m in twin.modifiers if m.type == 'ARMATURE'] == [rig_of(twin)]
+
+
+def test_the_last_bakes_ground_as_ground_object_is_refused(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED')
+    creature.creeper_bake.ground = 'OBJECT'
+    creature.creeper_bake.ground_object = bpy.data.objects["biped Ground"]
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match="ground object biped Ground is part of biped's last "
+                                           "bake, which baking again removes"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
+def test_rebake_without_its_camera_gives_the_scene_its_own_camera_back(best_json):
+    creature = add_biped(best_json)
+    bpy.ops.object.camera_add()
+    own = bpy.context.active_object
+    bpy.context.scene.camera = own
+    bpy.context.view_layer.objects.active = creature
+    bake(creature, seconds=2.0, ground='FLAT', camera=True)
+    assert bpy.context.scene.camera.get("creeper_bake_of") == creature
+    bake(creature, seconds=2.0, ground='FLAT', camera=True)
+    bake(creature, seconds=2.0, ground='FLAT', camera=False)
+    assert bpy.context.scene.camera == own
+
+
 def test_render_body_draws_muscles_red_and_the_other_lines_plain(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=1.0, ground='FLAT')
