@@ -337,6 +337,14 @@ class CREEPER_OT_evolve(bpy.types.Operator):
                                    + (f" in {run_dir}" if run_dir else "") +
                                    "; Evolve starts a new run")
             return None
+        # A copy of the creature (Shift+D) copies its run folder too; one run has one creature,
+        # the one that made it (run folders are named after it).
+        others = [o.name for o in bpy.data.objects if o != obj and o.creeper.run_dir == run_dir]
+        if others and not os.path.basename(run_dir).startswith(f"{_slug(obj.name)}-"):
+            self.report({'ERROR'}, f"{obj.name} shares its run with {', '.join(others)} (a copy?): "
+                                   "only the creature that started it resumes it; Evolve starts "
+                                   f"a new run for {obj.name}")
+            return None
         try:
             previous, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
         except engine_model.ModelError as e:

@@ -204,6 +204,25 @@ def test_a_renamed_creature_resumes_its_run(walker):
     assert obj.creeper.status == 'DONE' and obj.creeper.generation == 3
 
 
+def test_a_copy_of_a_creature_does_not_resume_its_originals_run(walker, mesh_state):
+    original = tiny(walker())
+    bpy.ops.creeper.evolve()
+    bpy.ops.object.duplicate()
+    copy = tiny(bpy.context.active_object, generations=3)
+    assert copy.creeper.run_dir == original.creeper.run_dir
+    before = mesh_state(copy)
+    with pytest.raises(RuntimeError, match="walker.001 shares its run with walker"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert mesh_state(copy) == before
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    assert copy.creeper.run_dir != original.creeper.run_dir
+
+    bpy.context.view_layer.objects.active = original
+    original.creeper.generations = 3
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert original.creeper.generation == 3
+
+
 def test_a_broken_checkpoint_is_refused_before_anything_starts(walker, mesh_state):
     obj = tiny(walker())
     bpy.ops.creeper.evolve()
