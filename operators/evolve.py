@@ -376,8 +376,14 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         return run_dir
 
     def _run_to_end(self):
-        while pump(self._run, timeout=1.0):
-            pass
+        """Background mode (blender -b): wait for the run, printing each generation as it ends,
+        as `evolve` in a terminal does."""
+        run, shown = self._run, self._run.generation
+        while pump(run, timeout=1.0):
+            if run.generation != shown:
+                shown = run.generation
+                print(f"Creeper {run.object_name}: generation {run.generation}/"
+                      f"{run.generations}, best fitness {run.best:.3f}", flush=True)
         return self._report_end()
 
     def _report_end(self):

@@ -36,9 +36,12 @@ def evolve_module(ext):
     return ext("operators.evolve")
 
 
-def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_module):
+def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_module, capfd):
     obj = tiny(walker())
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    printed = capfd.readouterr().out
+    assert "Creeper walker: generation 1/2, best fitness" in printed
+    assert "Creeper walker: generation 2/2, best fitness" in printed
     s = obj.creeper
     assert s.status == 'DONE' and s.generation == 2 and s.generations_total == 2
     assert s.message.startswith("Done: 2 generations")
