@@ -21,7 +21,7 @@ REPEATS = 3
 
 
 def _rollout_timing(seed: int) -> dict:
-    from .controller import DEFAULT_HIDDEN, genome_length, network_for, random_genes
+    from .controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for, random_genes
     from .model import read_model
     from .physics import PhysicsParams
     from .simulate import ControlParams, rollout
@@ -29,8 +29,8 @@ def _rollout_timing(seed: int) -> dict:
 
     model, _ = read_model(MODELS / "biped.txt")
     rng = np.random.default_rng(seed)
-    genes = random_genes(rng, POPULATION, genome_length(2 * model.n_muscles + model.n_points,
-                                                        DEFAULT_HIDDEN, model.n_muscles))
+    genes = random_genes(rng, POPULATION, genome_length(n_inputs(model), DEFAULT_HIDDEN,
+                                                        model.n_muscles))
     net = network_for(model, genes, DEFAULT_HIDDEN)
     terrains = [random_terrain(TerrainParams(), seed * POPULATION + k) for k in range(POPULATION)]
     physics = PhysicsParams()

@@ -130,7 +130,7 @@ def cmd_validate(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from .controller import DEFAULT_HIDDEN, genome_length, network_for, random_genes
+    from .controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for, random_genes
     from .fileio import write_json_atomic
     from .genome import GenomeError, load_genome
     from .physics import PhysicsParams
@@ -141,20 +141,23 @@ def cmd_simulate(args) -> int:
         raise BadInput(f"--seconds {args.seconds:g} at --fps {args.fps:g} is "
                        f"{args.seconds * args.fps:,.0f} frames; at most {MAX_FRAMES:,}")
     model = _load_model(args.model)
-    physics, control, terrain_params, energy_weight = (PhysicsParams(), ControlParams(),
-                                                       TerrainParams(), 0.0)
+    physics, control, terrain_params = PhysicsParams(), ControlParams(), TerrainParams()
+    energy_weight, fall_angle = 0.0, None
     if args.genome:
         try:
             genome = load_genome(args.genome, model)
         except GenomeError as e:
             raise BadInput(str(e)) from None
+        for warning in genome.warnings:
+            print(warning, file=sys.stderr)
         controller = genome.controller(1)
         physics, control = genome.physics, genome.control
         terrain_params, energy_weight = genome.terrain_params, genome.energy_weight
+        fall_angle = genome.fall_angle
     else:
         hidden = DEFAULT_HIDDEN if args.hidden is None else args.hidden
         rng = np.random.default_rng(args.seed)
-        length = genome_length(2 * model.n_muscles + model.n_points, hidden, model.n_muscles)
+        length = genome_length(n_inputs(model), hidden, model.n_muscles)
         controller = network_for(model, random_genes(rng, 1, length), hidden)
     overrides = {k: v for k, v in (("gravity", args.gravity), ("drag", args.drag),
                                    ("self_collision", args.self_collision)) if v is not None}
@@ -164,8 +167,8 @@ def cmd_simulate(args) -> int:
         check_under(terrain, model)
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None
-    traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control)
-    traj["fitness"] = traj["distance"] - energy_weight * traj["energy"]
+    traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control,
+                               fall_angle, energy_weight)
     if args.out:
         try:
             write_json_atomic(args.out, traj)

@@ -53,9 +53,13 @@ _MAX_LOG = 30.0
 _HALF_LN2 = 0.5 * math.log(2.0)
 
 
+def input_count(n_points: int, n_muscles: int) -> int:
+    """Inputs of a network: filtered length and delta length per muscle, touch per point."""
+    return 2 * n_muscles + n_points
+
+
 def n_inputs(model) -> int:
-    """Inputs of a model's network: filtered length and delta length per muscle, touch per point."""
-    return 2 * model.n_muscles + model.n_points
+    return input_count(model.n_points, model.n_muscles)
 
 
 def n_outputs(model) -> int:

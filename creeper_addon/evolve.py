@@ -34,7 +34,7 @@ from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make
 from .model import Model, ModelError, read_model
 from .params import finite_number, whole_number
 from .png import encode_png, render_fitness_graph
-from .simulate import ControlParams, PhysicsParams, rollout
+from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
 from .terrain import TerrainError, TerrainParams, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
@@ -179,27 +179,6 @@ def terrain_seed(seed: int, generation: int, index: int) -> int:
 
 # --- evaluation ------------------------------------------------------------------------------
 
-MAX_SPEED = 10.0
-"""m/s: no stick figure walks this fast on average; a rollout that moved its centre of mass
-further than this speed allows, or whose lines ended stretched beyond MAX_STRETCH times their drawn
-length (muscles stop at 1.4), has left the range where the physics means anything."""
-MAX_STRETCH = 2.0
-
-
-def broken_free(model, result, seconds: float) -> np.ndarray:
-    """(N,) bool: individuals whose rollout stayed physical. The others get distance and energy 0
-    (so fitness 0: no offspring by eq. 15, ranked below every creature that walked forward), so
-    evolution cannot breed a numerical blow-up into a "gait"."""
-    x, y = result.final.x, result.final.y
-    i, j = model.lines[:, 0], model.lines[:, 1]
-    with np.errstate(all="ignore"):
-        stretch = np.hypot(x[:, j] - x[:, i], y[:, j] - y[:, i]) / model.rest_length
-        ok = (np.isfinite(result.distance) & np.isfinite(result.energy)
-              & (np.abs(result.distance) <= MAX_SPEED * seconds)
-              & np.all(stretch <= MAX_STRETCH, axis=1))
-    return ok
-
-
 class _Task:
     """What a worker needs to evaluate any chunk: built once per process."""
 
@@ -213,8 +192,7 @@ class _Task:
                     for k in range(len(genes))]
         result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
                          s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
-        ok = broken_free(self.model, result, s.seconds)
-        return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
+        return trial_score(self.model, result, s.seconds)
 
 
 _worker_task: _Task | None = None
@@ -254,7 +232,7 @@ class Evaluator:
             parts = self.pool.map(_worker_evaluate, jobs)
         distance = np.concatenate([p[0] for p in parts])
         energy = np.concatenate([p[1] for p in parts])
-        return distance - self.task.settings.energy_weight * energy, distance, energy
+        return fitness(distance, energy, self.task.settings.energy_weight), distance, energy
 
     def close(self):
         if self.pool is not None:

@@ -95,7 +95,8 @@ class Genome:
 
     @property
     def n_inputs(self) -> int:
-        return 2 * self.model["muscles"] + self.model["points"]
+        from .controller import input_count
+        return input_count(self.model["points"], self.model["muscles"])
 
     @property
     def n_outputs(self) -> int:
@@ -126,8 +127,9 @@ class Genome:
         return float(self.settings.get("energy_weight", 0.0))
 
     @property
-    def seconds(self) -> float:
-        return float(self.settings.get("seconds", 30.0))
+    def fall_angle(self) -> float:
+        """Degrees (0: no fall rule), as the run that evolved it scored its trials."""
+        return float(self.settings.get("fall_angle", 0.0))
 
     def to_dict(self) -> dict:
         return {"format": FORMAT, "version": VERSION, "model": dict(self.model),
@@ -167,7 +169,7 @@ def genes_from_list(values, where: str, expected: int | None = None) -> np.ndarr
 
 def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     """Validate a genome object (as read from JSON); with `model`, check that it fits."""
-    from .controller import genome_length
+    from .controller import genome_length, input_count
     _need(isinstance(d, dict) and d.get("format") == FORMAT, where,
           f"not a Creeper genome (expected \"format\": \"{FORMAT}\")")
     _need(d.get("version") == VERSION, where,
@@ -189,7 +191,8 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     settings = d.get("settings", {})
     _need(isinstance(settings, dict), where, "\"settings\" must be an object")
     _check_settings(settings, where)
-    expected = genome_length(2 * info["muscles"] + info["points"], hidden, info["muscles"])
+    expected = genome_length(input_count(info["points"], info["muscles"]), hidden,
+                             info["muscles"])
     genes = genes_from_list(d.get("genes"), where, expected)
     genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
                     hidden=hidden, genes=genes,

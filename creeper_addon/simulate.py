@@ -19,8 +19,8 @@ from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
 from .terrain import Terrain, TerrainBatch
 
-__all__ = ["ControlParams", "PhysicsParams", "Rollout", "rollout", "simulate_trajectory",
-           "n_inputs"]
+__all__ = ["ControlParams", "PhysicsParams", "Rollout", "broken_free", "fitness", "rollout",
+           "simulate_trajectory", "trial_score"]
 
 
 @dataclass(frozen=True)
@@ -48,15 +48,13 @@ class ControlParams(Params):
             raise ValueError(f"length_filter {self.length_filter} must be in (0, 1]")
 
 
-def n_inputs(model: Model) -> int:
-    """Network inputs: filtered length and delta length of each muscle, touch of each point."""
-    return 2 * model.n_muscles + model.n_points
-
-
 @dataclass
 class Rollout:
     distance: np.ndarray
-    """(N,) metres: forward (x) travel of the centre of mass from start to end (eq. 14)."""
+    """(N,) metres: forward (x) travel of the centre of mass from start to end (eq. 14), or with
+    the fall rule the distance credited to a fallen individual (see rollout)."""
+    travel: np.ndarray
+    """(N,) metres: forward (x) travel of the centre of mass from start to end, fallen or not."""
     energy: np.ndarray
     """(N,): Σ over control steps and outputs of |Δ output| (eq. 14's energy term)."""
     final: State
@@ -141,12 +139,46 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         state = step(state, plan, ground, physics)
         if recorder:
             recorder.add(s, previous, state)
-    distance = np.where(standing, body.centre_of_mass_x(state.x) - start_x, fall_distance)
+    travel = body.centre_of_mass_x(state.x) - start_x
+    distance = np.where(standing, travel, fall_distance)
     fell = ~standing if watch_fall else None
     if recorder:
         frames, touch = recorder.result()
-        return Rollout(distance, energy, state, frames, touch, fell)
-    return Rollout(distance, energy, state, fell=fell)
+        return Rollout(distance, travel, energy, state, frames, touch, fell)
+    return Rollout(distance, travel, energy, state, fell=fell)
+
+
+MAX_SPEED = 10.0
+"""m/s: no stick figure walks this fast on average; a rollout that moved its centre of mass
+further than this speed allows, or whose lines ended stretched beyond MAX_STRETCH times their drawn
+length (muscles stop at 1.4), has left the range where the physics means anything."""
+MAX_STRETCH = 2.0
+
+
+def broken_free(model, result, seconds: float) -> np.ndarray:
+    """(N,) bool: individuals whose rollout stayed physical. The others get distance and energy 0
+    (so fitness 0: no offspring by eq. 15, ranked below every creature that walked forward), so
+    evolution cannot breed a numerical blow-up into a "gait"."""
+    x, y = result.final.x, result.final.y
+    i, j = model.lines[:, 0], model.lines[:, 1]
+    with np.errstate(all="ignore"):
+        stretch = np.hypot(x[:, j] - x[:, i], y[:, j] - y[:, i]) / model.rest_length
+        ok = (np.isfinite(result.distance) & np.isfinite(result.energy)
+              & (np.abs(result.distance) <= MAX_SPEED * seconds)
+              & np.all(stretch <= MAX_STRETCH, axis=1))
+    return ok
+
+
+def trial_score(model: Model, result: Rollout, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """(distance, energy), each (N,), as evolution scores a trial of `seconds`: the rollout's
+    (fall-credited) distance and energy, both 0 where it broke free of the physics."""
+    ok = broken_free(model, result, seconds)
+    return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
+
+
+def fitness(distance, energy, energy_weight: float):
+    """Eq. 14: distance walked minus w_e times the energy spent."""
+    return distance - energy_weight * energy
 
 
 def tilt(state: State, mass, drawn) -> np.ndarray:
@@ -214,11 +246,18 @@ class _Recorder:
 
 def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: float, fps: float,
                         physics: PhysicsParams = PhysicsParams(),
-                        control: ControlParams = ControlParams()) -> dict:
+                        control: ControlParams = ControlParams(),
+                        fall_angle: float | None = None,
+                        energy_weight: float | None = None) -> dict:
     """The paper's simulation mode for one individual, as a TRAJ.json dict (DESIGN.md §4).
 
-    "fitness" is left None: only the caller knows the energy weight (eq. 14)."""
-    result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps)
+    "distance" is how far the centre of mass went; "fitness" is what evolution would score the
+    trial with this fall angle and energy weight (see trial_score), None without a weight."""
+    result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
+                     fall_angle=fall_angle)
+    score = None
+    if energy_weight is not None:
+        score = float(fitness(*trial_score(model, result, seconds), energy_weight)[0])
     frames = result.frames[:, 0].reshape(len(result.frames), -1)
     return {
         "fps": float(fps),
@@ -227,7 +266,7 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
         "frames": frames.tolist(),
         "touch": result.touch[:, 0].astype(int).tolist(),
         "terrain": terrain.points.tolist(),
-        "distance": float(result.distance[0]),
+        "distance": float(result.travel[0]),
         "energy": float(result.energy[0]),
-        "fitness": None,
+        "fitness": score,
     }

@@ -80,3 +80,42 @@ def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     assert r.returncode == 2
     assert message in r.stderr
     assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
+    """TRAJ "fitness" is eq. 14 as evolve scores a trial: with the run's fall rule (a fallen
+    biped is credited the distance it made standing, pro rata) and energy weight."""
+    import numpy as np
+    from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for
+    from creeper_addon.controller import random_genes
+    from creeper_addon.evolve import EvolveSettings
+    from creeper_addon.genome import make_genome, save_genome
+    from creeper_addon.model import read_model
+    from creeper_addon.simulate import fitness, rollout, trial_score
+    from creeper_addon.terrain import TerrainParams, random_terrain
+
+    model, _ = read_model(BIPED)
+    genes = random_genes(np.random.default_rng(5), 1,
+                         genome_length(n_inputs(model), DEFAULT_HIDDEN, model.n_muscles))
+    settings = EvolveSettings(seconds=3.0, fall_angle=30.0, energy_weight=0.01)
+    save_genome(make_genome(model, genes[0], DEFAULT_HIDDEN, settings=settings.to_dict()),
+                tmp_path / "g.json")
+    ground = random_terrain(TerrainParams(), 77)
+    (tmp_path / "ground.json").write_text(json.dumps(ground.to_json()))
+    result = rollout(model, network_for(model, genes), [ground], 3.0, fall_angle=30.0)
+    expected = float(fitness(*trial_score(model, result, 3.0), 0.01)[0])
+    assert result.fell[0] and expected != result.travel[0] - 0.01 * result.energy[0]
+
+    r = run("simulate", BIPED, "--genome", str(tmp_path / "g.json"), "--terrain",
+            str(tmp_path / "ground.json"), "--seconds", "3", "--out", str(tmp_path / "t.json"))
+    assert r.returncode == 0, r.stderr
+    traj = json.loads((tmp_path / "t.json").read_text())
+    assert traj["fitness"] == expected
+    assert traj["distance"] == float(result.travel[0])
+
+    moved = tmp_path / "moved.txt"
+    moved.write_text(Path(BIPED).read_text().replace("point  0.000  0.450 2.00",
+                                                     "point  0.000  0.460 2.00"))
+    r = run("simulate", str(moved), "--genome", str(tmp_path / "g.json"), "--seconds", "1")
+    assert r.returncode == 0
+    assert "differs in shape or settings, so the gait may not replay as evolved" in r.stderr

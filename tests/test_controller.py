@@ -192,7 +192,8 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     assert d["model"]["name"] == "stick" and d["model"]["muscles"] == 2
     back = load_genome(path, stick)
     assert back.to_dict() == genome.to_dict() and back.warnings == []
-    assert (back.seconds, back.energy_weight, back.generation, back.fitness) == (12.0, 0.01, 7, 1.25)
+    assert (back.settings["seconds"], back.energy_weight, back.generation, back.fitness) == (
+        12.0, 0.01, 7, 1.25)
     net = back.controller(n=3)
     x = np.random.default_rng(1).normal(size=(3, controller.n_inputs(stick)))
     x[:] = x[0]

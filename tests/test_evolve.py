@@ -139,14 +139,17 @@ def test_evolution_selects_better_walkers_than_chance(worm):
 
 def test_a_numerical_blow_up_scores_nothing(worm):
     from creeper_addon.controller import genome_length, network_for, random_genes
-    from creeper_addon.simulate import rollout
+    from creeper_addon.simulate import broken_free, rollout, trial_score
     from creeper_addon.terrain import flat_terrain
     genes = random_genes(np.random.default_rng(0), 3, genome_length(8, 4, 2))
     result = rollout(worm, network_for(worm, genes, 4), [flat_terrain()] * 3, 1.0)
-    assert ev.broken_free(worm, result, 1.0).tolist() == [True] * 3
+    assert broken_free(worm, result, 1.0).tolist() == [True] * 3
     result.final.x[1] *= 1e6                  # torn apart: lines 10^6 times their length
     result.distance[2] = 11.0                 # 11 m in 1 s: flung, not walked
-    assert ev.broken_free(worm, result, 1.0).tolist() == [True, False, False]
+    assert broken_free(worm, result, 1.0).tolist() == [True, False, False]
+    distance, energy = trial_score(worm, result, 1.0)
+    assert distance.tolist() == [result.distance[0], 0.0, 0.0]
+    assert energy.tolist() == [result.energy[0], 0.0, 0.0] and result.energy[0] > 0
 
 
 def test_target_fitness_stops_early(worm):
@@ -165,7 +168,7 @@ def test_output_files_describe_the_run(worm, tmp_path):
     assert history["best"] == [max(e["fitness"]) for e in events]
     best = load_genome(tmp_path / "best.json", worm)
     assert best.fitness == max(events[-1]["fitness"]) and best.generation == 2
-    assert best.hidden == 4 and best.seconds == 1.0
+    assert best.hidden == 4 and best.settings["seconds"] == 1.0
     # What a replay (simulate --genome, Bake) reads back from it: the run's own settings.
     assert best.physics == run.settings.physics and best.control == run.settings.control
     assert best.terrain_params == run.settings.terrain
