@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 
 import numpy as np
@@ -21,8 +22,7 @@ class BadInput(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        self.print_usage(sys.stderr)
-        raise BadInput(f"{self.prog}: {message}")
+        raise BadInput(f"{self.prog}: {message} (--help lists the options)")
 
 
 def _finite(kind, low=None, low_open=False, high=math.inf):
@@ -95,8 +95,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_on_sigterm(*_args):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    # SIGTERM stops like Ctrl-C (exit 130); evolve installs its own, which writes a checkpoint.
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         if argv[:1] == ["bench"] and "--gait" in argv:
             # The gait benchmark has options (and a --help) of its own.
@@ -105,6 +111,9 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
     except BadInput as e:
+        if argv[:1] == ["evolve"] and "--json" in argv:
+            # A program reading evolve's JSON lines learns why it never started.
+            print(json.dumps({"event": "error", "message": str(e)}), flush=True)
         print(str(e), file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

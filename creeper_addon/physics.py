@@ -48,6 +48,8 @@ class PhysicsParams(Params):
             raise ValueError(f"drag {self.drag} must be in [0, 1/dt) 1/s")
         if not (0 < self.muscle_strength < 1e6):
             raise ValueError(f"muscle strength {self.muscle_strength} must be in (0, 1e6) m/s²")
+        if not (0 <= self.clearance <= 1):
+            raise ValueError(f"clearance {self.clearance} must be in [0, 1] m")
 
 
 MAX_JOINT_GAIN = 1.6

@@ -67,7 +67,7 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", "nope.txt"], "nope.txt: cannot read model"),
     (["simulate", BIPED, "--seconds", "-3"], "seconds must be a number > 0"),
     (["simulate", BIPED, "--terrain", "nowhere.json"], "nowhere.json: cannot read terrain"),
-    (["simulate", BIPED, "--genome", "nowhere.json"], "nowhere.json"),
+    (["simulate", BIPED, "--genome", "nowhere.json"], "nowhere.json: cannot read genome"),
     (["simulate", BIPED, "--gravity", "nan"], "gravity must be a number"),
     (["simulate", BIPED, "--seed", "-1"], "seed must be a whole number from 0"),
     (["simulate", BIPED, "--seconds", "1e9"], "seconds must be a number > 0 and <= 3600"),
@@ -78,8 +78,30 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
 def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     r = run(*args)
     assert r.returncode == 2
-    assert message in r.stderr
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_evolve_in_json_mode_reports_bad_arguments_as_an_event(tmp_path):
+    """The add-on reads stdout's JSON lines: a run that never starts still says why there."""
+    r = run("evolve", BIPED, "--out", str(tmp_path / "run"), "--json", "--population", "2.5")
+    assert r.returncode == 2 and not (tmp_path / "run").exists()
+    event = json.loads(r.stdout)
+    assert event["event"] == "error" and "invalid int value: '2.5'" in event["message"]
+
+
+def test_simulate_stopped_by_sigterm_exits_130_and_writes_nothing(tmp_path):
+    import signal
+    import time
+    out = tmp_path / "t.json"
+    child = subprocess.Popen([sys.executable, "-m", "creeper_addon", "simulate", BIPED,
+                              "--seconds", "3000", "--fps", "1", "--out", str(out)], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)                # well past start-up, inside the simulation
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 130 and err.strip() == "stopped"
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):

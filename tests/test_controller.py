@@ -216,6 +216,7 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     (lambda d: d["settings"].update(physics={"self_collision": "false"}),
      "self_collision must be true or false"),
     (lambda d: d["settings"].update(elites=2.5), "settings: elites must be a whole number"),
+    (lambda d: d["settings"].update(physics={"clearance": -0.5}), r"clearance -0\.5 must be in"),
     (lambda d: d["settings"].update(control={"rate_hz": 0}), r"control rate 0(\.0)? Hz"),
     (lambda d: d["settings"].update(control={"max_delta": 1e300}), "max_delta"),
     (lambda d: d["settings"].update(terrain={"roughness": float("nan")}), "roughness must be"),
