@@ -42,8 +42,9 @@ HISTORY_FORMAT = "creeper-history"
 VERSION = 2
 """Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
 DEFAULT_ENERGY_WEIGHT = 0.001
-"""w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; a random network
-on the biped spends 10-300 units in 30 s, so this costs a wasteful one at most ~0.3 m."""
+"""w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; random networks
+on the biped spend 0.2-54 units before they fall or the 30 s end (the default fall rule), so this
+costs a wasteful one at most ~0.05 m: a tie-breaker between gaits, never a rival to distance."""
 
 
 DEFAULT_FALL_ANGLE = 60.0
@@ -157,12 +158,6 @@ class EvolveSettings:
                 params.check()
             except (TypeError, ValueError) as e:
                 raise SettingsError(str(e)) from None
-
-    def run_identity(self) -> dict:
-        d = self.to_dict()
-        for k in self.RESUMABLE:
-            d.pop(k)
-        return d
 
 
 def default_workers() -> int:
@@ -613,7 +608,7 @@ def _clock(seconds: float) -> str:
     return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"
 
 
-def _watch_stdin(stop: StopSignal) -> None:
+def _watch_stdin() -> None:
     """A daemon thread: when stdin reaches EOF the parent is gone, so stop as on SIGTERM."""
     def watch():
         # os.read, not sys.stdin: a thread blocked inside a buffered reader holds its lock, and a
@@ -654,7 +649,7 @@ def run_evolve_command(args) -> int:
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
-            _watch_stdin(stop)
+            _watch_stdin()
         output.event({"event": "start", "generation": run.generation,
                       "generations": run.settings.generations,
                       "population": run.settings.population, "out": out, "model": model.name})

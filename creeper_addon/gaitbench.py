@@ -106,7 +106,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps({"runs": rows, "timing": timing}))
     else:
-        print(_table(rows, args.generations, args.population))
+        print(_table(rows, args.generations, args.population, args.seconds))
         if timing:
             print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
                   f"{timing['generations']} generations, {workers} workers): "
@@ -140,9 +140,9 @@ def _row_text(row) -> str:
             f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {row['minutes']:.1f} min")
 
 
-def _table(rows, generations, population) -> str:
-    lines = [f"Centre-of-mass distance in 30 s on {FRESH_TERRAINS} fresh random terrains (mean) by "
-             f"the champion after {generations} generations of {population}",
+def _table(rows, generations, population, seconds) -> str:
+    lines = [f"Centre-of-mass distance in {seconds:g} s on {FRESH_TERRAINS} fresh random terrains "
+             f"(mean) by the champion after {generations} generations of {population}",
              f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
              f"{'best fitness':>13} {'mean fitness':>13}  >= {TARGET_BODY_LENGTHS:g} BL"]
     for r in rows:

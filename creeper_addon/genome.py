@@ -2,7 +2,7 @@
 
 A genome file is JSON (never pickle):
 
-    {"format": "creeper-genome", "version": 1,
+    {"format": "creeper-genome", "version": 2,
      "model": {"name", "points", "lines", "muscles", "hash"},   # the model it was evolved for
      "hidden": H, "genes": [codes], "fitness": f, "generation": g,
      "settings": {"physics": {...}, "control": {...}, "terrain": {...},

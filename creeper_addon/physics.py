@@ -7,7 +7,7 @@ time step. Inside a step there is no Python loop over individuals, points or lin
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -135,8 +135,6 @@ class State:
     def y(self) -> np.ndarray:
         return self.motion[1]
 
-    def copy(self) -> "State":
-        return State(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
 
 
 def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> State:
@@ -157,7 +155,6 @@ class StepPlan:
     """Flat index arrays for a batch of `n` individuals of one body, built once per rollout."""
 
     def __init__(self, body: Body, n: int, params: PhysicsParams):
-        self.body = body
         self.n = n
         p, n_lines = body.n_points, body.n_lines
         # The signed incidence of lines on points (P, L): -1 at a line's first end, +1 at its
@@ -175,7 +172,6 @@ class StepPlan:
         first, second = (base + body.line_i).ravel(), (base + body.line_j).ravel()
         self.first_ends = np.concatenate([first, first + n * p])
         self.second_ends = np.concatenate([second, second + n * p])
-        self.n_flat = n * p
         self.individual_of_point = np.repeat(np.arange(n), p)
         self.movable = np.broadcast_to(body.movable, (n, p)).ravel()
         self.inv_mass = np.broadcast_to(body.inv_mass, (n, p)).ravel()
@@ -307,8 +303,8 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     # §3.1 bounding boxes: while no point moves further than `reach`, the highest ground in the
     # cells next to a motion's start bounds the ground under it, and the scanned segments cover
     # it. A faster step tests every free point and catches the fastest ones below (far).
-    slow = np.abs(new[0] - old[0]).max() >= ground.reach
-    maybe = free if slow else free & (lo_y <= ground.cell_top_near.take(cell))
+    fast = np.abs(new[0] - old[0]).max() >= ground.reach
+    maybe = free if fast else free & (lo_y <= ground.cell_top_near.take(cell))
     cand = np.flatnonzero(maybe)
     if cand.size == 0:
         return None
@@ -332,7 +328,7 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     ground_at = g.reshape(8, -1).take(pick, axis=1)
     u_hit = np.minimum(np.maximum(tu[1].ravel().take(pick), 0.0), 1.0)
     idx, at, normal = cand[rows], ground_at[:2] + ground_at[2:5:2] * u_hit, ground_at[6:]
-    if slow:
+    if fast:
         # A point that moved past the scanned segments and ends below the ground is put back on
         # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
         # speed.

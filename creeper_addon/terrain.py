@@ -36,7 +36,8 @@ class TerrainParams(Params):
     """The parameters random terrain is drawn from."""
 
     bump_height: float = 0.05
-    """metres: typical height of the bumps (standard deviation of the big-scale noise)."""
+    """metres: typical height of the bumps: the spread of the big-scale noise's knots (the cosine
+    easing between knots makes the ground's own standard deviation about 0.86 of it)."""
     bump_length: float = 1.0
     """metres: typical distance between bumps (the big-scale noise's knot spacing)."""
     roughness: float = 0.3
@@ -208,7 +209,6 @@ class TerrainBatch:
             top_cell = np.maximum(edge_h[:-1], edge_h[1:])
             np.maximum.at(top_cell, inside, t.y[ok])
             top[n] = top_cell
-        self.stride = stride
         self.xs = xs.ravel()
         self.ys = ys.ravel()
         self.first_segment = first.ravel()
