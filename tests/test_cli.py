@@ -46,12 +46,24 @@ def test_simulate_writes_a_trajectory(tmp_path):
     assert again.read_text() == out.read_text()
 
 
-def test_simulate_with_gravity_off_floats(tmp_path):
-    out = tmp_path / "t.json"
-    assert run("simulate", BIPED, "--seconds", "1", "--gravity", "0", "--drag", "0", "--out",
-               str(out)).returncode == 0
-    frames = json.loads(out.read_text())["frames"]
-    assert min(frames[-1][1::2]) > 0
+def test_simulate_passes_gravity_and_drag_to_the_physics(tmp_path):
+    """Without gravity nothing pulls the biped's centre of mass down (the ground only pushes up);
+    with it, the biped sags or falls. Drag changes how its random kicking moves it."""
+    import numpy as np
+    from creeper_addon.model import read_model
+    mass = read_model(BIPED)[0].mass
+
+    def centre_height(*flags):
+        out = tmp_path / "t.json"
+        r = run("simulate", BIPED, "--seconds", "1", "--seed", "4", *flags, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        y = np.array(json.loads(out.read_text())["frames"])[:, 1::2]
+        return y @ mass / mass.sum()
+
+    floating = centre_height("--gravity", "0", "--drag", "0")
+    assert floating.min() >= floating[0] - 1e-9
+    assert centre_height()[-1] < floating[0] - 0.01
+    assert not np.array_equal(centre_height("--gravity", "0", "--drag", "20"), floating)
 
 
 def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):

@@ -102,7 +102,41 @@ def test_bad_settings_are_named(change, message):
 def test_terrain_seeds_depend_on_seed_generation_and_index_only():
     seeds = {ev.terrain_seed(s, g, i) for s in (0, 1) for g in (0, 1) for i in (0, 1)}
     assert len(seeds) == 8
-    assert ev.terrain_seed(3, 4, 5) == ev.terrain_seed(3, 4, 5)
+
+
+def test_every_individual_of_every_generation_walks_its_own_ground(worm):
+    """The same network scores differently on each individual's ground and in each generation
+    (paper §5.2), and the same again when asked again."""
+    import dataclasses
+    from creeper_addon.controller import genome_length, random_genes
+    genes = np.tile(random_genes(np.random.default_rng(1), 1, genome_length(8, 4, 2)), (3, 1))
+    # Drawn past the level start of random ground, so that a one-second trial meets bumps.
+    ahead = dataclasses.replace(worm, points=worm.points + [5.0, 0.0])
+    evaluator = ev.Evaluator(ahead, small(), 1)
+    first, second = evaluator.evaluate(genes, 1)[0], evaluator.evaluate(genes, 2)[0]
+    assert len(set(first.tolist())) == 3 and not np.array_equal(first, second)
+    assert np.array_equal(evaluator.evaluate(genes, 1)[0], first)
+
+
+def test_fitness_is_distance_less_weighted_energy_spent_on_changing_outputs(worm):
+    """Eq. 14: the energy is Σ over control steps and muscles of |Δ output|, here counted from a
+    record of what the real network said."""
+    from creeper_addon.controller import genome_length, network_for, random_genes
+    from creeper_addon.simulate import rollout
+    from creeper_addon.terrain import flat_terrain
+    genes = random_genes(np.random.default_rng(2), 2, genome_length(8, 4, 2))
+    net, said = network_for(worm, genes, 4), []
+
+    class Recording:
+        def forward(self, inputs, time_s):
+            said.append(net.forward(inputs, time_s))
+            return said[-1]
+
+    result = rollout(worm, Recording(), [flat_terrain()] * 2, 2.0)
+    expected = np.abs(np.diff(np.array(said), axis=0)).sum(axis=(0, 2))
+    assert (expected > 0).all() and result.energy == pytest.approx(expected, rel=1e-12)
+    fitness, distance, energy = ev.Evaluator(worm, small(energy_weight=0.5), 1).evaluate(genes, 0)
+    assert (energy > 0).all() and np.array_equal(fitness, distance - 0.5 * energy)
 
 
 # --- determinism -----------------------------------------------------------------------------

@@ -41,6 +41,38 @@ def test_free_fall_matches_the_closed_form_without_drag():
     assert np.all(np.abs(state.vel[1] / (-G * t) - 1) < 1e-9)
 
 
+def test_drag_slows_a_coasting_body_exponentially():
+    """Linear drag a = -k v: v(t) = v0 e^(-k t), x(t) = x0 + v0 (1 - e^(-k t)) / k."""
+    model, _ = parse_model("point 0 0\npoint 1 0\nline 0 1\n")
+    k, v0 = 0.5, 3.0
+    body, ground, params, plan, state = world(model, [flat_terrain()], drag=k, gravity=0.0)
+    state.pos[1] = 10.0
+    state.vel[0] = v0
+    n = int(round(4.0 / params.dt))
+    for _ in range(n):
+        state = step(state, plan, ground, params)
+    t = n * params.dt
+    # The explicit step keeps (1 - k dt) per step: 0.3% off e^(-k t) after 4 s at k = 0.5.
+    assert state.vel[0] == pytest.approx(v0 * math.exp(-k * t), rel=5e-3)
+    assert state.x - model.points[:, 0] == pytest.approx(v0 * (1 - math.exp(-k * t)) / k,
+                                                          rel=5e-3)
+
+
+@pytest.mark.parametrize("strength", [100.0, 400.0])
+def test_a_muscle_pulls_its_ends_together_no_harder_than_its_strength(strength):
+    """Told to shrink by 40% at once, a muscle between two free 1 kg points accelerates them
+    towards each other at exactly muscle_strength (m/s²), each end half of it."""
+    model, _ = parse_model("point 0 0\npoint 1 0\nmuscle 0 1\n")
+    body, ground, params, plan, state = world(model, [flat_terrain()], gravity=0.0, drag=0.0,
+                                              muscle_strength=strength)
+    state.pos[1] = 5.0
+    state.target_length[:] = 0.6
+    after = step(state, plan, ground, params)
+    closing = after.vel[0, 0, 0] - after.vel[0, 0, 1]
+    assert closing / params.dt == pytest.approx(strength, rel=1e-9)
+    assert after.vel[0, 0, 0] == pytest.approx(-after.vel[0, 0, 1], rel=1e-12)
+
+
 def test_pendulum_period_matches_two_pi_root_l_over_g():
     angle = math.radians(5)
     model, _ = parse_model(f"point 0 3 fixed\npoint {math.sin(angle)!r} {3 - math.cos(angle)!r} 1\n"

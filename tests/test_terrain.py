@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from creeper_addon.terrain import (TERRAIN_END, TerrainBatch, TerrainError, TerrainParams,
+from creeper_addon.terrain import (TerrainBatch, TerrainError, TerrainParams,
                                    flat_terrain, load_terrain, random_terrain, terrain_from_spec)
 
 
@@ -30,7 +30,8 @@ def test_parameters_shape_the_ground():
 def test_random_ground_starts_level_and_reaches_far():
     t = random_terrain(TerrainParams(bump_height=0.5), 9)
     assert np.allclose(t.height_at(np.linspace(-20, 2, 200)), 0)
-    assert t.x[0] < -10 and t.x[-1] >= TERRAIN_END >= 14 * 30
+    # 14 m/s (far past a sprinting human) for 30 s stays on it; so does a flat trial.
+    assert t.x[0] < -10 and t.x[-1] >= 14 * 30 and flat_terrain().x[-1] >= 14 * 30
 
 
 def test_terrain_files_load_and_bad_ones_say_why(tmp_path):
