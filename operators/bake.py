@@ -192,10 +192,26 @@ def simulate(creature, settings, scene, depsgraph) -> dict:
 
 # --- removing a previous bake ----------------------------------------------------------------
 
+_KIND_OF = {'OBJECT': "objects", 'ARMATURE': "armatures", 'MESH': "meshes", 'CAMERA': "cameras",
+            'LIGHT': "lights", 'ACTION': "actions", 'NODETREE': "node_groups",
+            'MATERIAL': "materials"}
+"""The bpy.data collection of each kind of datablock a bake creates, by ID.id_type."""
+
+
 def bake_ids(creature) -> list:
-    """Every datablock the last bake of `creature` created that is still there."""
-    return [item.block for item in creature.creeper_bake.created
-            if item.block is not None and item.block.get(BAKE_OF) == creature]
+    """Every datablock the last bake of `creature` created that is still there. A file baked
+    before bakes were listed has an empty list: there, every block that says it is the
+    creature's."""
+    created = creature.creeper_bake.created
+    if not created:
+        return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
+                if block.get(BAKE_OF) == creature]
+    found = []
+    for item in created:
+        block = getattr(bpy.data, item.kind).get((item.block, None))
+        if block is not None and block.get(BAKE_OF) == creature:
+            found.append(block)
+    return found
 
 
 def remove_bake(creature, scene) -> None:
@@ -203,7 +219,7 @@ def remove_bake(creature, scene) -> None:
     nothing else."""
     created = bake_ids(creature)
     if scene.camera is not None and scene.camera in created:
-        scene.camera = creature.creeper_bake.replaced_camera
+        scene.camera = scene.objects.get(creature.creeper_bake.replaced_camera)
     names = set()
     for block in created:
         if isinstance(block, bpy.types.Armature):
@@ -261,8 +277,10 @@ _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINE
 
 def _tag(block, creature):
     block[BAKE_OF] = creature
-    creature.creeper_bake.created.add().block = block
+    item = creature.creeper_bake.created.add()
+    item.kind, item.block = _KIND_OF[block.id_type], block.name
     return block
+
 
 
 def _link(obj, creature):
@@ -487,7 +505,8 @@ def build_camera(context, creature, frames, fps, start, size):
     _tag(action, creature)
     key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
                  start + np.arange(len(frames)))
-    creature.creeper_bake.replaced_camera = context.scene.camera
+    previous = context.scene.camera
+    creature.creeper_bake.replaced_camera = previous.name if previous is not None else ""
     context.scene.camera = camera
     return camera
 

@@ -2,14 +2,17 @@
 
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
-                       PointerProperty)
+                       PointerProperty, StringProperty)
 
 from .panels import _Panel
 
 
 class CREEPER_PG_baked(bpy.types.PropertyGroup):
-    """One datablock the creature's last bake made."""
-    block: PointerProperty(type=bpy.types.ID)
+    """One datablock the creature's last bake made, by name: a pointer would make the bake a
+    dependency of the creature, appended with it into other files."""
+    kind: StringProperty()
+    """Its bpy.data collection ("objects", "meshes", ...)."""
+    block: StringProperty()
 
 
 class CREEPER_PG_bake(bpy.types.PropertyGroup):
@@ -39,9 +42,9 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     light: BoolProperty(name="Light", default=True, description="Add a sun lighting the creature")
     created: CollectionProperty(type=CREEPER_PG_baked, options={'HIDDEN'},
                                 description="What the last bake made, which baking again removes")
-    replaced_camera: PointerProperty(type=bpy.types.Object, options={'HIDDEN'},
-                                     description="The scene camera before the bake's follow "
-                                                 "camera replaced it, put back when that goes")
+    replaced_camera: StringProperty(options={'HIDDEN'},
+                                    description="The scene camera before the bake's follow "
+                                                "camera replaced it, put back when that goes")
 
 
 class CREEPER_PT_bake(_Panel, bpy.types.Panel):

@@ -326,6 +326,27 @@ def test_rebake_keeps_copies_the_user_made_of_baked_objects(best_json):
     assert [m.object for m in twin.modifiers if m.type == 'ARMATURE'] == [rig_of(twin)]
 
 
+def test_a_bake_from_a_file_older_than_the_bake_list_is_still_replaced(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED')
+    mine = baked_objects(creature)
+    creature.creeper_bake.created.clear()      # as such a file has it
+    bake(creature, seconds=2.0, ground='SEED')
+    assert baked_objects(creature) == mine
+    assert len(creature.creeper_bake.created) > 0
+
+
+def test_appending_a_baked_creature_brings_its_rig_not_its_whole_bake(best_json, tmp_path):
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED', camera=True, light=True)
+    path = str(tmp_path / "baked.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(app_template="", use_empty=True)
+    bpy.ops.wm.append(filepath=f"{path}/Object/biped", directory=f"{path}/Object/",
+                      filename="biped")
+    assert sorted(bpy.data.objects.keys()) == ["biped", "biped Gait"]
+
+
 def test_the_last_bakes_ground_as_ground_object_is_refused(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, ground='SEED')
