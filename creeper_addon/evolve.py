@@ -552,19 +552,27 @@ def check_resume(path, model: Model, flags: list[str]) -> Run:
     return run
 
 
+class ResumeMismatch(SettingsError):
+    """An option a resume cannot change, given another value than the run's: `option` is its
+    flag, `made` the run's value, `given` the other."""
+
+    def __init__(self, message, option, made, given):
+        super().__init__(message)
+        self.option, self.made, self.given = option, made, given
+
+
 def _resume_settings(run: Run, args, path) -> None:
     """Apply the options a resume may change; refuse the ones that would make another run."""
     given, terrain = _given(args)
     current = run.settings.to_dict()
-    for name, value in given.items():
-        if name not in EvolveSettings.RESUMABLE and value != current[name]:
-            raise SettingsError(f"{path} was made with {name} {current[name]!r}; cannot resume "
-                                f"with {value!r}: resume with the run's own, or start a new run")
-    for name, value in terrain.items():
-        if value != current["terrain"][name]:
-            raise SettingsError(f"{path} was made with terrain {name} "
-                                f"{current['terrain'][name]!r}; cannot resume with {value!r}: "
-                                "resume with the run's own, or start a new run")
+    flags = {dest: flag for flag, dest, *_ in (*_OPTIONS, *_TERRAIN_OPTIONS)}
+    for name, value, made, what in (
+            *((n, v, current[n], n) for n, v in given.items() if n not in EvolveSettings.RESUMABLE),
+            *((n, v, current["terrain"][n], f"terrain {n}") for n, v in terrain.items())):
+        if value != made:
+            raise ResumeMismatch(f"{path} was made with {what} {made!r}; cannot resume with "
+                                 f"{value!r}: resume with the run's own, or start a new run",
+                                 flags[name], made, value)
     for name in EvolveSettings.RESUMABLE:
         if name in given:
             setattr(run.settings, name, given[name])

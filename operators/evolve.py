@@ -20,8 +20,8 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, SettingsError, check_resume,
-                                    settings_from_flags)
+from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, ResumeMismatch, SettingsError,
+                                    check_resume, settings_from_flags)
 from ..creeper_addon.genome import model_hash
 from . import graph, mesh_model
 from .bake import creature_poll
@@ -129,6 +129,10 @@ def active_runs() -> list[Run]:
 
 def run_of(obj) -> Run | None:
     return _runs.get(obj.session_uid)
+
+
+def _shown(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _slug(name: str) -> str:
@@ -337,13 +341,13 @@ class CREEPER_OT_evolve(bpy.types.Operator):
                                    + (f" in {run_dir}" if run_dir else "") +
                                    "; Evolve starts a new run")
             return None
-        # A copy of the creature (Shift+D) copies its run folder too; one run has one creature,
-        # the one that made it (run folders are named after it).
+        # A copy of the creature (Shift+D) copies its run folder too, and names can change, so
+        # which of them made the run is unknown: neither goes on with it until the copy has its own.
         others = [o.name for o in bpy.data.objects if o != obj and o.creeper.run_dir == run_dir]
-        if others and not os.path.basename(run_dir).startswith(f"{_slug(obj.name)}-"):
-            self.report({'ERROR'}, f"{obj.name} shares its run with {', '.join(others)} (a copy?): "
-                                   "only the creature that started it resumes it; Evolve starts "
-                                   f"a new run for {obj.name}")
+        if others:
+            self.report({'ERROR'}, f"{obj.name} shares its run with {', '.join(others)} (one is a "
+                                   "copy): a run goes on for one creature only; Evolve Gait on the "
+                                   "copy gives it a run of its own, and then the other resumes")
             return None
         try:
             previous, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
@@ -366,6 +370,13 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         try:
             run = check_resume(os.path.join(run_dir, CHECKPOINT_FILE), previous,
                                settings_flags(obj.creeper))
+        except ResumeMismatch as e:
+            prop = {flag: name for name, flag in SETTINGS_FLAGS.items()}[e.option]
+            label = obj.creeper.bl_rna.properties[prop].name
+            self.report({'ERROR'}, f"{obj.name}: its run was made with {label} {_shown(e.made)}, "
+                                   f"not {_shown(e.given)}: set it back to resume, or Evolve Gait "
+                                   "starts a new run")
+            return None
         except (CheckpointError, SettingsError) as e:
             self.report({'ERROR'}, f"{obj.name}: cannot resume: {e}")
             return None
@@ -487,16 +498,22 @@ def _on_undo_redo(*_args):
             setattr(settings, name, written[name])
         if changed:
             graph.update_graph(obj, graph.history_fitness(settings))
+        _mark_interrupted(obj)      # a creature deleted during its run and brought back
+
+
+def _mark_interrupted(obj) -> None:
+    """A creature that says RUNNING with no run of ours: that process is gone."""
+    settings = obj.creeper
+    if settings.status == 'RUNNING' and run_of(obj) is None:
+        settings.status = 'INTERRUPTED'
+        settings.message = f"Interrupted after generation {settings.generation}"
 
 
 @bpy.app.handlers.persistent
 def _on_load_post(*_args):
     # A file saved during a run says RUNNING; that process is gone.
     for obj in bpy.data.objects:
-        settings = getattr(obj, "creeper", None)
-        if settings is not None and settings.status == 'RUNNING' and run_of(obj) is None:
-            settings.status = 'INTERRUPTED'
-            settings.message = f"Interrupted after generation {settings.generation}"
+        _mark_interrupted(obj)
 
 
 CLASSES = (CREEPER_OT_evolve, CREEPER_OT_evolve_stop, CREEPER_OT_settings_preset)

@@ -92,8 +92,13 @@ def test_resume_refuses_settings_its_run_was_not_made_with(walker, mesh_state):
     obj.creeper.population = 9
     obj.creeper.generations = 3
     before = mesh_state(obj)
-    with pytest.raises(RuntimeError, match="made with population 6; cannot resume with 9"):
+    with pytest.raises(RuntimeError, match="walker: its run was made with Population 6, not 9: "
+                                           "set it back to resume"):
         bpy.ops.creeper.evolve(resume=True)
+    obj.creeper.population, obj.creeper.mutation = 6, 0.2
+    with pytest.raises(RuntimeError, match="its run was made with Mutation 0.1, not 0.2"):
+        bpy.ops.creeper.evolve(resume=True)
+    obj.creeper.mutation = 0.1
     obj.creeper.population = 6
     obj.creeper.generations = 2
     with pytest.raises(RuntimeError, match="has 2 generations already; raise Generations"):
@@ -207,21 +212,29 @@ def test_a_renamed_creature_resumes_its_run(walker):
     assert obj.creeper.status == 'DONE' and obj.creeper.generation == 3
 
 
-def test_a_copy_of_a_creature_does_not_resume_its_originals_run(walker, mesh_state):
+def test_a_creature_and_its_copy_never_resume_one_run(walker, mesh_state):
+    """Names can change (a renamed creature resumes), so neither may go on with the run both
+    point at until the copy has one of its own."""
     original = tiny(walker())
     bpy.ops.creeper.evolve()
     bpy.ops.object.duplicate()
     copy = tiny(bpy.context.active_object, generations=3)
+    original.name = "renamed"
+    copy.name = "walker"
     assert copy.creeper.run_dir == original.creeper.run_dir
-    before = mesh_state(copy)
-    with pytest.raises(RuntimeError, match="walker.001 shares its run with walker"):
-        bpy.ops.creeper.evolve(resume=True)
-    assert mesh_state(copy) == before
+    for obj, other in ((copy, "renamed"), (original, "walker")):
+        bpy.context.view_layer.objects.active = obj
+        obj.creeper.generations = 3
+        before = mesh_state(obj)
+        with pytest.raises(RuntimeError, match=f"{obj.name} shares its run with {other} "
+                                               r"\(one is a copy\)"):
+            bpy.ops.creeper.evolve(resume=True)
+        assert mesh_state(obj) == before
+    bpy.context.view_layer.objects.active = copy
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     assert copy.creeper.run_dir != original.creeper.run_dir
 
     bpy.context.view_layer.objects.active = original
-    original.creeper.generations = 3
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert original.creeper.generation == 3
 
@@ -498,11 +511,12 @@ def _run_state(obj):
             s.best_genome, s.history)
 
 
-def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
-    """A run writes into its creature from outside Blender's undo steps: Ctrl+Z on an edit made
-    during the run (or after it) takes back the edit, not the run's state and results."""
+def _evolving_after_an_undo_step(walker, evolve_module, *others):
+    """Creature "busy" (and `others`) added in an undo step, then evolving past generation 1:
+    (busy, its run, a deadline for the test)."""
     walker("busy")
-    other = walker("other")
+    for name in others:
+        walker(name)
     bpy.ops.ed.undo_push(message="Add creatures")
     busy = bpy.data.objects["busy"]
     run = _long_run(evolve_module, busy)
@@ -510,6 +524,14 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
     while busy.creeper.generation < 1:
         assert time.monotonic() < deadline
         evolve_module.pump(run, timeout=0.5)
+    return busy, run, deadline
+
+
+def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
+    """A run writes into its creature from outside Blender's undo steps: Ctrl+Z on an edit made
+    during the run (or after it) takes back the edit, not the run's state and results."""
+    busy, run, deadline = _evolving_after_an_undo_step(walker, evolve_module, "other")
+    other = bpy.data.objects["other"]
     other.location.x = 2.0
     bpy.ops.ed.undo_push(message="Move")
 
@@ -537,3 +559,21 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
     tiny(busy, generations=ended[3] + 1)     # the undo took back the settings typed for the run
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert busy.creeper.generation == ended[3] + 1
+
+
+def test_undoing_the_deletion_of_an_evolving_creature_brings_it_back_interrupted(walker,
+                                                                                evolve_module):
+    busy, run, deadline = _evolving_after_an_undo_step(walker, evolve_module)
+    bpy.data.objects.remove(busy)
+    bpy.ops.ed.undo_push(message="Delete")
+    while evolve_module.pump(run, timeout=0.5):      # the run stops: its creature is gone
+        assert time.monotonic() < deadline
+
+    assert bpy.ops.ed.undo() == {'FINISHED'}
+    busy = bpy.data.objects["busy"]
+    assert busy.creeper.status == 'INTERRUPTED' and busy.creeper.generation >= 1
+    bpy.context.view_layer.objects.active = busy
+    # The checkpoint may be a generation ahead of what reached the creature before it went.
+    tiny(busy, generations=busy.creeper.generation + 3)
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert busy.creeper.status == 'DONE'
