@@ -21,6 +21,10 @@ class BadInput(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        # Whole option names only: a program reading evolve's output checks for "--json".
+        super().__init__(*args, allow_abbrev=False, **kwargs)
+
     def error(self, message):
         raise BadInput(f"{self.prog}: {message} (--help lists the options)")
 

@@ -56,7 +56,10 @@ class Rollout:
     travel: np.ndarray
     """(N,) metres: forward (x) travel of the centre of mass from start to end, fallen or not."""
     energy: np.ndarray
-    """(N,): Σ over control steps and outputs of |Δ output| (eq. 14's energy term)."""
+    """(N,): Σ over control steps and outputs of |Δ output| (eq. 14's energy term), with the fall
+    rule only up to the fall."""
+    spent: np.ndarray
+    """(N,): the same Σ over the whole trial, fallen or not."""
     final: State
     frames: np.ndarray | None = None
     """(F, N, P, 2) metres: positions at each recorded frame, frame 0 = the start."""
@@ -98,6 +101,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     filtered = _line_lengths(state, *muscle_ends)
     previous_out = None
     energy = np.zeros(n)
+    spent = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
     standing = np.ones(n, dtype=bool)
     fall_distance = np.zeros(n)
@@ -129,7 +133,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             if previous_out is not None:
                 # Summed over the muscles in their order: `out` is a transposed view, and
                 # numpy's sum over its rows adds in another order for a batch of one.
-                energy += sum_in_order(np.abs(out - previous_out).T) * standing
+                step_energy = sum_in_order(np.abs(out - previous_out).T)
+                spent += step_energy
+                energy += step_energy * standing
             previous_out = out
             target = state.target_length.copy()
             moved = target.take(muscle_targets).reshape(out.shape) + out * delta_scale
@@ -144,8 +150,8 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     fell = ~standing if watch_fall else None
     if recorder:
         frames, touch = recorder.result()
-        return Rollout(distance, travel, energy, state, frames, touch, fell)
-    return Rollout(distance, travel, energy, state, fell=fell)
+        return Rollout(distance, travel, energy, spent, state, frames, touch, fell)
+    return Rollout(distance, travel, energy, spent, state, fell=fell)
 
 
 MAX_SPEED = 10.0
@@ -251,8 +257,10 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                         energy_weight: float | None = None) -> dict:
     """The paper's simulation mode for one individual, as a TRAJ.json dict (DESIGN.md §4).
 
-    "distance" is how far the centre of mass went; "fitness" is what evolution would score the
-    trial with this fall angle and energy weight (see trial_score), None without a weight."""
+    "distance" is how far the centre of mass went and "energy" what the network spent, both over
+    the whole trial; "fitness" is what evolution would score it with this fall angle and energy
+    weight (see trial_score: after a fall neither counts), None without a weight; "fell" says
+    whether the fall rule saw a fall, None without one."""
     result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
                      fall_angle=fall_angle)
     score = None
@@ -267,6 +275,7 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
         "touch": result.touch[:, 0].astype(int).tolist(),
         "terrain": terrain.points.tolist(),
         "distance": float(result.travel[0]),
-        "energy": float(result.energy[0]),
+        "energy": float(result.spent[0]),
         "fitness": score,
+        "fell": None if result.fell is None else bool(result.fell[0]),
     }

@@ -86,6 +86,7 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", BIPED, "--hidden", "100000000"], "hidden must be a whole number from 1 to 4096"),
     (["simulate", BIPED, "--seconds", "3600", "--fps", "1000"], "frames; at most 1,000,000"),
     (["frobnicate"], "invalid choice"),
+    (["evolve", BIPED, "--out", "run", "--js"], "unrecognized arguments: --js"),
 ])
 def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     r = run(*args)
@@ -144,8 +145,10 @@ def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
             str(tmp_path / "ground.json"), "--seconds", "3", "--out", str(tmp_path / "t.json"))
     assert r.returncode == 0, r.stderr
     traj = json.loads((tmp_path / "t.json").read_text())
-    assert traj["fitness"] == expected
+    assert traj["fitness"] == expected and traj["fell"] is True
+    # distance and energy are the whole trial's; the fitness counted neither after the fall.
     assert traj["distance"] == float(result.travel[0])
+    assert traj["energy"] == float(result.spent[0]) > result.energy[0]
 
     moved = tmp_path / "moved.txt"
     moved.write_text(Path(BIPED).read_text().replace("point  0.000  0.450 2.00",
