@@ -193,10 +193,15 @@ class _Task:
 _worker_task: _Task | None = None
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def _worker_init(model, settings_dict):
     # Ctrl-C reaches the whole process group: the parent alone handles it and stops the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)   # see Evaluator
     global _worker_task
     _worker_task = _Task(model, EvolveSettings.from_dict(settings_dict))
 
@@ -214,8 +219,17 @@ class Evaluator:
         self.pool = None
         if self.workers > 1:
             method = "fork" if sys.platform.startswith("linux") else "spawn"
-            self.pool = multiprocessing.get_context(method).Pool(
-                self.workers, _worker_init, (model, settings.to_dict()))
+            # A forked worker has the parent's stop handler, which raises Stopped, until
+            # _worker_init replaces it: a stop in between printed a worker's traceback. The stop
+            # signals wait, blocked, until the worker has its own handlers.
+            held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+                    if hasattr(signal, "pthread_sigmask") else None)
+            try:
+                self.pool = multiprocessing.get_context(method).Pool(
+                    self.workers, _worker_init, (model, settings.to_dict()))
+            finally:
+                if held is not None:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""

@@ -420,3 +420,28 @@ def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp
     (tmp_path / "file").write_text("")
     assert gaitbench.main([*quick, "--out", str(tmp_path / "file")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd):
+    """A forked worker runs the parent's stop handler until _worker_init replaces it; a pool
+    ended in that window (a run of 0 generations, or a stop at once) must not make a worker
+    print a traceback. The window is widened here to half a second."""
+    import signal
+    import time
+    started = ev._worker_init
+
+    def slow_init(*args):
+        time.sleep(0.5)
+        started(*args)
+
+    monkeypatch.setattr(ev, "_worker_init", slow_init)
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    ev.StopSignal().install()
+    try:
+        evaluator = ev.Evaluator(worm, small(), workers=2)
+        time.sleep(0.1)
+        evaluator.close()
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+    assert "Traceback" not in capfd.readouterr().err
