@@ -20,7 +20,9 @@ class BadInput(Exception):
     """A problem with what the user gave us; str() is the whole message."""
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
+    """The commands' parser: whole option names only, and an error is BadInput (one line)."""
+
     def __init__(self, *args, **kwargs):
         # Whole option names only: a program reading evolve's output checks for "--json".
         super().__init__(*args, allow_abbrev=False, **kwargs)
@@ -64,9 +66,9 @@ MAX_FRAMES = 1_000_000
 def build_parser() -> argparse.ArgumentParser:
     from . import evolve
     from .genome import MAX_HIDDEN
-    parser = _Parser(prog="python -m creeper_addon",
+    parser = Parser(prog="python -m creeper_addon",
                      description="Creeper: evolve neural gaits for 2D creatures of points and lines.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
     p = sub.add_parser("validate", help="check a model file and summarise it")

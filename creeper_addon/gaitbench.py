@@ -10,7 +10,6 @@ generations per minute.
 
 from __future__ import annotations
 
-import argparse
 import glob
 import json
 import os
@@ -20,6 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .cli import BadInput, Parser
 from .evolve import EvolveSettings, Evaluator, Run, default_workers, evolve
 from .model import ModelError, read_model
 
@@ -40,7 +40,7 @@ def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="python -m creeper_addon bench --gait",
+    p = Parser(prog="python -m creeper_addon bench --gait",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="*", metavar="MODEL",
                    help="model files (default: every models/*.txt)")
@@ -59,8 +59,11 @@ def _parser():
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-    except SystemExit as e:
-        return 0 if e.code == 0 else 2
+    except SystemExit as e:     # --help
+        return e.code
+    except BadInput as e:
+        print(e, file=sys.stderr)
+        return 2
     paths = args.models or sorted(glob.glob(os.path.join(MODELS_DIR, "*.txt")))
     workers = args.workers or default_workers()
     try:

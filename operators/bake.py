@@ -214,12 +214,22 @@ def bake_ids(creature) -> list:
     return found
 
 
+def _camera_before(scene, name):
+    """The scene camera a bake replaced, by its name then; renamed since, the scene's one camera
+    that no bake made, if it has just one."""
+    camera = scene.objects.get(name)
+    if camera is None:
+        own = [obj for obj in scene.objects if obj.type == 'CAMERA' and BAKE_OF not in obj]
+        camera = own[0] if len(own) == 1 else None
+    return camera
+
+
 def remove_bake(creature, scene) -> None:
     """Undo what a bake did to the creature and the scene's camera, and delete what it created;
     nothing else."""
     created = bake_ids(creature)
     if scene.camera is not None and scene.camera in created:
-        scene.camera = scene.objects.get(creature.creeper_bake.replaced_camera)
+        scene.camera = _camera_before(scene, creature.creeper_bake.replaced_camera)
     names = set()
     for block in created:
         if isinstance(block, bpy.types.Armature):

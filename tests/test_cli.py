@@ -87,6 +87,7 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", BIPED, "--seconds", "3600", "--fps", "1000"], "frames; at most 1,000,000"),
     (["frobnicate"], "invalid choice"),
     (["evolve", BIPED, "--out", "run", "--js"], "unrecognized arguments: --js"),
+    (["bench", "--gait", "--gen", "1"], "unrecognized arguments: --gen"),
 ])
 def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     r = run(*args)

@@ -370,6 +370,10 @@ def test_rebake_without_its_camera_gives_the_scene_its_own_camera_back(best_json
     bake(creature, seconds=2.0, ground='FLAT', camera=True)
     bake(creature, seconds=2.0, ground='FLAT', camera=False)
     assert bpy.context.scene.camera == own
+    bake(creature, seconds=2.0, ground='FLAT', camera=True)
+    own.name = "Main Cam"                     # renamed meanwhile: still the scene's own camera
+    bake(creature, seconds=2.0, ground='FLAT', camera=False)
+    assert bpy.context.scene.camera == own
 
 
 def test_render_body_draws_muscles_red_and_the_other_lines_plain(best_json):
