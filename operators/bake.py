@@ -292,10 +292,15 @@ def _tag(block, creature):
     return block
 
 
-
 def _link(obj, creature):
-    collections = creature.users_collection or (bpy.context.scene.collection,)
-    collections[0].objects.link(obj)
+    """Into the creature's first collection in this scene (else the scene's own), as a child of
+    the creature at its origin: moving, keying or parenting the creature carries the bake along,
+    and the rig deforms it in its own space whatever its transform."""
+    scene = bpy.context.scene
+    in_scene = {scene.collection, *scene.collection.children_recursive}
+    home = next((c for c in creature.users_collection if c in in_scene), scene.collection)
+    home.objects.link(obj)
+    obj.parent = creature
     return obj
 
 
@@ -315,7 +320,6 @@ def build_rig(context, creature, model, frames, start):
     data = _tag(bpy.data.armatures.new(f"{creature.name} Gait"), creature)
     data.display_type = 'STICK'
     rig = _link(_tag(bpy.data.objects.new(f"{creature.name} Gait", data), creature), creature)
-    rig.matrix_world = creature.matrix_world
     rig.show_in_front = True
 
     rest_points = _xz(model.points)
@@ -400,9 +404,7 @@ def build_ground(creature, terrain_points, x_range, size):
     mesh = _tag(bpy.data.meshes.new(f"{creature.name} Ground"), creature)
     mesh.from_pydata(vertices.tolist(), [], np.vstack([top, skirt]).tolist())
     mesh.materials.append(_material(creature, "Ground", (0.30, 0.42, 0.22, 1.0)))
-    ground = _link(_tag(bpy.data.objects.new(f"{creature.name} Ground", mesh), creature), creature)
-    ground.matrix_world = creature.matrix_world
-    return ground
+    return _link(_tag(bpy.data.objects.new(f"{creature.name} Ground", mesh), creature), creature)
 
 
 def _material(creature, what, color):
@@ -467,7 +469,6 @@ def build_body(creature, rig, radius):
     links.new(join.outputs["Geometry"], out.inputs["Geometry"])
     body = _link(_tag(bpy.data.objects.new(f"{creature.name} Body", creature.data), creature),
                  creature)
-    body.matrix_world = creature.matrix_world
     body.modifiers.new(MODIFIER, 'ARMATURE').object = rig
     body.modifiers.new("Creeper Body", 'NODES').node_group = tree
     body.hide_select = True
@@ -502,14 +503,11 @@ def build_camera(context, creature, frames, fps, start, size):
     data.clip_end = max(100.0, 10.0 * distance)
     camera = _link(_tag(bpy.data.objects.new(f"{creature.name} Camera", data), creature),
                    creature)
-    local = _xz(centre)
-    local[:, 1] -= distance * math.cos(CAMERA_PITCH)
-    local[:, 2] += distance * math.sin(CAMERA_PITCH)
-    world = np.asarray(creature.matrix_world)
-    path = local @ world[:3, :3].T + world[:3, 3]
-    turn = creature.matrix_world.to_quaternion()
-    camera.rotation_euler = (turn @ Euler((math.pi / 2 - CAMERA_PITCH, 0.0, 0.0)).to_quaternion()
-                             ).to_euler()
+    # In the creature's space, as the camera is its child.
+    path = _xz(centre)
+    path[:, 1] -= distance * math.cos(CAMERA_PITCH)
+    path[:, 2] += distance * math.sin(CAMERA_PITCH)
+    camera.rotation_euler = Euler((math.pi / 2 - CAMERA_PITCH, 0.0, 0.0))
     camera.location = Vector(path[0])
     action, fcurves = fcurves_for(camera, f"{creature.name} Camera")
     _tag(action, creature)
@@ -526,10 +524,8 @@ def build_light(creature, frames, size):
     data = _tag(bpy.data.lights.new(f"{creature.name} Sun", 'SUN'), creature)
     data.energy = 3.0
     light = _link(_tag(bpy.data.objects.new(f"{creature.name} Sun", data), creature), creature)
-    turn = creature.matrix_world.to_quaternion()
-    light.rotation_euler = (turn @ Euler((math.radians(50.0), 0.0, math.radians(25.0))
-                                         ).to_quaternion()).to_euler()
-    light.location = creature.matrix_world @ Vector(_xz(frames[0].mean(axis=0)) + (0, 0, 3 * size))
+    light.rotation_euler = Euler((math.radians(50.0), 0.0, math.radians(25.0)))
+    light.location = Vector(_xz(frames[0].mean(axis=0)) + (0, 0, 3 * size))
     return light
 
 
@@ -577,9 +573,10 @@ def bake(context, creature, settings) -> dict:
 
 def creature_poll(cls, context, select_message: str = "Select the creature's mesh",
                   previewing_message: str = "Stop the creature's preview first (Esc)",
-                  object_mode: bool = False) -> bool:
-    """Poll of the operators that run a creature: its mesh is active (in Object Mode if asked)
-    and not previewing; otherwise say which, through the operator's poll message."""
+                  object_mode: bool = False, local: bool = True) -> bool:
+    """Poll of the operators that run a creature: its mesh is active (in Object Mode if asked),
+    not previewing and (if asked) local; otherwise say which, through the operator's poll
+    message."""
     obj = context.active_object
     if obj is None or obj.type != 'MESH' or (object_mode and context.mode != 'OBJECT'):
         cls.poll_message_set(select_message)
@@ -587,7 +584,20 @@ def creature_poll(cls, context, select_message: str = "Select the creature's mes
     if obj.session_uid in previews:
         cls.poll_message_set(previewing_message)
         return False
+    library = _library_of(obj) if local else None
+    if library is not None:
+        # A linked creature's run and bake could not be saved with this file.
+        cls.poll_message_set(f"{obj.name} comes from {library.filepath}: make it local first "
+                             "(Object > Relations > Make Local)")
+        return False
     return True
+
+
+def _library_of(obj):
+    """The library a linked or overridden object (or its mesh) comes from, None if local."""
+    if obj.override_library is not None and obj.override_library.reference is not None:
+        return obj.override_library.reference.library
+    return obj.library or obj.data.library
 
 
 class CREEPER_OT_bake(bpy.types.Operator):

@@ -114,7 +114,7 @@ class CREEPER_OT_export_model(bpy.types.Operator, ExportHelper):
 
     @classmethod
     def poll(cls, context):
-        return creature_poll(cls, context)
+        return creature_poll(cls, context, local=False)     # exporting reads it only
 
     def execute(self, context):
         model = mesh_model.model_or_report(self, context.active_object)

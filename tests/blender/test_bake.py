@@ -149,6 +149,45 @@ def test_every_evaluated_vertex_follows_the_engines_trajectory(best_json, tmp_pa
     assert np.ptp(top[:, 0]) > np.ptp(expected[..., 0])
 
 
+def test_a_bake_rides_along_with_a_moving_creature(best_json, tmp_path):
+    """A creature carried by a keyed parent (a cart): at every frame its mesh and render body
+    are the engine's trajectory under its transform of that frame, on its own ground."""
+    cart = bpy.data.objects.new("cart", None)
+    bpy.context.collection.objects.link(cart)
+    for frame, x in ((1, 0.0), (2 * FPS + 1, 5.0)):
+        cart.location.x = x
+        cart.keyframe_insert("location", index=0, frame=frame)
+    creature = add_biped(best_json)
+    creature.parent = cart
+    bpy.context.scene.frame_set(FPS)              # baked from the middle of the move
+    bake(creature, seconds=2.0, ground='SEED', terrain_seed=7)
+    expected, _ = engine_frames(tmp_path, best_json, 2.0, "rough", seed=7)
+    body = bpy.data.objects["biped Body"]
+    ground = bpy.data.objects["biped Ground"]
+    for k in (0, FPS, 2 * FPS):
+        bpy.context.scene.frame_set(1 + k)
+        assert creature.matrix_world.translation.x == pytest.approx(5.0 * k / (2 * FPS))
+        want = expected_world(creature, expected[k])
+        assert np.abs(evaluated_world(creature) - want).max() < TOLERANCE
+        assert ground.matrix_world == creature.matrix_world == body.matrix_world
+
+
+def test_a_creature_in_two_scenes_bakes_into_the_scene_at_hand(best_json):
+    creature = add_biped(best_json)
+    herd = bpy.data.collections.new("Herd")          # a collection of this scene only
+    bpy.context.scene.collection.children.link(herd)
+    for collection in creature.users_collection:
+        collection.objects.unlink(creature)
+    herd.objects.link(creature)
+    other = bpy.data.scenes.new("Other")
+    other.collection.objects.link(creature)
+    bpy.context.window.scene = other
+    bpy.context.view_layer.objects.active = creature
+    bake(creature, seconds=2.0, ground='FLAT')
+    assert {o.name for o in other.objects} >= {"biped Gait", "biped Ground", "biped Body"}
+    assert other.camera.name == "biped Camera"
+
+
 def test_one_bone_per_line_keyed_on_every_frame(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, start_frame=11, ground='FLAT')
@@ -345,6 +384,29 @@ def test_appending_a_baked_creature_brings_its_rig_not_its_whole_bake(best_json,
     bpy.ops.wm.append(filepath=f"{path}/Object/biped", directory=f"{path}/Object/",
                       filename="biped")
     assert sorted(bpy.data.objects.keys()) == ["biped", "biped Gait"]
+
+
+@pytest.mark.parametrize("how", ["link", "override"])
+def test_a_creature_from_a_library_is_refused_until_made_local(best_json, tmp_path, how):
+    """Its evolution and bake could not be saved with the file that links it."""
+    add_biped(best_json)
+    library = str(tmp_path / "creatures.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=library)
+    bpy.ops.wm.read_homefile(app_template="", use_empty=True)
+    with bpy.data.libraries.load(library, link=True) as (source, target):
+        target.objects = ["biped"]
+    creature = target.objects[0]
+    bpy.context.scene.collection.objects.link(creature)
+    if how == "override":
+        creature = creature.override_create(remap_local_usages=True)
+    bpy.context.view_layer.objects.active = creature
+    for operator in (bpy.ops.creeper.evolve, bpy.ops.creeper.bake, bpy.ops.creeper.preview):
+        with pytest.raises(RuntimeError, match=r"biped comes from .*creatures\.blend: make it "
+                                               r"local first"):
+            operator()
+    out = tmp_path / "exported.txt"       # reading it is fine
+    assert bpy.ops.export_scene.creeper_model(filepath=str(out)) == {'FINISHED'}
+    assert out.read_text().startswith("name biped")
 
 
 def test_the_last_bakes_ground_as_ground_object_is_refused(best_json):
