@@ -73,9 +73,11 @@ def mesh_terms(text: str) -> str:
 
 
 def model_name(obj) -> str:
-    """The creature's name: the one it was imported with, else the object's."""
+    """The creature's name: the one it was imported with, else the object's, as the model text
+    format holds it (words, no '#', which starts a comment there)."""
     settings = getattr(obj, "creeper", None)
-    return (settings.model_name if settings is not None else "") or obj.name
+    name = (settings.model_name if settings is not None else "") or obj.name
+    return " ".join(name.replace("#", "No. ").split()) or "creature"
 
 
 def model_from_object(obj) -> tuple[engine_model.Model, list[str]]:
@@ -116,6 +118,12 @@ def _model_from_mesh(obj, mesh):
         if depth > _FLAT_TOLERANCE * size:
             warnings.append(f"{obj.name}: warning: the mesh is not flat in its local XZ plane "
                             f"(local Y reaches {depth:.3g} m); it is projected onto that plane")
+        unit = bpy.context.scene.unit_settings.scale_length
+        if unit != 1.0:
+            warnings.append(f"{obj.name}: warning: the scene's unit scale is {unit:g}, but Creeper "
+                            f"reads a Blender unit as a metre: this creature is simulated "
+                            f"{float(np.ptp(co[:, 2])):.3g} m tall, not "
+                            f"{float(np.ptp(co[:, 2])) * unit:.3g} m")
     mass = _exact(values[MASS])
     mass[values[FIXED]] = np.inf
     model = engine_model.Model(

@@ -94,6 +94,14 @@ def test_edited_creature_exports_its_edits(tmp_path, engine):
     np.testing.assert_array_equal(model.points[3], [-0.25, 0.5])
 
 
+def test_an_object_name_the_format_cannot_hold_is_written_as_it_can(walker, tmp_path, engine):
+    """'#' starts a comment in the model format, and names are words."""
+    walker("walker  #2 ")
+    out = tmp_path / "walker.txt"
+    assert bpy.ops.export_scene.creeper_model(filepath=str(out)) == {'FINISHED'}
+    assert engine.read_model(out)[0].name == "walker No. 2"
+
+
 @pytest.mark.parametrize("text, message", [
     ("name x\npoint 0 0\npoint 1 0\nbone 0 1\n", "bad.txt:4: unknown keyword 'bone'"),
     ("point 0 0\npoint 1 0\nline 0 5\n", "bad.txt:3: line 0 refers to point 5"),
