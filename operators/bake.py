@@ -293,12 +293,17 @@ def _tag(block, creature):
 
 
 def _link(obj, creature):
-    """Into the creature's first collection in this scene (else the scene's own), as a child of
+    """Into the creature's first collection in this view layer (else the scene's own), as a child of
     the creature at its origin: moving, keying or parenting the creature carries the bake along,
     and the rig deforms it in its own space whatever its transform."""
-    scene = bpy.context.scene
-    in_scene = {scene.collection, *scene.collection.children_recursive}
-    home = next((c for c in creature.users_collection if c in in_scene), scene.collection)
+    top = bpy.context.view_layer.layer_collection
+    usable, layers = {top.collection}, list(top.children)
+    while layers:                   # not in an excluded collection: the view layer must hold it
+        layer = layers.pop()
+        if not layer.exclude:
+            usable.add(layer.collection)
+            layers.extend(layer.children)
+    home = next((c for c in creature.users_collection if c in usable), top.collection)
     home.objects.link(obj)
     obj.parent = creature
     return obj
@@ -508,6 +513,8 @@ def build_camera(context, creature, frames, fps, start, size):
     path[:, 1] -= distance * math.cos(CAMERA_PITCH)
     path[:, 2] += distance * math.sin(CAMERA_PITCH)
     camera.rotation_euler = Euler((math.pi / 2 - CAMERA_PITCH, 0.0, 0.0))
+    if creature.matrix_world.is_negative:
+        camera.scale.x = -1.0         # a mirrored parent would mirror the picture
     camera.location = Vector(path[0])
     action, fcurves = fcurves_for(camera, f"{creature.name} Camera")
     _tag(action, creature)
@@ -588,7 +595,7 @@ def creature_poll(cls, context, select_message: str = "Select the creature's mes
     if library is not None:
         # A linked creature's run and bake could not be saved with this file.
         cls.poll_message_set(f"{obj.name} comes from {library.filepath}: make it local first "
-                             "(Object > Relations > Make Local)")
+                             "(Object > Relations > Make Local > Selected Objects and Data)")
         return False
     return True
 

@@ -219,6 +219,10 @@ def _apply(run: Run, event: dict) -> None:
         run.eta = settings.eta = float(event.get("eta", 0.0))
         if run.generation:
             _load_results(obj, run)
+        if kind == "generation" and bpy.app.background:
+            # blender -b: a line per generation, as `evolve` prints in a terminal.
+            print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
+                  f"best fitness {run.best:.3f}", flush=True)
     elif kind == "done":
         settings.status = 'DONE'
     elif kind == "stopped":
@@ -387,14 +391,9 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         return run_dir
 
     def _run_to_end(self):
-        """Background mode (blender -b): wait for the run, printing each generation as it ends,
-        as `evolve` in a terminal does."""
-        run, shown = self._run, self._run.generation
-        while pump(run, timeout=1.0):
-            if run.generation != shown:
-                shown = run.generation
-                print(f"Creeper {run.object_name}: generation {run.generation}/"
-                      f"{run.generations}, best fitness {run.best:.3f}", flush=True)
+        """Background mode (blender -b): wait for the run (_apply prints each generation)."""
+        while pump(self._run, timeout=1.0):
+            pass
         return self._report_end()
 
     def _report_end(self):

@@ -118,7 +118,8 @@ def _model_from_mesh(obj, mesh):
         if depth > _FLAT_TOLERANCE * size:
             warnings.append(f"{obj.name}: warning: the mesh is not flat in its local XZ plane "
                             f"(local Y reaches {depth:.3g} m); it is projected onto that plane")
-        unit = bpy.context.scene.unit_settings.scale_length
+        units = bpy.context.scene.unit_settings
+        unit = units.scale_length if units.system != 'NONE' else 1.0     # NONE ignores it
         if unit != 1.0:
             warnings.append(f"{obj.name}: warning: the scene's unit scale is {unit:g}, but Creeper "
                             f"reads a Blender unit as a metre: this creature is simulated "

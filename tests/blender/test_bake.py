@@ -172,6 +172,26 @@ def test_a_bake_rides_along_with_a_moving_creature(best_json, tmp_path):
         assert ground.matrix_world == creature.matrix_world == body.matrix_world
 
 
+def test_a_mirrored_creature_is_filmed_unmirrored(best_json):
+    creature = add_biped(best_json)
+    creature.scale.x = -1.0
+    bake(creature, seconds=2.0, ground='FLAT', camera=True)
+    camera = bpy.context.scene.camera
+    assert camera.parent == creature and not camera.matrix_world.is_negative
+
+
+def test_a_creature_also_in_an_excluded_collection_bakes_into_the_visible_one(best_json):
+    creature = add_biped(best_json)
+    for name in ("Hidden", "Shown"):
+        collection = bpy.data.collections.new(name)
+        bpy.context.scene.collection.children.link(collection)
+        collection.objects.link(creature)
+    bpy.context.view_layer.layer_collection.children["Hidden"].exclude = True
+    bake(creature, seconds=2.0, ground='FLAT')
+    assert [c.name for c in bpy.data.objects["biped Gait"].users_collection] != ["Hidden"]
+    assert "biped Gait" in bpy.context.view_layer.objects
+
+
 def test_a_creature_in_two_scenes_bakes_into_the_scene_at_hand(best_json):
     creature = add_biped(best_json)
     herd = bpy.data.collections.new("Herd")          # a collection of this scene only
@@ -402,7 +422,8 @@ def test_a_creature_from_a_library_is_refused_until_made_local(best_json, tmp_pa
     bpy.context.view_layer.objects.active = creature
     for operator in (bpy.ops.creeper.evolve, bpy.ops.creeper.bake, bpy.ops.creeper.preview):
         with pytest.raises(RuntimeError, match=r"biped comes from .*creatures\.blend: make it "
-                                               r"local first"):
+                                               r"local first \(Object > Relations > Make Local "
+                                               r"> Selected Objects and Data\)"):
             operator()
     out = tmp_path / "exported.txt"       # reading it is fine
     assert bpy.ops.export_scene.creeper_model(filepath=str(out)) == {'FINISHED'}
