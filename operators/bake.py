@@ -18,6 +18,7 @@ its original's), plus the creature's Armature modifier and the vertex groups nam
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -32,7 +33,7 @@ from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
-from .mesh_model import MUSCLE, MeshModelError, model_from_object
+from .mesh_model import MUSCLE, MeshModelError, metres_per_unit, model_from_object
 
 BAKE_OF = "creeper_bake_of"
 MODIFIER = "Creeper Bake"
@@ -95,7 +96,7 @@ def ground_profile(ground, creature, depsgraph) -> Terrain:
         evaluated.to_mesh_clear()
     co = co.reshape(-1, 3)
     to_creature = np.array(creature.matrix_world.inverted() @ ground.matrix_world)
-    local = co @ to_creature[:3, :3].T + to_creature[:3, 3]
+    local = (co @ to_creature[:3, :3].T + to_creature[:3, 3]) * metres_per_unit()
     x, z = local[:, 0], local[:, 2]
     if len(x) < 2 or np.ptp(x) <= 1e-6:
         raise BakeError(f"ground object {ground.name} has no extent along {creature.name}'s "
@@ -184,10 +185,20 @@ def simulate(creature, settings, scene, depsgraph) -> dict:
     trajectory = simulate_trajectory(run["model"], run["controller"], run["terrain"], seconds,
                                      fps, run["physics"], run["control"])
     frames = np.asarray(trajectory["frames"], dtype=np.float64)[:count]
-    run.update(start=start, fps=fps, distance=trajectory["distance"],
-               frames=frames.reshape(len(frames), run["model"].n_points, 2),
-               terrain_points=np.asarray(trajectory["terrain"], dtype=np.float64))
+    model, frames, terrain = in_scene_units(run["model"], frames, trajectory["terrain"])
+    run.update(start=start, fps=fps, distance=trajectory["distance"], model=model, frames=frames,
+               terrain_points=terrain)
     return run
+
+
+def in_scene_units(model, frames, terrain_points):
+    """The engine's model, frames (F, P·2) and terrain, in metres, as the model, frames
+    (F, P, 2) and terrain (K, 2) in Blender units that bakes and previews are built of."""
+    unit = metres_per_unit()
+    frames = np.asarray(frames, dtype=np.float64)
+    return (dataclasses.replace(model, points=model.points / unit),
+            frames.reshape(len(frames), model.n_points, 2) / unit,
+            np.asarray(terrain_points, dtype=np.float64) / unit)
 
 
 # --- removing a previous bake ----------------------------------------------------------------

@@ -72,6 +72,14 @@ def mesh_terms(text: str) -> str:
     return text
 
 
+def metres_per_unit() -> float:
+    """Metres in one Blender unit of this scene (Scene > Units > Unit Scale; with no unit system
+    Blender itself ignores the scale). The engine works in metres; meshes, bakes and previews are
+    in Blender units."""
+    units = bpy.context.scene.unit_settings
+    return units.scale_length if units.system != 'NONE' else 1.0
+
+
 def model_name(obj) -> str:
     """The creature's name: the one it was imported with, else the object's, as the model text
     format holds it (words, no '#', which starts a comment there)."""
@@ -112,23 +120,18 @@ def _model_from_mesh(obj, mesh):
               for name in _ATTRIBUTES}
 
     warnings = []
+    unit = metres_per_unit()
     if n_vertices:
         size = max(float(np.ptp(co[:, [0, 2]], axis=0).max()), 1.0)
         depth = float(np.abs(co[:, 1]).max())
         if depth > _FLAT_TOLERANCE * size:
             warnings.append(f"{obj.name}: warning: the mesh is not flat in its local XZ plane "
-                            f"(local Y reaches {depth:.3g} m); it is projected onto that plane")
-        units = bpy.context.scene.unit_settings
-        unit = units.scale_length if units.system != 'NONE' else 1.0     # NONE ignores it
-        if unit != 1.0:
-            warnings.append(f"{obj.name}: warning: the scene's unit scale is {unit:g}, but Creeper "
-                            f"reads a Blender unit as a metre: this creature is simulated "
-                            f"{float(np.ptp(co[:, 2])):.3g} m tall, not "
-                            f"{float(np.ptp(co[:, 2])) * unit:.3g} m")
+                            f"(local Y reaches {depth * unit:.3g} m); it is projected onto that "
+                            "plane")
     mass = _exact(values[MASS])
     mass[values[FIXED]] = np.inf
     model = engine_model.Model(
-        name=model_name(obj), points=_exact(co[:, [0, 2]]), lines=lines.reshape(-1, 2),
+        name=model_name(obj), points=_exact(co[:, [0, 2]]) * unit, lines=lines.reshape(-1, 2),
         mass=mass, rigidity=_exact(values[RIGIDITY]), muscle=values[MUSCLE])
     try:
         found = engine_model.validate_model(model)
@@ -172,7 +175,8 @@ def mesh_from_model(model: engine_model.Model, name: str) -> bpy.types.Mesh:
     """A new mesh datablock holding `model` (the inverse of model_from_object)."""
     mesh = bpy.data.meshes.new(name)
     co = np.zeros((model.n_points, 3), dtype=np.float32)
-    co[:, 0], co[:, 2] = model.points[:, 0], model.points[:, 1]
+    unit = metres_per_unit()
+    co[:, 0], co[:, 2] = model.points[:, 0] / unit, model.points[:, 1] / unit
     mesh.vertices.add(model.n_points)
     mesh.vertices.foreach_set("co", co.ravel())
     mesh.edges.add(model.n_lines)

@@ -19,7 +19,8 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty
 from ..creeper_addon.simulate import simulate_trajectory
 from bpy.app.handlers import persistent
 
-from .bake import BakeError, build_ground, creature_poll, creature_size, previews, replay
+from .bake import (BakeError, build_ground, creature_poll, creature_size, in_scene_units, previews,
+                   replay)
 
 
 class _Session:
@@ -129,13 +130,14 @@ class CREEPER_OT_preview(bpy.types.Operator):
         self.fps = context.scene.render.fps / context.scene.render.fps_base
         trajectory = simulate_trajectory(run["model"], run["controller"], run["terrain"],
                                          self.seconds, self.fps, run["physics"], run["control"])
-        frames = np.asarray(trajectory["frames"]).reshape(len(trajectory["frames"]), -1, 2)
+        model, frames, terrain = in_scene_units(run["model"], trajectory["frames"],
+                                                trajectory["terrain"])
         for warning in run["warnings"]:
             self.report({'WARNING'}, warning)
         self.distance = trajectory["distance"]
-        ground = np.asarray(trajectory["terrain"]) if settings.ground != 'OBJECT' else None
+        ground = terrain if settings.ground != 'OBJECT' else None
         session = previews[creature.session_uid] = _Session(creature, frames, ground,
-                                                            creature_size(run["model"]))
+                                                            creature_size(model))
         return session
 
     def execute(self, context):

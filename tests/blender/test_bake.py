@@ -192,6 +192,29 @@ def test_a_creature_also_in_an_excluded_collection_bakes_into_the_visible_one(be
     assert "biped Gait" in bpy.context.view_layer.objects
 
 
+def test_a_bake_in_a_scene_in_centimetres_walks_in_metres(best_json, tmp_path):
+    """Added in a scene whose unit is a centimetre, the biped is 45 units tall; the engine
+    simulates it 0.45 m tall, and the bake shows that in the scene's units."""
+    units = bpy.context.scene.unit_settings
+    units.system, units.scale_length = 'METRIC', 0.01
+    creature = add_biped(best_json)
+    assert np.ptp([v.co.z for v in creature.data.vertices]) == pytest.approx(45.0)
+    bake(creature, seconds=2.0, ground='FLAT')
+    model_file = tmp_path / "as_read.txt"
+    assert bpy.ops.export_scene.creeper_model(filepath=str(model_file)) == {'FINISHED'}
+    traj = tmp_path / "traj.json"
+    engine("simulate", str(model_file), "--genome", str(best_json), "--seconds", "2", "--fps",
+           str(FPS), "--terrain", "flat", "--out", str(traj))
+    frames = np.array(json.loads(traj.read_text())["frames"])
+    expected = frames.reshape(len(frames), -1, 2) / 0.01
+    assert np.ptp(frames[:, 0::2]) > 0.01, "it should move"
+    for k in (0, FPS, 2 * FPS):
+        bpy.context.scene.frame_set(1 + k)
+        want = expected_world(creature, expected[k])
+        assert np.abs(evaluated_world(creature) - want).max() < TOLERANCE / 0.01
+    assert bpy.ops.creeper.preview(frames=3) == {'FINISHED'}
+
+
 def test_a_creature_in_two_scenes_bakes_into_the_scene_at_hand(best_json):
     creature = add_biped(best_json)
     herd = bpy.data.collections.new("Herd")          # a collection of this scene only

@@ -52,16 +52,16 @@ def test_mesh_not_flat_in_local_xz_is_projected_with_a_warning(make_mesh, mesh_m
     assert len(warnings) == 1 and "not flat" in warnings[0] and "bent" in warnings[0]
 
 
-def test_a_scene_unit_scale_other_than_one_is_warned_about(make_mesh, mesh_model):
-    """A scene in centimetres: a 45-unit-tall figure is 45 cm on screen, but 45 m to the engine."""
+def test_a_scene_in_centimetres_is_read_in_metres(make_mesh, mesh_model):
+    """The engine works in metres: a figure 45 units tall in a scene whose unit is a centimetre
+    is 0.45 m tall; with no unit system Blender ignores the unit scale, and so does Creeper."""
     units = bpy.context.scene.unit_settings
     units.system, units.scale_length = 'METRIC', 0.01
-    obj = make_mesh("giant", [(0, 0), (10, 0), (5, 45)], [(0, 1), (1, 2), (2, 0)], muscles=[0])
-    _, warnings = mesh_model.model_from_object(obj)
-    assert warnings == ["giant: warning: the scene's unit scale is 0.01, but Creeper reads a "
-                        "Blender unit as a metre: this creature is simulated 45 m tall, not 0.45 m"]
-    units.system = 'NONE'                    # Blender ignores the scale then, and so does Creeper
-    assert mesh_model.model_from_object(obj)[1] == []
+    obj = make_mesh("small", [(0, 0), (10, 0), (5, 45)], [(0, 1), (1, 2), (2, 0)], muscles=[0])
+    model, warnings = mesh_model.model_from_object(obj)
+    assert np.ptp(model.points[:, 1]) == pytest.approx(0.45) and warnings == []
+    units.system = 'NONE'
+    assert np.ptp(mesh_model.model_from_object(obj)[0].points[:, 1]) == 45.0
 
 
 def test_edit_mode_geometry_is_read_without_leaving_edit_mode(make_mesh, mesh_model):
