@@ -396,8 +396,9 @@ def build_rig(context, creature, model, frames, start):
 # --- ground, render body, camera, light ------------------------------------------------------
 
 def creature_size(model) -> float:
-    """metres: the drawn figure's larger extent, the unit everything around it is scaled by."""
-    return max(float(np.ptp(model.points, axis=0).max()), 0.1)
+    """The drawn figure's larger extent (of a model in Blender units, see in_scene_units; at
+    least 10 cm), the unit everything around it is scaled by."""
+    return max(float(np.ptp(model.points, axis=0).max()), 0.1 / metres_per_unit())
 
 
 def build_ground(creature, terrain_points, x_range, size):
@@ -408,7 +409,8 @@ def build_ground(creature, terrain_points, x_range, size):
                                                    terrain_points[:, 1])])
     profile = np.vstack([ends[:1], inside, ends[1:]])
     k = len(profile)
-    half_depth, bottom = max(1.0, size), profile[:, 1].min() - max(0.5, size)
+    metre = 1.0 / metres_per_unit()
+    half_depth, bottom = max(metre, size), profile[:, 1].min() - max(0.5 * metre, size)
     front = _xz(profile, -half_depth)
     back = _xz(profile, half_depth)
     base = front.copy()

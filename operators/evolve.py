@@ -367,7 +367,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
         # vertex, another mass or rigidity. The name may change: the run keeps its own.
         if model_hash(dataclasses.replace(previous, name=model.name)) != model_hash(model):
             self.report({'ERROR'}, f"{obj.name}: the mesh no longer matches its run (a vertex, "
-                                   "mass or edge setting has changed since); Evolve starts a new "
+                                   "mass or edge setting, or the scene's unit scale, has changed "
+                                   "since); Evolve starts a new "
                                    "run")
             return None
         # The run goes on with its own settings: refuse a panel that says otherwise.

@@ -77,7 +77,8 @@ def metres_per_unit() -> float:
     Blender itself ignores the scale). The engine works in metres; meshes, bakes and previews are
     in Blender units."""
     units = bpy.context.scene.unit_settings
-    return units.scale_length if units.system != 'NONE' else 1.0
+    # The property is a float32: 0.01 reads back as 0.009999999776; take the decimal typed.
+    return float(np.float32(units.scale_length).astype(str)) if units.system != 'NONE' else 1.0
 
 
 def model_name(obj) -> str:
@@ -131,7 +132,8 @@ def _model_from_mesh(obj, mesh):
     mass = _exact(values[MASS])
     mass[values[FIXED]] = np.inf
     model = engine_model.Model(
-        name=model_name(obj), points=_exact(co[:, [0, 2]]) * unit, lines=lines.reshape(-1, 2),
+        name=model_name(obj), points=_exact(co[:, [0, 2]].astype(np.float64) * unit),
+        lines=lines.reshape(-1, 2),
         mass=mass, rigidity=_exact(values[RIGIDITY]), muscle=values[MUSCLE])
     try:
         found = engine_model.validate_model(model)

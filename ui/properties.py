@@ -51,10 +51,10 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                     "counts the distance up to the fall (0: no fall rule)")
     bump_height: FloatProperty(
         name="Bump Height", default=_TERRAIN.bump_height, min=0.0, soft_max=0.5,
-        unit='LENGTH', description="Typical height of the random terrain's bumps")
+        description="Typical height of the random terrain's bumps, in metres")
     bump_length: FloatProperty(
         name="Bump Length", default=_TERRAIN.bump_length, min=0.1, soft_max=10.0,
-        unit='LENGTH', description="Typical distance between the terrain's bumps")
+        description="Typical distance between the terrain's bumps, in metres")
     roughness: FloatProperty(
         name="Roughness", default=_TERRAIN.roughness, min=0.0, max=1.0, subtype='FACTOR',
         description="Share of small-scale detail in the terrain's height")
@@ -95,10 +95,12 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                             description="Generations completed")
     generations_total: IntProperty(name="Of", options=_RUN,
                                    description="Generations the run was asked for")
-    best: FloatProperty(name="Best", options=_RUN, unit='LENGTH',
-                        description="Best fitness in the latest generation")
-    mean: FloatProperty(name="Mean", options=_RUN, unit='LENGTH',
-                        description="Mean fitness of the last generation")
+    # Engine values, in metres whatever the scene's unit scale: not LENGTH properties, which
+    # Blender shows in scene units.
+    best: FloatProperty(name="Best", options=_RUN,
+                        description="Best fitness in the latest generation (metres)")
+    mean: FloatProperty(name="Mean", options=_RUN,
+                        description="Mean fitness of the last generation (metres)")
     elapsed: FloatProperty(name="Elapsed", options=_RUN, unit='TIME_ABSOLUTE')
     eta: FloatProperty(name="ETA", options=_RUN, unit='TIME_ABSOLUTE',
                        description="Estimated time until the run's last generation")

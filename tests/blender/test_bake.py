@@ -192,7 +192,7 @@ def test_a_creature_also_in_an_excluded_collection_bakes_into_the_visible_one(be
     assert "biped Gait" in bpy.context.view_layer.objects
 
 
-def test_a_bake_in_a_scene_in_centimetres_walks_in_metres(best_json, tmp_path):
+def test_a_bake_in_a_scene_in_centimetres_walks_in_metres(best_json, tmp_path, ext):
     """Added in a scene whose unit is a centimetre, the biped is 45 units tall; the engine
     simulates it 0.45 m tall, and the bake shows that in the scene's units."""
     units = bpy.context.scene.unit_settings
@@ -202,6 +202,9 @@ def test_a_bake_in_a_scene_in_centimetres_walks_in_metres(best_json, tmp_path):
     bake(creature, seconds=2.0, ground='FLAT')
     model_file = tmp_path / "as_read.txt"
     assert bpy.ops.export_scene.creeper_model(filepath=str(model_file)) == {'FINISHED'}
+    # Read back in metres exactly as the file has them, so that the genome fits the creature.
+    read_model = ext("creeper_addon.model").read_model
+    assert np.array_equal(read_model(model_file)[0].points, read_model(BIPED)[0].points)
     traj = tmp_path / "traj.json"
     engine("simulate", str(model_file), "--genome", str(best_json), "--seconds", "2", "--fps",
            str(FPS), "--terrain", "flat", "--out", str(traj))
