@@ -40,8 +40,7 @@ def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
 
 
 def _parser():
-    p = Parser(prog="python -m creeper_addon bench --gait",
-                                description=__doc__.split("\n\n")[0])
+    p = Parser(prog="python -m creeper_addon bench --gait", description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="*", metavar="MODEL",
                    help="model files (default: every models/*.txt)")
     p.add_argument("--seeds", type=int, default=5, help="seeds 1..N per creature (default 5)")

@@ -136,7 +136,6 @@ class State:
         return self.motion[1]
 
 
-
 def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> State:
     """Every individual in the drawn pose, at rest, lifted to stand just clear of its ground."""
     n, p = ground.n, body.n_points

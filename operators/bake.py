@@ -304,9 +304,9 @@ def _tag(block, creature):
 
 
 def _link(obj, creature):
-    """Into the creature's first collection in this view layer (else the scene's own), as a child of
-    the creature at its origin: moving, keying or parenting the creature carries the bake along,
-    and the rig deforms it in its own space whatever its transform."""
+    """Into the creature's first collection in this view layer (else the scene's own), as a
+    child of the creature at its origin: moving, keying or parenting the creature carries the
+    bake along, and the rig deforms it in its own space whatever its transform."""
     top = bpy.context.view_layer.layer_collection
     usable, layers = {top.collection}, list(top.children)
     while layers:                   # not in an excluded collection: the view layer must hold it

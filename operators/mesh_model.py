@@ -133,8 +133,8 @@ def _model_from_mesh(obj, mesh):
     mass[values[FIXED]] = np.inf
     model = engine_model.Model(
         name=model_name(obj), points=_exact(co[:, [0, 2]].astype(np.float64) * unit),
-        lines=lines.reshape(-1, 2),
-        mass=mass, rigidity=_exact(values[RIGIDITY]), muscle=values[MUSCLE])
+        lines=lines.reshape(-1, 2), mass=mass, rigidity=_exact(values[RIGIDITY]),
+        muscle=values[MUSCLE])
     try:
         found = engine_model.validate_model(model)
     except engine_model.ModelError as e:
