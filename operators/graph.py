@@ -31,13 +31,19 @@ def update_graph(obj, fitness) -> None:
     # Blender's images start at the bottom row, the engine's at the top.
     pixels = (np.ascontiguousarray(rgba[::-1]).astype(np.float32) / 255.0).ravel()
     image = settings.graph
-    if image is None or tuple(image.size) != (width, height):
+    if image is None or tuple(image.size) != (width, height) or _shared(obj, image):
         image = bpy.data.images.new(f"Creeper Fitness {obj.name}", width, height, alpha=True)
         settings.graph = image
     image.pixels.foreach_set(pixels)
     image.update()
     image.pack()
     refresh_preview(image)
+
+
+def _shared(obj, image) -> bool:
+    """Whether another creature shows `image` too, as a Shift+D copy does until its own run
+    draws a graph of its own."""
+    return any(other.creeper.graph == image for other in bpy.data.objects if other is not obj)
 
 
 def refresh_preview(image) -> None:

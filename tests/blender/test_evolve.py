@@ -239,6 +239,20 @@ def test_a_creature_and_its_copy_never_resume_one_run(walker, mesh_state):
     assert original.creeper.generation == 3
 
 
+def test_a_copys_run_draws_a_graph_of_its_own(walker):
+    """Shift+D copies the graph's pointer; the copy's run must not draw over the original's."""
+    original = tiny(walker())
+    bpy.ops.creeper.evolve()
+    drawn = pixels(original.creeper.graph)
+    bpy.ops.object.duplicate()
+    copy = tiny(bpy.context.active_object, generations=3, seed=9)
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    assert copy.creeper.graph != original.creeper.graph
+    assert copy.creeper.graph.name == f"Creeper Fitness {copy.name}"
+    assert np.array_equal(pixels(original.creeper.graph), drawn)
+    assert not np.array_equal(pixels(copy.creeper.graph), drawn)
+
+
 def test_a_broken_checkpoint_is_refused_before_anything_starts(walker, mesh_state):
     obj = tiny(walker())
     bpy.ops.creeper.evolve()
