@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -64,11 +64,14 @@ def check_model(info: dict, model, what: str = "genome", strict: bool = False) -
     """Compare the model a genome/checkpoint was made for with `model`.
 
     Different counts mean a network of another shape: always an error. Same counts but different
-    geometry: an error when `strict` (a resumed run must be the same run), else a warning.
+    geometry: an error when `strict` (a resumed run must be the same run), else a warning; a new
+    name alone is no difference then.
     """
     mine = model_info(model)
     if info["hash"] == mine["hash"]:
         return []
+    if not strict and model_hash(replace(model, name=info["name"])) == info["hash"]:
+        return []       # the same creature, renamed
     counts = ("points", "lines", "muscles")
     same_counts = all(info[k] == mine[k] for k in counts)
     if strict or not same_counts:

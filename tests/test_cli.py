@@ -157,3 +157,7 @@ def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
     r = run("simulate", str(moved), "--genome", str(tmp_path / "g.json"), "--seconds", "1")
     assert r.returncode == 0
     assert "differs in shape or settings, so the gait may not replay as evolved" in r.stderr
+    renamed = tmp_path / "renamed.txt"
+    renamed.write_text(Path(BIPED).read_text().replace("name biped", "name rex"))
+    r = run("simulate", str(renamed), "--genome", str(tmp_path / "g.json"), "--seconds", "1")
+    assert r.returncode == 0 and r.stderr == ""
