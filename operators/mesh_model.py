@@ -32,6 +32,10 @@ MUSCLE = "creeper_muscle"
 MASS = "creeper_mass"
 FIXED = "creeper_fixed"
 RIGIDITY = "creeper_rigidity"
+MUSCLE_VIEW = "Creeper Muscles"
+"""The geometry-nodes modifier that draws a creature's muscles (muscle_view)."""
+BAKE_MODIFIER = "Creeper Bake"
+"""The armature modifier through which a bake's rig moves the creature (bake)."""
 
 # (name, domain, Blender data type, numpy dtype, value when the attribute is absent)
 _ATTRIBUTES = {
@@ -120,15 +124,21 @@ def _model_from_mesh(obj, mesh):
     values = {name: _read_attribute(obj, mesh, name, n_vertices, n_edges)
               for name in _ATTRIBUTES}
 
-    warnings = []
+    projected = ""
     unit = metres_per_unit()
     if n_vertices:
         size = max(float(np.ptp(co[:, [0, 2]], axis=0).max()), 1.0)
         depth = float(np.abs(co[:, 1]).max())
         if depth > _FLAT_TOLERANCE * size:
-            warnings.append(f"{obj.name}: warning: the mesh is not flat in its local XZ plane "
-                            f"(local Y reaches {depth * unit:.3g} m); it is projected onto that "
-                            "plane")
+            projected = (f"the mesh is not flat in its local XZ plane (local Y reaches "
+                         f"{depth * unit:.3g} m); it is projected onto that plane")
+    warnings = [f"{obj.name}: warning: {projected}"] if projected else []
+    ignored = [m.name for m in obj.modifiers if (m.show_viewport or m.show_render)
+               and not (m.type == 'NODES' and m.name == MUSCLE_VIEW)
+               and not (m.type == 'ARMATURE' and m.name.startswith(BAKE_MODIFIER))]
+    if ignored:
+        warnings.append(f"{obj.name}: warning: Creeper simulates the mesh as drawn, without "
+                        f"its modifier{'s' * (len(ignored) > 1)} {', '.join(ignored)}")
     mass = _exact(values[MASS])
     mass[values[FIXED]] = np.inf
     model = engine_model.Model(
@@ -138,7 +148,10 @@ def _model_from_mesh(obj, mesh):
     try:
         found = engine_model.validate_model(model)
     except engine_model.ModelError as e:
-        raise MeshModelError(f"{obj.name}: {mesh_terms(e.message)}", e.points, e.lines) from None
+        # A creature drawn in another view often fails because of the projection: say so.
+        note = f" ({projected})" if projected else ""
+        raise MeshModelError(f"{obj.name}: {mesh_terms(e.message)}{note}", e.points,
+                             e.lines) from None
     warnings += [f"{obj.name}: {mesh_terms(w)}" for w in found]
     return model, warnings
 

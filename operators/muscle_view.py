@@ -8,9 +8,8 @@ The modifier is off for renders; the drawn mesh itself is untouched.
 
 import bpy
 
-from .mesh_model import MUSCLE
+from .mesh_model import MUSCLE, MUSCLE_VIEW as MODIFIER
 
-MODIFIER = "Creeper Muscles"
 NODE_GROUP = "Creeper Muscles"
 MATERIAL = "Creeper Muscle"
 RADIUS_FRACTION = 0.006

@@ -52,6 +52,31 @@ def test_mesh_not_flat_in_local_xz_is_projected_with_a_warning(make_mesh, mesh_m
     assert len(warnings) == 1 and "not flat" in warnings[0] and "bent" in warnings[0]
 
 
+def test_a_creature_the_projection_breaks_is_refused_naming_the_projection(make_mesh,
+                                                                          mesh_model):
+    """Drawn in the side view, two vertices fall on one point of the front plane."""
+    obj = make_mesh("sideview", [(0, 0, 0), (0, 1, 0), (0, 0, 1)], [(0, 1), (1, 2), (2, 0)],
+                    muscles=[0])
+    with pytest.raises(mesh_model.MeshModelError,
+                       match=r"sideview: edge 0 between vertices 0 and 1 has zero length \(the "
+                             r"mesh is not flat in its local XZ plane .* projected onto that"):
+        mesh_model.model_from_object(obj)
+
+
+def test_modifiers_the_simulation_leaves_out_are_named_in_a_warning(make_mesh, mesh_model,
+                                                                  ext):
+    obj = make_mesh("mirrored", [(0, 0), (1, 0), (0, 1)], [(0, 1), (1, 2), (2, 0)], muscles=[0])
+    ext("operators.muscle_view").ensure_muscle_view(obj)
+    obj.modifiers.new("Creeper Bake", 'ARMATURE')
+    assert not [w for w in mesh_model.model_from_object(obj)[1] if "modifier" in w]
+    obj.modifiers.new("Mirror", 'MIRROR')
+    obj.modifiers.new("Smooth", 'SUBSURF').show_viewport = False
+    hidden = obj.modifiers.new("Off", 'SOLIDIFY')
+    hidden.show_viewport = hidden.show_render = False
+    assert ("mirrored: warning: Creeper simulates the mesh as drawn, without its modifiers "
+            "Mirror, Smooth") in mesh_model.model_from_object(obj)[1]
+
+
 def test_a_scene_in_centimetres_is_read_in_metres(make_mesh, mesh_model):
     """The engine works in metres: a figure 45 units tall in a scene whose unit is a centimetre
     is 0.45 m tall; with no unit system Blender ignores the unit scale, and so does Creeper."""
