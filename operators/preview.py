@@ -124,6 +124,10 @@ class CREEPER_OT_preview(bpy.types.Operator):
 
     def _start(self, context):
         creature = context.active_object
+        if creature.data.shape_keys is not None:
+            # The shape keys, not the vertices Preview moves, give the mesh its shape.
+            raise BakeError(f"{creature.name} has shape keys, so Preview cannot move its vertices: "
+                            "Bake its gait instead, or remove the shape keys")
         settings = creature.creeper_bake
         run = replay(creature, settings, context.evaluated_depsgraph_get(),
                      random_seed=self.seed if self.network == 'RANDOM' else None)

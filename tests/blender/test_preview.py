@@ -94,6 +94,18 @@ def test_preview_without_a_genome_is_refused():
     assert np.array_equal(mesh_co(creature), rest)
 
 
+def test_preview_of_a_creature_with_shape_keys_is_refused(best_json):
+    """Its shape keys would hold the evaluated mesh still while Preview reported a walk."""
+    creature = add_biped(best_json, name="keyed")
+    creature.shape_key_add(name="Basis")
+    creature.shape_key_add(name="Smile")
+    rest = mesh_co(creature).copy()
+    with pytest.raises(RuntimeError, match="keyed has shape keys, so Preview cannot move its "
+                                           "vertices: Bake its gait instead"):
+        bpy.ops.creeper.preview(frames=5)
+    assert np.array_equal(mesh_co(creature), rest)
+
+
 def test_a_file_saved_during_a_preview_holds_the_drawn_creature(best_json, tmp_path):
     creature = add_biped(best_json)
     bake(creature, seconds=1.0, ground='FLAT')
