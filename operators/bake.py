@@ -33,10 +33,12 @@ from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
-from .mesh_model import MUSCLE, MeshModelError, metres_per_unit, model_from_object
+from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, metres_per_unit,
+                         model_from_object)
 
 BAKE_OF = "creeper_bake_of"
-MODIFIER = "Creeper Bake"
+LAST_FRAME = bpy.types.Scene.bl_rna.properties["frame_end"].hard_max
+"""Blender's last frame: a scene's range cannot reach past it, so neither may a bake."""
 
 GROUND_BINS = 4000
 """Most points of a ground profile taken from an object (its top surface, binned along X)."""
@@ -132,6 +134,18 @@ def bake_terrain(settings, terrain_params, creature, depsgraph) -> Terrain:
         raise BakeError(str(e)) from None
 
 
+def terrain_warning(creature, used: TerrainParams, source: str) -> list[str]:
+    """A warning when the Random Terrain is not drawn from the Terrain panel's settings."""
+    panel = creature.creeper
+    # The panel's float32 values as the decimals shown, as the evolution is given them.
+    if all(getattr(used, f.name) == float(str(np.float32(getattr(panel, f.name))))
+           for f in dataclasses.fields(TerrainParams)):
+        return []
+    return [f"{creature.name}: warning: the random terrain is drawn from {source} (bump height "
+            f"{used.bump_height:g} m, bump length {used.bump_length:g} m, roughness "
+            f"{used.roughness:g}, slope {used.slope:g}°), not from the Terrain panel's"]
+
+
 def bake_span(settings, scene) -> tuple[int, int, float]:
     """(first frame, frame count, frames per second): the scene's frame rate, and its frame range
     or the chosen seconds from the chosen start frame."""
@@ -142,6 +156,9 @@ def bake_span(settings, scene) -> tuple[int, int, float]:
         start, count = settings.start_frame, int(math.floor(settings.seconds * fps + 1e-9)) + 1
     if count < 2:
         raise BakeError("the bake needs at least two frames: lengthen it")
+    if start + count - 1 > LAST_FRAME:
+        raise BakeError(f"the bake would end at frame {start + count - 1}, past Blender's last "
+                        f"frame {LAST_FRAME}: start it earlier or shorten it")
     return start, count, fps
 
 
@@ -168,6 +185,10 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
     except ValueError as e:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
     terrain = bake_terrain(settings, terrain_params, creature, depsgraph)
+    if settings.ground == 'SEED':
+        warnings = warnings + terrain_warning(
+            creature, terrain_params, "the engine's defaults, as `simulate --seed` uses"
+            if random_seed is not None else "the settings its gait was evolved with")
     try:
         check_under(terrain, model)
     except TerrainError as e:

@@ -4,6 +4,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
+from ..operators.bake import LAST_FRAME
 from .panels import _Panel
 
 
@@ -24,11 +25,11 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     seconds: FloatProperty(name="Seconds", description="Simulated time to bake",
                            default=10.0, min=0.1, soft_max=120.0, unit='TIME_ABSOLUTE')
     start_frame: IntProperty(name="Start Frame", description="Frame of the first key",
-                             default=1)
+                             default=1, min=0, max=LAST_FRAME)
     ground: EnumProperty(
         name="Ground",
-        items=(('SEED', "Random Terrain", "Terrain drawn from the evolution's terrain settings "
-                "and the seed"),
+        items=(('SEED', "Random Terrain", "Terrain drawn from the seed and the terrain settings "
+                "the gait was evolved with"),
                ('FLAT', "Flat", "Level ground at the creature's local Z = 0"),
                ('OBJECT', "Object", "The top surface, along the creature's X axis, of a mesh or "
                 "curve object")),

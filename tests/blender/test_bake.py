@@ -563,6 +563,27 @@ def test_two_rendered_frames_show_the_creature_where_it_walked(best_json, tmp_pa
     assert abs((seen[last] - seen[first]) - expected_shift) < 0.4 * abs(expected_shift) + 3
 
 
+def test_a_random_terrain_not_drawn_from_the_panel_says_so(best_json, ext):
+    """The bake's random ground is the run's terrain, the one the gait evolved on: while the
+    Terrain panel shows those settings nothing is said, once it shows others a warning is."""
+    bake_module = ext("operators.bake")
+    creature = add_biped(best_json)
+    settings, depsgraph = creature.creeper_bake, bpy.context.evaluated_depsgraph_get()
+    settings.ground = 'SEED'
+    assert not [w for w in bake_module.replay(creature, settings, depsgraph)["warnings"]
+                if "terrain" in w]
+    creature.creeper.bump_height = 0.4
+    run = bake_module.replay(creature, settings, depsgraph)
+    assert (f"{creature.name}: warning: the random terrain is drawn from the settings its gait "
+            "was evolved with (bump height 0.05 m, bump length 1 m, roughness 0.3, slope 0°), "
+            "not from the Terrain panel's") in run["warnings"]
+    terrain = ext("creeper_addon.terrain")
+    evolved_on = terrain.random_terrain(terrain.TerrainParams(), settings.terrain_seed)
+    assert np.array_equal(run["terrain"].points, evolved_on.points)
+    random = bake_module.replay(creature, settings, depsgraph, random_seed=1)
+    assert any("from the engine's defaults" in w for w in random["warnings"])
+
+
 # --- bad input -------------------------------------------------------------------------------
 
 def test_bake_without_a_genome_is_refused_and_changes_nothing(best_json):
@@ -578,6 +599,20 @@ def test_bake_with_a_genome_for_another_mesh_is_refused(best_json, walker):
     creature.creeper.best_genome = best_json.read_text()
     before = scene_state(creature)
     with pytest.raises(RuntimeError, match=re.escape("was evolved for model 'biped' (11 points")):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+
+
+def test_a_bake_past_blenders_last_frame_is_refused(best_json):
+    """The scene's range stops at Blender's last frame; keys beyond it would never play."""
+    creature = add_biped(best_json)
+    settings = creature.creeper_bake
+    settings.start_frame = -10
+    assert settings.start_frame == 0
+    settings.start_frame, settings.seconds = 1048570, 1.0
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match="the bake would end at frame 1048594, past Blender's "
+                                           "last frame 1048574: start it earlier or shorten it"):
         bpy.ops.creeper.bake()
     assert scene_state(creature) == before
 
