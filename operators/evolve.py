@@ -78,8 +78,15 @@ def apply_preset(settings, key: str) -> None:
 
 
 def runs_root() -> str:
-    """Where run folders go: the extension's user folder, or (when loaded as a plain add-on or
-    module, which has no such folder) Blender's user data folder."""
+    """Where run folders go: the Runs Folder of the add-on's preferences, else the extension's
+    user folder, or (when loaded as a plain add-on or module, which has no such folder)
+    Blender's user data folder. OSError if the chosen folder cannot be had."""
+    addon = bpy.context.preferences.addons.get(ADDON_PACKAGE)
+    chosen = addon.preferences.runs_folder if addon and addon.preferences else ""
+    if chosen:
+        path = os.path.abspath(os.path.expanduser(chosen))
+        os.makedirs(path, exist_ok=True)
+        return path
     try:
         return bpy.utils.extension_path_user(ADDON_PACKAGE, path="runs", create=True)
     except ValueError:

@@ -21,8 +21,6 @@ STATUS_ITEMS = [
     ('ERROR', "Failed", "The evolution process failed; see the message"),
 ]
 
-# Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
-
 _RUN = set()  # run state: saved, shown read-only, not animatable
 
 

@@ -447,6 +447,32 @@ def test_a_saved_run_reopens_in_a_fresh_blender_and_resumes(walker, installed, t
     assert out["after"] == [3, "DONE", saved["run_dir"], 3]
 
 
+@pytest.fixture
+def preferences(installed):
+    prefs = bpy.context.preferences.addons[installed].preferences
+    yield prefs
+    prefs.runs_folder = ""
+
+
+def test_runs_go_to_the_runs_folder_chosen_in_the_preferences(walker, preferences, tmp_path,
+                                                              mesh_state):
+    """Blender deletes the extension's user folder on uninstall, so a Runs Folder keeps runs."""
+    preferences.runs_folder = str(tmp_path / "kept runs")
+    tiny(walker(), generations=1)
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    run_dir = bpy.context.active_object.creeper.run_dir
+    assert os.path.dirname(run_dir) == str(tmp_path / "kept runs")
+    assert os.path.isfile(os.path.join(run_dir, "checkpoint.json"))
+
+    (tmp_path / "a file").write_text("")
+    preferences.runs_folder = str(tmp_path / "a file")
+    obj = bpy.context.active_object
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="a file: cannot create the run folder: File exists"):
+        bpy.ops.creeper.evolve()
+    assert mesh_state(obj) == before
+
+
 def test_nothing_is_written_inside_the_extension_folder(walker, installed):
     folder = os.path.dirname(importlib.import_module(installed).__file__)
 
