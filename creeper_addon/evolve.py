@@ -487,11 +487,16 @@ _OPTIONS = (
     ("--elites", "elites", int, "best individuals kept unchanged (default 3)"),
     ("--target-fitness", "target_fitness", float, "stop once the best reaches this fitness"),
 )
-_TERRAIN_OPTIONS = (
-    ("--bump-height", "bump_height", "metres, typical height of terrain bumps"),
-    ("--bump-length", "bump_length", "metres between terrain bumps"),
-    ("--roughness", "roughness", "0-1, share of small-scale terrain detail"),
-    ("--slope", "slope", "degrees, overall incline (uphill positive)"),
+_GROUP_OPTIONS = (
+    # flag, settings group, field, type, help
+    ("--bump-height", "terrain", "bump_height", float, "metres, typical height of terrain bumps"),
+    ("--bump-length", "terrain", "bump_length", float, "metres between terrain bumps"),
+    ("--roughness", "terrain", "roughness", float, "0-1, share of small-scale terrain detail"),
+    ("--slope", "terrain", "slope", float, "degrees, overall incline (uphill positive)"),
+    ("--gravity", "physics", "gravity", float, "m/s², magnitude (default 9.81)"),
+    ("--drag", "physics", "drag", float, "1/s (0 = off; default 0.1)"),
+    ("--self-collision", "physics", "self_collision", bool,
+     "also collide points with the body's own lines (default off)"),
 )
 
 
@@ -504,8 +509,12 @@ def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: every core); never changes the result")
-    for flag, dest, text in _TERRAIN_OPTIONS:
-        parser.add_argument(flag, dest=dest, type=float, default=None, help=text)
+    for flag, _, dest, kind, text in _GROUP_OPTIONS:
+        if kind is bool:
+            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
+                                default=None, help=text)
+        else:
+            parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in DIR from its checkpoint")
     parser.add_argument("--overwrite", action="store_true",
@@ -517,23 +526,27 @@ def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _given(args) -> tuple[dict, dict]:
-    """Settings named on the command line: EvolveSettings fields, and TerrainParams fields."""
+    """Settings named on the command line: EvolveSettings fields, and per group of settings
+    ("terrain", "physics") the fields of that group."""
     given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
              if getattr(args, dest, None) is not None}
     if getattr(args, "workers", None) is not None:
         given["workers"] = args.workers
-    terrain = {dest: getattr(args, dest) for _, dest, _ in _TERRAIN_OPTIONS
-               if getattr(args, dest, None) is not None}
-    return given, terrain
+    groups = {}
+    for _, group, dest, _, _ in _GROUP_OPTIONS:
+        if getattr(args, dest, None) is not None:
+            groups.setdefault(group, {})[dest] = getattr(args, dest)
+    return given, groups
 
 
 def _settings_from_args(args) -> EvolveSettings:
-    given, terrain = _given(args)
+    given, groups = _given(args)
     settings = EvolveSettings(**given)
-    if terrain:
+    for group, values in groups.items():
+        params = getattr(settings, group)
         try:
-            settings.terrain = TerrainParams.from_dict({**settings.terrain.to_dict(), **terrain})
-        except TerrainError as e:
+            setattr(settings, group, type(params).from_dict({**params.to_dict(), **values}))
+        except ValueError as e:
             raise SettingsError(str(e)) from None
     settings.check()
     return settings
@@ -577,12 +590,14 @@ class ResumeMismatch(SettingsError):
 
 def _resume_settings(run: Run, args, path) -> None:
     """Apply the options a resume may change; refuse the ones that would make another run."""
-    given, terrain = _given(args)
+    given, groups = _given(args)
     current = run.settings.to_dict()
-    flags = {dest: flag for flag, dest, *_ in (*_OPTIONS, *_TERRAIN_OPTIONS)}
+    flags = {dest: flag for flag, dest, *_ in _OPTIONS}
+    flags.update((dest, flag) for flag, _, dest, *_ in _GROUP_OPTIONS)
     for name, value, made, what in (
             *((n, v, current[n], n) for n, v in given.items() if n not in EvolveSettings.RESUMABLE),
-            *((n, v, current["terrain"][n], f"terrain {n}") for n, v in terrain.items())):
+            *((n, v, current[group][n], f"{group} {n}") for group, values in groups.items()
+              for n, v in values.items())):
         if value != made:
             raise ResumeMismatch(f"{path} was made with {what} {made!r}; cannot resume with "
                                  f"{value!r}: resume with the run's own, or start a new run",

@@ -39,6 +39,7 @@ SETTINGS_FLAGS = {
     "energy_weight": "--energy-weight", "fall_angle": "--fall-angle",
     "bump_height": "--bump-height",
     "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
+    "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
 }
@@ -62,9 +63,12 @@ def settings_flags(settings, resume=False) -> list[str]:
         value = getattr(settings, name)
         if (resume and name not in EvolveSettings.RESUMABLE) or (name == "workers" and value == 0):
             continue
-        # A float property holds 32 bits: pass the shortest decimal it reads back as, the number
-        # shown and typed (0.1), not the float32's exact value (0.10000000149011612).
-        out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
+        if isinstance(value, bool):
+            out.append(flag if value else flag.replace("--", "--no-", 1))
+        else:
+            # A float property holds 32 bits: pass the shortest decimal it reads back as, the
+            # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).
+            out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
     return out
 
 
@@ -139,6 +143,8 @@ def run_of(obj) -> Run | None:
 
 
 def _shown(value) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 

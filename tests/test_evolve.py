@@ -261,6 +261,33 @@ def test_json_lines_and_exit_code(worm_file, tmp_path):
     assert [e.get("generation") for e in lines] == [2, 3, 3]
 
 
+def test_physics_options_reach_the_evolution_and_bind_its_resume(worm_file, worm, tmp_path):
+    """--gravity, --drag and --self-collision make the run the API makes with those physics, and
+    a resume cannot change them."""
+    from creeper_addon.physics import PhysicsParams
+    out = tmp_path / "moon"
+    p = cli(worm_file, "--out", out, "--population", 6, "--generations", 2, "--seconds", 1,
+            "--seed", 5, "--hidden", 4, "--gravity", 1.62, "--drag", 0, "--self-collision",
+            "--workers", 1)
+    assert p.returncode == 0, p.stderr
+    moon = PhysicsParams(gravity=1.62, drag=0.0, self_collision=True)
+    expected = ev.evolve(ev.Run.start(worm, small(generations=2, physics=moon)), workers=1)
+    history = json.loads((out / "history.json").read_text())["fitness"]
+    assert history == [h.tolist() for h in expected.history]
+    earth = ev.evolve(ev.Run.start(worm, small(generations=2)), workers=1)
+    assert history != [h.tolist() for h in earth.history]
+    assert load_genome(out / "best.json").physics == moon
+
+    for flag, message in ((["--gravity", 9.81], "physics gravity 1.62; cannot resume with 9.81"),
+                          (["--no-self-collision"], "physics self_collision True; cannot resume "
+                                                    "with False")):
+        one_line_error(cli(worm_file, "--out", out, "--generations", 3, "--resume", *flag),
+                       message)
+    p = cli(worm_file, "--out", out, "--generations", 3, "--resume", "--gravity", 1.62,
+            "--self-collision")
+    assert p.returncode == 0, p.stderr
+
+
 def test_an_overwritten_run_keeps_nothing_of_the_old_one(worm_file, tmp_path):
     out = tmp_path / "run"
     assert cli(worm_file, "--out", out, "--population", 4, "--generations", 1, "--seconds", 0.5,
@@ -340,6 +367,8 @@ def test_bad_input_gives_one_line_and_exit_2(worm_file, tmp_path):
                    "population must be")
     one_line_error(cli(worm_file, "--out", tmp_path / "o", "--resume"), "nothing to resume")
     one_line_error(cli(worm_file, "--out", tmp_path / "o", "--roughness", 3), "roughness")
+    one_line_error(cli(worm_file, "--out", tmp_path / "o", "--gravity", "inf"),
+                   "gravity must be a number, not inf")
     p = cli(worm_file, "--out", tmp_path / "o", "--elites", 60, "--json")
     assert json.loads(p.stdout.splitlines()[-1])["event"] == "error"
     one_line_error(p, "elites (60) cannot exceed the population (50)")

@@ -124,6 +124,11 @@ class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
     settings = ("bump_height", "bump_length", "roughness", "slope")
 
 
+class CREEPER_PT_evolve_physics(_SettingsPanel, bpy.types.Panel):
+    bl_label = "Physics"
+    settings = ("gravity", "drag", "self_collision")
+
+
 class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
     bl_label = "Genetic Algorithm"
     settings = ("energy_weight", "fall_angle", "mutation", "crossover", "elites", "hidden", "seed",
@@ -140,7 +145,7 @@ def _draw_status(self, context):
 
 
 CLASSES = (CREEPER_PT_creature, CREEPER_PT_evolve, CREEPER_PT_evolve_terrain,
-           CREEPER_PT_evolve_advanced)
+           CREEPER_PT_evolve_physics, CREEPER_PT_evolve_advanced)
 
 
 def register_properties():

@@ -2,14 +2,15 @@
 run, all saved in the .blend. Each creature keeps its own settings and its own run."""
 
 import bpy
-from bpy.props import (EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from ..creeper_addon.evolve import EvolveSettings
 from ..operators.evolve import PRESETS, SETTINGS_FLAGS
 
 _DEFAULT = EvolveSettings()
 _TERRAIN = _DEFAULT.terrain
+_PHYSICS = _DEFAULT.physics
 
 STATUS_ITEMS = [
     ('NONE', "Not Evolved", "No evolution has run for this creature"),
@@ -59,6 +60,17 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     slope: FloatProperty(
         name="Slope", default=_TERRAIN.slope, min=-44.0, max=44.0,
         description="Overall incline of the terrain in degrees, uphill positive")
+    gravity: FloatProperty(
+        name="Gravity", default=_PHYSICS.gravity, min=0.0, max=999.0, soft_max=30.0,
+        description="Magnitude of gravity in m/s², pulling down the creature's local Z "
+                    "(Earth 9.81, Moon 1.62)")
+    drag: FloatProperty(
+        name="Drag", default=_PHYSICS.drag, min=0.0, max=179.0, soft_max=10.0,
+        description="Air drag in 1/s: each point is slowed by drag x its velocity (0: none)")
+    self_collision: BoolProperty(
+        name="Self-Collision", default=_PHYSICS.self_collision,
+        description="Also collide the creature's points with its own lines (slower); off, the "
+                    "body's lines pass through each other as in the paper")
     mutation: FloatProperty(
         name="Mutation", default=_DEFAULT.mu_mut, min=0.0, max=1.0, precision=3, subtype='FACTOR',
         description="mu_mut of eq. 19: chance per weight that one of its 16 bits flips")

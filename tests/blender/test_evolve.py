@@ -111,6 +111,21 @@ def test_resume_refuses_settings_its_run_was_not_made_with(walker, mesh_state):
     assert [len(g) for g in json.loads(obj.creeper.history)["fitness"]] == [6, 6, 6]
 
 
+def test_the_physics_panel_reaches_the_run_and_binds_its_resume(walker, mesh_state):
+    obj = tiny(walker())
+    obj.creeper.gravity, obj.creeper.drag, obj.creeper.self_collision = 1.62, 0.0, True
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    physics = json.loads(obj.creeper.best_genome)["settings"]["physics"]
+    assert (physics["gravity"], physics["drag"], physics["self_collision"]) == (1.62, 0.0, True)
+    obj.creeper.generations, obj.creeper.self_collision = 3, False
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="its run was made with Self-Collision on, not off"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert mesh_state(obj) == before
+    obj.creeper.self_collision = True
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+
+
 def test_settings_the_engine_would_refuse_start_nothing(walker, mesh_state):
     """Checked before anything starts, so the creature keeps its run, results and folder."""
     obj = tiny(walker())
