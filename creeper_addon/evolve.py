@@ -190,24 +190,99 @@ class _Task:
         return trial_score(self.model, result, s.seconds)
 
 
-_worker_task: _Task | None = None
-
-
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
-def _worker_init(model, settings_dict):
-    # Ctrl-C reaches the whole process group: the parent alone handles it and stops the pool.
+class WorkerError(RuntimeError):
+    """An evaluation worker failed or died (out of memory, say); str() says how."""
+
+
+def _worker_init(model, settings_dict) -> _Task:
+    # Ctrl-C reaches the whole process group: the parent alone handles it and ends the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)   # see Evaluator
-    global _worker_task
-    _worker_task = _Task(model, EvolveSettings.from_dict(settings_dict))
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)   # see _Workers
+    return _Task(model, EvolveSettings.from_dict(settings_dict))
 
 
-def _worker_evaluate(args):
-    return _worker_task.evaluate(*args)
+def _worker_main(pipe, parent_ends, model, settings_dict) -> None:
+    # A forked worker holds copies of the parent's ends of the pipes made so far: closed, the
+    # parent's death ends every pipe (EOF), so no worker outlives it.
+    for end in parent_ends:
+        end.close()
+    task = _worker_init(model, settings_dict)
+    try:
+        while True:
+            job = pipe.recv()
+            try:
+                answer = ("done", task.evaluate(*job))
+            except Exception as e:
+                answer = ("failed", f"{type(e).__name__}: {e}")
+            pipe.send(answer)
+    except (EOFError, OSError):
+        pass                # the parent is gone (killed, say): nobody wants the result
+
+
+class _Workers:
+    """Worker processes with a pipe each. multiprocessing.Pool shares one task queue and its
+    lock among its workers: a worker killed while waiting for a task (a stop signal to the
+    whole process group, as `timeout`, systemd or a farm's scheduler send) took the lock with
+    it, and ending the pool hung for ever. Here nothing is shared, so any of them may die."""
+
+    def __init__(self, count: int, model, settings_dict: dict):
+        context = multiprocessing.get_context(
+            "fork" if sys.platform.startswith("linux") else "spawn")
+        self.processes, self.pipes = [], []
+        # A forked worker has the parent's stop handler, which raises Stopped, until
+        # _worker_init replaces it: a stop in between printed a worker's traceback. The stop
+        # signals wait, blocked, until the worker has its own handlers.
+        held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+                if hasattr(signal, "pthread_sigmask") else None)
+        try:
+            for _ in range(count):
+                mine, theirs = context.Pipe()
+                process = context.Process(target=_worker_main, daemon=True,
+                                          args=(theirs, [*self.pipes, mine], model,
+                                                settings_dict))
+                process.start()
+                theirs.close()
+                self.processes.append(process)
+                self.pipes.append(mine)
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            if held is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+    def map(self, jobs: list) -> list:
+        """One job per worker, the results in order."""
+        for pipe, job in zip(self.pipes, jobs):
+            pipe.send(job)
+        results = []
+        for pipe, process in zip(self.pipes[:len(jobs)], self.processes):
+            try:
+                outcome, value = pipe.recv()
+            except EOFError:
+                process.join()
+                code = process.exitcode
+                if -code in _STOP_SIGNALS:
+                    raise Stopped() from None   # the stop reached the workers first
+                raise WorkerError(f"an evaluation worker died (exit code {code})") from None
+            if outcome == "failed":
+                raise WorkerError(f"an evaluation worker failed: {value}")
+            results.append(value)
+        return results
+
+    def close(self) -> None:
+        for process in self.processes:
+            if process.is_alive():
+                process.kill()
+        for process, pipe in zip(self.processes, self.pipes):
+            process.join()
+            pipe.close()
+        self.processes, self.pipes = [], []
 
 
 class Evaluator:
@@ -216,20 +291,8 @@ class Evaluator:
     def __init__(self, model, settings: EvolveSettings, workers: int | None = None):
         self.task = _Task(model, settings)
         self.workers = max(1, min(workers or default_workers(), settings.population))
-        self.pool = None
-        if self.workers > 1:
-            method = "fork" if sys.platform.startswith("linux") else "spawn"
-            # A forked worker has the parent's stop handler, which raises Stopped, until
-            # _worker_init replaces it: a stop in between printed a worker's traceback. The stop
-            # signals wait, blocked, until the worker has its own handlers.
-            held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
-                    if hasattr(signal, "pthread_sigmask") else None)
-            try:
-                self.pool = multiprocessing.get_context(method).Pool(
-                    self.workers, _worker_init, (model, settings.to_dict()))
-            finally:
-                if held is not None:
-                    signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        self.pool = (_Workers(self.workers, model, settings.to_dict()) if self.workers > 1
+                     else None)
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""
@@ -238,15 +301,14 @@ class Evaluator:
         if self.pool is None:
             parts = [self.task.evaluate(*job) for job in jobs]
         else:
-            parts = self.pool.map(_worker_evaluate, jobs)
+            parts = self.pool.map(jobs)
         distance = np.concatenate([p[0] for p in parts])
         energy = np.concatenate([p[1] for p in parts])
         return fitness(distance, energy, self.task.settings.energy_weight), distance, energy
 
     def close(self):
         if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
+            self.pool.close()
             self.pool = None
 
     def __enter__(self):
@@ -700,6 +762,9 @@ def run_evolve_command(args) -> int:
     except OSError as e:
         output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
         return 2
+    except WorkerError as e:
+        output.error(f"{e}; resume with --resume")
+        return 1
     best = run.best
     output.event({"event": "done", "generation": run.generation,
                   "best": None if best is None else best["fitness"], "out": out})

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import zlib
 
 import numpy as np
@@ -350,6 +351,98 @@ def test_stop_exits_130_with_a_resumable_checkpoint(worm_file, tmp_path, how):
     p = cli(worm_file, "--out", out, "--resume", "--generations", stopped["generation"] + 1,
             "--json")
     assert p.returncode == 0, p.stderr
+
+
+def children(pid):
+    """Pids of the live processes whose parent is `pid` (Linux's /proc)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(entry))
+    return found
+
+
+def alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def start_run(worm_file, out):
+    """An endless two-worker run in its own process group, once its first generation is in."""
+    args = [worm_file, "--out", out, "--population", 6, "--generations", 1000, "--seconds", 1.0,
+            "--hidden", 3, "--json", "--workers", 2]
+    proc = subprocess.Popen([*EVOLVE, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    for line in proc.stdout:
+        if json.loads(line)["event"] == "generation":
+            return proc
+    raise AssertionError(proc.stderr.read())
+
+
+def end_group(proc):
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_stop_sent_to_the_whole_process_group_stops_the_run(worm_file, tmp_path):
+    """timeout, systemd and farm schedulers signal the whole group, so workers die at any
+    moment, also while one waits for work: that used to hang the run for ever."""
+    for k in range(6):
+        proc = start_run(worm_file, tmp_path / f"run{k}")
+        try:
+            time.sleep(0.013 * k)
+            os.killpg(proc.pid, signal.SIGTERM)
+            _, err = proc.communicate(timeout=20)
+        finally:
+            end_group(proc)
+        assert proc.returncode == 130 and "Traceback" not in err, err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path):
+    proc = start_run(worm_file, tmp_path / "run")
+    try:
+        os.kill(children(proc.pid)[0], signal.SIGKILL)
+        rest, err = proc.communicate(timeout=20)
+    finally:
+        end_group(proc)
+    assert proc.returncode == 1
+    assert err.strip() == ("error: an evaluation worker died (exit code -9); resume with "
+                           "--resume")
+    assert json.loads(rest.splitlines()[-1])["event"] == "error"
+    generation = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["generation"]
+    p = cli(worm_file, "--out", tmp_path / "run", "--resume", "--generations", generation + 1)
+    assert p.returncode == 0, p.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_killing_the_run_ends_its_workers(worm_file, tmp_path):
+    """kill -9 leaves the workers no parent to answer: they end, quietly."""
+    proc = start_run(worm_file, tmp_path / "run")
+    try:
+        workers = children(proc.pid)
+        assert len(workers) == 2
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 20
+        while any(alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(alive(w) for w in workers)
+        assert "Traceback" not in proc.stderr.read()
+    finally:
+        end_group(proc)
 
 
 def one_line_error(p, *fragments):
