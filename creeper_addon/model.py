@@ -7,6 +7,7 @@ infinite mass. Lines whose length a controller drives are muscles.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,7 +131,12 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
     points, masses, point_lineno = [], [], []
     lines, rigidity, muscle, line_lineno = [], [], [], []
     last_lineno = 0
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    # Lines end at \n, \r\n or \r only: str.splitlines also breaks at \f, \v and Unicode's
+    # separators, which miscounted lines and cut comments.
+    rows = re.split(r"\r\n|\r|\n", text)
+    if rows[-1] == "":
+        rows.pop()      # after the last line's end
+    for lineno, raw in enumerate(rows, start=1):
         last_lineno = lineno
         words = raw.split("#", 1)[0].split()
         if not words:
@@ -176,10 +182,16 @@ def read_model(path) -> tuple[Model, list[str]]:
     """Read and validate a model file; unreadable files raise ModelError too."""
     path = str(path)
     try:
-        with open(path, encoding="utf-8-sig") as f:
-            text = f.read()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ModelError(f"cannot read model: {getattr(e, 'strerror', None) or e}", where=path)
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise ModelError(f"cannot read model: {e.strerror or e}", where=path) from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        raise ModelError(f"not UTF-8 text (byte 0x{data[e.start]:02x}): save the model as UTF-8",
+                         where=f"{path}:{line}") from None
     return parse_model(text, path)
 
 
@@ -221,9 +233,12 @@ def _number(word: str, what: str, where: str) -> float:
 
 def _index(word: str, where: str) -> int:
     try:
-        return int(word)
+        index = int(word)
     except ValueError:
         raise ModelError(f"point index {word!r} is not a whole number", where=where) from None
+    if not -2 ** 62 < index < 2 ** 62:
+        raise ModelError(f"point index {word} is out of range", where=where)
+    return index
 
 
 def _stem(filename: str) -> str:

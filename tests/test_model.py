@@ -74,6 +74,13 @@ ERRORS = [
      "the model is in 2 disconnected pieces; points 2, 3 are not connected to point 0"),
     ("point 0 0\npoint 1 0\nline 0 1 1.5\n", 3, "rigidity must be in (0, 1]"),
     ("point 0 0 fixed\npoint 1 0 fixed\nline 0 1\n", 3, "every point is fixed"),
+    ("point 0 0\npoint 1 0\nline 0 9223372036854775808\n", 3,
+     "point index 9223372036854775808 is out of range"),
+    # Only \n, \r\n and \r end a line: a form feed or a Unicode line separator does not.
+    ("point 0 1\n\x0c\npoint 0 0\nmuscle 0 1\nline 0 7\n", 5, "refers to point 7"),
+    ("point 0 1 # hip\u2028 mass in kg\npoint 0 0\nmuscle 0 1\nline 1 2\n", 4,
+     "refers to point 2"),
+    ("point 0 1\rpoint 0 0\rmuscle 0 1\rline 0 5\r", 4, "refers to point 5"),
 ]
 
 
@@ -99,9 +106,11 @@ def test_a_model_without_muscles_warns_that_it_cannot_walk():
 def test_unreadable_file_is_a_model_error(tmp_path):
     with pytest.raises(ModelError, match="cannot read model"):
         read_model(tmp_path / "missing.txt")
-    (tmp_path / "binary.txt").write_bytes(b"\xff\xfe\x00point")
-    with pytest.raises(ModelError, match="binary.txt"):
-        read_model(tmp_path / "binary.txt")
+    (tmp_path / "latin1.txt").write_bytes(b"point 0 1\npoint 0 \xe9 0\nline 0 1\n")
+    with pytest.raises(ModelError) as caught:
+        read_model(tmp_path / "latin1.txt")
+    assert str(caught.value) == (f"{tmp_path / 'latin1.txt'}:2: not UTF-8 text (byte 0xe9): "
+                                 "save the model as UTF-8")
 
 
 def test_a_file_saved_by_windows_tools_reads_the_same(tmp_path):
