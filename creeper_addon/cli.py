@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 
@@ -125,6 +126,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("stopped", file=sys.stderr)
         return EXIT_STOPPED
+    except BrokenPipeError:
+        # The reader of stdout went away (`| head`): stop, quietly; Python's own flush of
+        # stdout at exit would fail again, so it goes to the null device.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_STOPPED
 
 
 def _load_model(path):
@@ -155,6 +161,8 @@ def cmd_simulate(args) -> int:
     if args.seconds * args.fps > MAX_FRAMES:
         raise BadInput(f"--seconds {args.seconds:g} at --fps {args.fps:g} is "
                        f"{args.seconds * args.fps:,.0f} frames; at most {MAX_FRAMES:,}")
+    if args.out is not None:
+        _check_writable(args.out)
     model = _load_model(args.model)
     physics, control, terrain_params = PhysicsParams(), ControlParams(), TerrainParams()
     energy_weight, fall_angle = 0.0, None
@@ -182,6 +190,9 @@ def cmd_simulate(args) -> int:
         check_under(terrain, model)
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None
+    if round(args.seconds / physics.dt) < 1:
+        raise BadInput(f"--seconds {args.seconds:g} is shorter than one time step "
+                       f"({physics.dt:.3g} s)")
     traj = simulate_trajectory(model, controller, terrain, args.seconds, args.fps, physics, control,
                                fall_angle, energy_weight)
     if args.out:
@@ -193,6 +204,17 @@ def cmd_simulate(args) -> int:
           f"{traj['distance']:+.3f} m in {args.seconds:g} s"
           + (f"; wrote {args.out}" if args.out else ""))
     return EXIT_OK
+
+
+def _check_writable(path) -> None:
+    """BadInput now, rather than after the simulation, for a TRAJ file that cannot be written."""
+    folder = os.path.dirname(os.path.abspath(path)) if path else ""
+    problem = ("the name is empty" if not path.strip() else
+               "it is a folder" if os.path.isdir(path) else
+               f"there is no folder {folder}" if not os.path.isdir(folder) else
+               f"the folder {folder} is not writable" if not os.access(folder, os.W_OK) else None)
+    if problem:
+        raise BadInput(f"--out {path!r}: cannot write trajectory: {problem}")
 
 
 def cmd_evolve(args) -> int:

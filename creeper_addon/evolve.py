@@ -35,7 +35,7 @@ from .model import Model, ModelError, read_model
 from .params import finite_number, whole_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
-from .terrain import TerrainError, TerrainParams, random_terrain
+from .terrain import TerrainError, TerrainParams, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
@@ -59,6 +59,9 @@ generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
 
 
 MAX_SECONDS = 3600.0
+MAX_ENERGY_WEIGHT = 1000.0
+"""Past this w_e the energy term alone decides (a gait's energy is at least about 1) and a
+fitness could overflow."""
 """Longest trial (simulated seconds) evolve runs, and simulate records."""
 
 
@@ -144,8 +147,8 @@ class EvolveSettings:
         whole("elites", 0)
         need(self.elites <= self.population,
              f"elites ({self.elites}) cannot exceed the population ({self.population})")
-        number("seconds", 1e-3, MAX_SECONDS)
-        number("energy_weight", 0.0)
+        number("seconds", self.physics.dt, MAX_SECONDS)      # at least one step
+        number("energy_weight", 0.0, MAX_ENERGY_WEIGHT)
         number("fall_angle", 0.0, 180.0)
         number("mu_cross", 0.0, 1.0)
         number("mu_mut", 0.0, 1.0)
@@ -224,6 +227,16 @@ def _worker_main(pipe, parent_ends, model, settings_dict) -> None:
         pass                # the parent is gone (killed, say): nobody wants the result
 
 
+def _lost(process) -> BaseException:
+    """What to raise when a worker's pipe broke: it died, stopped with the run (Stopped: the
+    stop reached the workers first) or not (WorkerError)."""
+    process.join()
+    code = process.exitcode
+    if -code in _STOP_SIGNALS:
+        return Stopped()
+    return WorkerError(f"an evaluation worker died (exit code {code})")
+
+
 class _Workers:
     """Worker processes with a pipe each. multiprocessing.Pool shares one task queue and its
     lock among its workers: a worker killed while waiting for a task (a stop signal to the
@@ -258,18 +271,17 @@ class _Workers:
 
     def map(self, jobs: list) -> list:
         """One job per worker, the results in order."""
-        for pipe, job in zip(self.pipes, jobs):
-            pipe.send(job)
+        for pipe, process, job in zip(self.pipes, self.processes, jobs):
+            try:
+                pipe.send(job)
+            except OSError:
+                raise _lost(process) from None
         results = []
         for pipe, process in zip(self.pipes[:len(jobs)], self.processes):
             try:
                 outcome, value = pipe.recv()
-            except EOFError:
-                process.join()
-                code = process.exitcode
-                if -code in _STOP_SIGNALS:
-                    raise Stopped() from None   # the stop reached the workers first
-                raise WorkerError(f"an evaluation worker died (exit code {code})") from None
+            except (EOFError, OSError):
+                raise _lost(process) from None
             if outcome == "failed":
                 raise WorkerError(f"an evaluation worker failed: {value}")
             results.append(value)
@@ -745,6 +757,7 @@ def run_evolve_command(args) -> int:
                 raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
                                     "or --overwrite to start afresh")
             run = Run.start(model, _settings_from_args(args))
+        check_under(random_terrain(run.settings.terrain, 0), model)
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
@@ -759,6 +772,8 @@ def run_evolve_command(args) -> int:
     except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError) as e:
         output.error(str(e))
         return 2
+    except BrokenPipeError:
+        raise               # stdout's reader went away: the command line stops quietly
     except OSError as e:
         output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
         return 2

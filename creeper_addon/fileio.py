@@ -19,7 +19,11 @@ def write_bytes_atomic(path, data: bytes) -> None:
         raise OSError(errno.EINVAL, "not a regular file", path)
     folder, name = os.path.split(path)
     tmp = os.path.join(folder, f".tmp-{secrets.token_hex(6)}-{name}")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
+                     0o666)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, path) from None    # the file meant, not the temp one
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -61,6 +65,8 @@ def read_json(path, kind: str) -> dict:
     except json.JSONDecodeError as e:
         raise JsonFileError(f"{path}:{e.lineno}: not a valid {kind} file ({e.msg}; "
                             "truncated or not JSON?)") from None
+    except RecursionError:
+        raise JsonFileError(f"{path}: not a {kind} file (nested too deeply)") from None
     if not isinstance(obj, dict):
         raise JsonFileError(f"{path}: not a {kind} file (expected a JSON object)")
     return obj

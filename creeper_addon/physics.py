@@ -40,8 +40,8 @@ class PhysicsParams(Params):
     """metres: the creature starts this far above the highest ground under its points."""
 
     def check(self) -> None:
-        if not (0 < self.dt <= 0.05):
-            raise ValueError(f"time step {self.dt} s must be in (0, 0.05]")
+        if not (1e-5 <= self.dt <= 0.05):
+            raise ValueError(f"time step {self.dt} s must be in [1e-05, 0.05]")
         if not (0 <= self.gravity < 1000):
             raise ValueError(f"gravity {self.gravity} must be a magnitude in [0, 1000) m/s²")
         if not (0 <= self.drag < 1 / self.dt):

@@ -9,6 +9,7 @@ import pytest
 
 ROOT = Path(__file__).parent.parent
 BIPED = str(ROOT / "models" / "biped.txt")
+CRAWLER = str(ROOT / "models" / "crawler.txt")
 
 
 def run(*args):
@@ -85,6 +86,15 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", BIPED, "--seconds", "1e9"], "seconds must be a number > 0 and <= 3600"),
     (["simulate", BIPED, "--hidden", "100000000"], "hidden must be a whole number from 1 to 4096"),
     (["simulate", BIPED, "--seconds", "3600", "--fps", "1000"], "frames; at most 1,000,000"),
+    (["simulate", BIPED, "--seconds", "0.001"], "--seconds 0.001 is shorter than one time step"),
+    (["simulate", BIPED, "--out", ""], "--out '': cannot write trajectory: the name is empty"),
+    (["simulate", BIPED, "--out", "nowhere/t.json"], "cannot write trajectory: there is no folder"),
+    (["simulate", BIPED, "--out", "models"], "--out 'models': cannot write trajectory: it is a "
+                                             "folder"),
+    (["evolve", BIPED, "--out", "run", "--energy-weight", "1.7e308"],
+     "energy_weight must be a number from 0 to 1000"),
+    (["evolve", BIPED, "--out", "run", "--seconds", "0.001"],
+     "seconds must be a number from 0.00555556"),
     (["frobnicate"], "invalid choice"),
     (["evolve", BIPED, "--out", "run", "--js"], "unrecognized arguments: --js"),
     (["bench", "--gait", "--gen", "1"], "unrecognized arguments: --gen"),
@@ -94,6 +104,48 @@ def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     assert r.returncode == 2
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):
+    deep = tmp_path / "deep.json"
+    deep.write_text('{"points": [[-1, 0], [1, 0]], "x": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    r = run("simulate", BIPED, "--terrain", str(deep))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"{deep}: not a terrain file (nested too deeply)"
+
+    r = run("evolve", CRAWLER, "--out", str(tmp_path / "run"), "--population", "4",
+            "--generations", "1", "--seconds", "1")
+    assert r.returncode == 0, r.stderr
+    genome = json.loads((tmp_path / "run" / "best.json").read_text())
+    genome["settings"]["physics"]["dt"] = 1e-300
+    (tmp_path / "g.json").write_text(json.dumps(genome))
+    r = run("simulate", CRAWLER, "--genome", str(tmp_path / "g.json"))
+    assert r.returncode == 2 and "time step 1e-300 s must be in [1e-05, 0.05]" in r.stderr
+
+    far = tmp_path / "far.txt"
+    far.write_text("point 5000 1\npoint 5000.2 0\npoint 4999.8 0\nline 0 1\nline 0 2\n"
+                   "muscle 1 2\n")
+    r = run("evolve", str(far), "--out", str(tmp_path / "far"))
+    assert r.returncode == 2 and not (tmp_path / "far").exists()
+    assert ("random terrain (seed 0) covers x = -20 to 420 m, but the creature's points span "
+            "x = 4999.8 to 5000.2 m") in r.stderr
+
+
+@pytest.mark.parametrize("command", [["simulate", BIPED, "--seconds", "0.1"],
+                                     ["evolve", BIPED, "--population", "4", "--seconds", "1",
+                                      "--json"]])
+def test_a_reader_that_closes_stdout_stops_the_command_quietly(command, tmp_path):
+    """`… | true` or `… | head -1`: the reader gone, the command stops (130)."""
+    evolving = command[0] == "evolve"
+    if evolving:
+        command += ["--out", str(tmp_path / "run")]
+    child = subprocess.Popen([sys.executable, "-m", "creeper_addon", *command], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if evolving:
+        child.stdout.readline()     # simulate writes its one line at the end
+    child.stdout.close()
+    err = child.stderr.read()
+    assert child.wait(timeout=60) == 130 and "Traceback" not in err and "Broken pipe" not in err
 
 
 def test_evolve_in_json_mode_reports_bad_arguments_as_an_event(tmp_path):

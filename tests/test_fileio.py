@@ -50,3 +50,10 @@ def test_what_is_not_a_regular_file_is_refused_and_left_alone(tmp_path):
     with pytest.raises(OSError, match="not a regular file"):
         write_text_atomic(folder, "{}")
     assert folder.is_dir() and os.listdir(folder) == [] and os.listdir(tmp_path) == ["out.json"]
+
+
+def test_a_file_that_cannot_be_made_is_named_in_the_error_not_its_temporary(tmp_path):
+    target = tmp_path / "missing" / "history.json"
+    with pytest.raises(OSError) as caught:
+        write_text_atomic(target, "{}")
+    assert caught.value.filename == str(target)

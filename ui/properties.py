@@ -40,7 +40,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Seconds per Trial", default=_DEFAULT.seconds, min=0.5, soft_max=120.0, unit='TIME_ABSOLUTE',
         description="Simulated seconds each individual walks to earn its fitness (paper: 30 s)")
     energy_weight: FloatProperty(
-        name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, soft_max=0.1, precision=4,
+        name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, max=1000.0, soft_max=0.1,
+        precision=4,
         description="w_e of eq. 14: fitness = distance walked - w_e x the summed change of "
                     "the muscle outputs")
     fall_angle: FloatProperty(
