@@ -25,6 +25,11 @@ LEVEL_UNTIL = 2.0
 """metres: random terrain is level up to here, so every trial starts on flat ground in the drawn
 pose (draw creatures around the origin), then blends in over BLEND metres."""
 BLEND = 2.0
+MAX_COORDINATE = 1e6
+"""metres: terrain points farther from the origin are refused: a ground that long would need
+collision cells metres wide, and rounding at such x moves a creature by millimetres."""
+MAX_BUMP_HEIGHT = 100.0
+MAX_BUMP_LENGTH = 1e4
 
 
 class TerrainError(ValueError):
@@ -46,10 +51,12 @@ class TerrainParams(Params):
     """degrees: overall incline, uphill positive."""
 
     def check(self) -> None:
-        if not (math.isfinite(self.bump_height) and self.bump_height >= 0):
-            raise TerrainError(f"bump height {self.bump_height} must be a number >= 0 m")
-        if not (math.isfinite(self.bump_length) and self.bump_length >= 0.1):
-            raise TerrainError(f"bump length {self.bump_length} must be at least 0.1 m")
+        if not (0 <= self.bump_height <= MAX_BUMP_HEIGHT):
+            raise TerrainError(f"bump height {self.bump_height} must be from 0 to "
+                               f"{MAX_BUMP_HEIGHT:g} m")
+        if not (0.1 <= self.bump_length <= MAX_BUMP_LENGTH):
+            raise TerrainError(f"bump length {self.bump_length} must be from 0.1 to "
+                               f"{MAX_BUMP_LENGTH:g} m")
         if not (0 <= self.roughness <= 1):
             raise TerrainError(f"roughness {self.roughness} must be between 0 and 1")
         if not (-45 < self.slope < 45):
@@ -66,6 +73,11 @@ class Terrain:
         if not np.all(np.isfinite(pts)):
             k = int(np.flatnonzero(~np.all(np.isfinite(pts), axis=1))[0])
             raise TerrainError(f"{source}: point {k} is not a pair of finite numbers")
+        far = np.flatnonzero(np.abs(pts).max(axis=1) > MAX_COORDINATE)
+        if len(far):
+            k = int(far[0])
+            raise TerrainError(f"{source}: point {k} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies more "
+                               f"than {MAX_COORDINATE:g} m from the origin")
         bad = np.flatnonzero(np.diff(pts[:, 0]) <= 0)
         if len(bad):
             k = int(bad[0]) + 1

@@ -46,7 +46,9 @@ def test_terrain_files_load_and_bad_ones_say_why(tmp_path):
              "order.json": ('{"points": [[0, 0], [0, 1]]}', "x must increase"),
              "shape.json": ('{"points": [[0, 0, 1]]}', 'expected {"points"'),
              "short.json": ('{"points": [[0, 0]]}', "at least two"),
-             "list.json": ("[1, 2]", "expected a JSON object")}
+             "list.json": ("[1, 2]", "expected a JSON object"),
+             "far.json": ('{"points": [[-1e12, 0], [1e12, 0]]}',
+                          r"point 0 \(-1e\+12, 0\) lies more than 1e\+06 m from the origin")}
     for name, (text, message) in cases.items():
         (tmp_path / name).write_text(text)
         with pytest.raises(TerrainError, match=message):
@@ -67,3 +69,13 @@ def test_batch_heights_match_each_polyline():
 def load_like(points):
     from creeper_addon.terrain import Terrain
     return Terrain(points)
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"bump_height": 1e300}, "bump height 1e.300 must be from 0 to 100 m"),
+    ({"bump_height": float("nan")}, "bump height nan"),
+    ({"bump_length": 1e5}, "bump length 100000.0 must be from 0.1 to 10000 m"),
+])
+def test_random_terrain_parameters_out_of_range_are_refused(change, message):
+    with pytest.raises(TerrainError, match=message):
+        TerrainParams(**change).check()

@@ -50,10 +50,10 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                     "fallen (so has one whose upper half touches the ground); its trial then "
                     "counts the distance up to the fall (0: no fall rule)")
     bump_height: FloatProperty(
-        name="Bump Height", default=_TERRAIN.bump_height, min=0.0, soft_max=0.5,
+        name="Bump Height", default=_TERRAIN.bump_height, min=0.0, max=100.0, soft_max=0.5,
         description="Typical height of the random terrain's bumps, in metres")
     bump_length: FloatProperty(
-        name="Bump Length", default=_TERRAIN.bump_length, min=0.1, soft_max=10.0,
+        name="Bump Length", default=_TERRAIN.bump_length, min=0.1, max=1e4, soft_max=10.0,
         description="Typical distance between the terrain's bumps, in metres")
     roughness: FloatProperty(
         name="Roughness", default=_TERRAIN.roughness, min=0.0, max=1.0, subtype='FACTOR',
