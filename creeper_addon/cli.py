@@ -109,6 +109,7 @@ def _stop_on_sigterm(*_args):
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     # SIGTERM stops like Ctrl-C (exit 130); evolve installs its own, which writes a checkpoint.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         if argv[:1] == ["bench"] and "--gait" in argv:
@@ -118,19 +119,25 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
     except BadInput as e:
+        print(str(e), file=sys.stderr)
         if argv[:1] == ["evolve"] and "--json" in argv:
             # A program reading evolve's JSON lines learns why it never started.
-            print(json.dumps({"event": "error", "message": str(e)}), flush=True)
-        print(str(e), file=sys.stderr)
+            try:
+                print(json.dumps({"event": "error", "message": str(e)}), flush=True)
+            except BrokenPipeError:
+                silence_stdout()
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("stopped", file=sys.stderr)
         return EXIT_STOPPED
     except BrokenPipeError:
-        # The reader of stdout went away (`| head`): stop, quietly; Python's own flush of
-        # stdout at exit would fail again, so it goes to the null device.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        silence_stdout()      # the reader of stdout went away (`| head`): stop, quietly
         return EXIT_STOPPED
+
+
+def silence_stdout() -> None:
+    """Point stdout at the null device: Python's own flush of it at exit would fail again."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _load_model(path):

@@ -35,7 +35,7 @@ from .model import Model, ModelError, read_model
 from .params import finite_number, whole_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
-from .terrain import TerrainError, TerrainParams, check_under, random_terrain
+from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
@@ -59,10 +59,10 @@ generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
 
 
 MAX_SECONDS = 3600.0
+"""Longest trial (simulated seconds) evolve runs, and simulate records."""
 MAX_ENERGY_WEIGHT = 1000.0
 """Past this w_e the energy term alone decides (a gait's energy is at least about 1) and a
 fitness could overflow."""
-"""Longest trial (simulated seconds) evolve runs, and simulate records."""
 
 
 class SettingsError(ValueError):
@@ -209,12 +209,13 @@ def _worker_init(model, settings_dict) -> _Task:
     return _Task(model, EvolveSettings.from_dict(settings_dict))
 
 
-def _worker_main(pipe, parent_ends, model, settings_dict) -> None:
+def _worker_main(pipe, parent_ends, parent: int, model, settings_dict) -> None:
     # A forked worker holds copies of the parent's ends of the pipes made so far: closed, the
-    # parent's death ends every pipe (EOF), so no worker outlives it.
+    # parent's death ends every pipe (EOF), so a waiting worker ends with it.
     for end in parent_ends:
         end.close()
     task = _worker_init(model, settings_dict)
+    _end_with(parent)
     try:
         while True:
             job = pipe.recv()
@@ -227,6 +228,16 @@ def _worker_main(pipe, parent_ends, model, settings_dict) -> None:
         pass                # the parent is gone (killed, say): nobody wants the result
 
 
+def _end_with(parent: int) -> None:
+    """A daemon thread that ends this worker as soon as its parent is gone (killed with -9,
+    say), rather than after the chunk it is evaluating, which can take minutes."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(0)
+    threading.Thread(target=watch, name="creeper-watch-parent", daemon=True).start()
+
+
 def _lost(process) -> BaseException:
     """What to raise when a worker's pipe broke: it died, stopped with the run (Stopped: the
     stop reached the workers first) or not (WorkerError)."""
@@ -234,7 +245,8 @@ def _lost(process) -> BaseException:
     code = process.exitcode
     if -code in _STOP_SIGNALS:
         return Stopped()
-    return WorkerError(f"an evaluation worker died (exit code {code})")
+    return WorkerError(f"an evaluation worker died (exit code {code}); the run resumes from "
+                       "its checkpoint")
 
 
 class _Workers:
@@ -253,21 +265,25 @@ class _Workers:
         held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
                 if hasattr(signal, "pthread_sigmask") else None)
         try:
-            for _ in range(count):
-                mine, theirs = context.Pipe()
-                process = context.Process(target=_worker_main, daemon=True,
-                                          args=(theirs, [*self.pipes, mine], model,
-                                                settings_dict))
-                process.start()
-                theirs.close()
-                self.processes.append(process)
-                self.pipes.append(mine)
-        except BaseException:
+            try:
+                for _ in range(count):
+                    mine, theirs = context.Pipe()
+                    process = context.Process(target=_worker_main, daemon=True,
+                                              args=(theirs, [*self.pipes, mine], os.getpid(),
+                                                    model, settings_dict))
+                    process.start()
+                    theirs.close()
+                    self.processes.append(process)
+                    self.pipes.append(mine)
+            finally:
+                if held is not None:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, held)   # a stop raises here
+        except BaseException as e:
             self.close()
+            if isinstance(e, OSError):      # fork out of memory, say: not the user's input
+                message = f"cannot start the evaluation workers: {e.strerror or e}"
+                raise WorkerError(message) from None
             raise
-        finally:
-            if held is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def map(self, jobs: list) -> list:
         """One job per worker, the results in order."""
@@ -276,16 +292,16 @@ class _Workers:
                 pipe.send(job)
             except OSError:
                 raise _lost(process) from None
-        results = []
+        answers = []
         for pipe, process in zip(self.pipes[:len(jobs)], self.processes):
             try:
-                outcome, value = pipe.recv()
+                answers.append(pipe.recv())
             except (EOFError, OSError):
                 raise _lost(process) from None
-            if outcome == "failed":
-                raise WorkerError(f"an evaluation worker failed: {value}")
-            results.append(value)
-        return results
+        failed = [value for outcome, value in answers if outcome == "failed"]
+        if failed:
+            raise WorkerError(f"an evaluation worker failed: {failed[0]}")
+        return [value for _, value in answers]
 
     def close(self) -> None:
         for process in self.processes:
@@ -637,6 +653,14 @@ def _parse_flags(flags: list[str]):
     return parser.parse_args(["MODEL", "--out", "DIR", *flags])
 
 
+def check_ground(model: Model, settings: EvolveSettings) -> None:
+    """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
+    reaches under the whole creature as drawn."""
+    ground = random_terrain(settings.terrain, 0)
+    check_under(Terrain(ground.points, source="the random terrain"), model,
+                "draw it near x = 0, where every trial's terrain starts level")
+
+
 def settings_from_flags(flags: list[str]) -> EvolveSettings:
     """The settings a new run of `evolve` with these options would have, checked as the command
     checks them: a program that starts the command can refuse bad ones before it starts it.
@@ -708,9 +732,13 @@ class _Output:
                   file=sys.stderr, flush=True)
 
     def error(self, message: str) -> None:
-        if self.as_json:
-            print(json.dumps({"event": "error", "message": message}), flush=True)
         print(f"error: {message}", file=sys.stderr, flush=True)
+        if self.as_json:
+            try:
+                print(json.dumps({"event": "error", "message": message}), flush=True)
+            except BrokenPipeError:
+                from .cli import silence_stdout
+                silence_stdout()    # nobody reads stdout any more; stderr has said it
 
 
 def _clock(seconds: float) -> str:
@@ -757,7 +785,7 @@ def run_evolve_command(args) -> int:
                 raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
                                     "or --overwrite to start afresh")
             run = Run.start(model, _settings_from_args(args))
-        check_under(random_terrain(run.settings.terrain, 0), model)
+        check_ground(model, run.settings)
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
@@ -778,7 +806,7 @@ def run_evolve_command(args) -> int:
         output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
         return 2
     except WorkerError as e:
-        output.error(f"{e}; resume with --resume")
+        output.error(str(e))
         return 1
     best = run.best
     output.event({"event": "done", "generation": run.generation,

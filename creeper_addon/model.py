@@ -189,7 +189,7 @@ def read_model(path) -> tuple[Model, list[str]]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
+        line = len(re.split(rb"\r\n|\r|\n", data[:e.start]))    # as parse_model counts
         raise ModelError(f"not UTF-8 text (byte 0x{data[e.start]:02x}): save the model as UTF-8",
                          where=f"{path}:{line}") from None
     return parse_model(text, path)

@@ -102,15 +102,15 @@ class Terrain:
         return {"points": self.points.tolist()}
 
 
-def check_under(terrain: Terrain, model) -> None:
+def check_under(terrain: Terrain, model,
+                remedy: str = "draw it over the ground or make the ground longer") -> None:
     """Refuse a ground that does not reach under every movable point of `model` as drawn:
     beyond its ends there is nothing to stand on."""
     x = model.points[~model.fixed, 0]
     lo, hi = float(np.min(x)), float(np.max(x))
     if lo < terrain.x[0] or hi > terrain.x[-1]:
         raise TerrainError(f"{terrain.source} covers x = {terrain.x[0]:g} to {terrain.x[-1]:g} m, "
-                           f"but the creature's points span x = {lo:g} to {hi:g} m: draw it "
-                           "over the ground or make the ground longer")
+                           f"but the creature's points span x = {lo:g} to {hi:g} m: {remedy}")
 
 
 def flat_terrain() -> Terrain:

@@ -134,16 +134,31 @@ def bake_terrain(settings, terrain_params, creature, depsgraph) -> Terrain:
         raise BakeError(str(e)) from None
 
 
-def terrain_warning(creature, used: TerrainParams, source: str) -> list[str]:
-    """A warning when the Random Terrain is not drawn from the Terrain panel's settings."""
-    panel = creature.creeper
-    # The panel's float32 values as the decimals shown, as the evolution is given them.
-    if all(getattr(used, f.name) == float(str(np.float32(getattr(panel, f.name))))
-           for f in dataclasses.fields(TerrainParams)):
-        return []
-    return [f"{creature.name}: warning: the random terrain is drawn from {source} (bump height "
-            f"{used.bump_height:g} m, bump length {used.bump_length:g} m, roughness "
-            f"{used.roughness:g}, slope {used.slope:g}°), not from the Terrain panel's"]
+def settings_warnings(creature, terrain: TerrainParams | None, physics: PhysicsParams,
+                      source: str) -> list[str]:
+    """Warnings for the replay's terrain (None: not a random terrain) and physics settings that
+    are not those the Terrain and Physics panels show."""
+    def differs(params):
+        # The panel's float32 values as the decimals shown, as the evolution is given them.
+        shown = {name: getattr(creature.creeper, name) for name in _PANEL_FIELDS[type(params)]}
+        return any(getattr(params, name) != (float(str(np.float32(v))) if isinstance(v, float)
+                                             else v) for name, v in shown.items())
+    out = []
+    if terrain is not None and differs(terrain):
+        out.append(f"{creature.name}: warning: the random terrain is drawn from {source} (bump "
+                   f"height {terrain.bump_height:g} m, bump length {terrain.bump_length:g} m, "
+                   f"roughness {terrain.roughness:g}, slope {terrain.slope:g}°), not from the "
+                   "Terrain panel's")
+    if differs(physics):
+        out.append(f"{creature.name}: warning: the physics follows {source} (gravity "
+                   f"{physics.gravity:g} m/s², drag {physics.drag:g} 1/s, self-collision "
+                   f"{'on' if physics.self_collision else 'off'}), not the Physics panel's")
+    return out
+
+
+_PANEL_FIELDS = {TerrainParams: [f.name for f in dataclasses.fields(TerrainParams)],
+                 PhysicsParams: ["gravity", "drag", "self_collision"]}
+"""The settings of each kind that the Evolve panel shows."""
 
 
 def bake_span(settings, scene) -> tuple[int, int, float]:
@@ -185,10 +200,10 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
     except ValueError as e:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
     terrain = bake_terrain(settings, terrain_params, creature, depsgraph)
-    if settings.ground == 'SEED':
-        warnings = warnings + terrain_warning(
-            creature, terrain_params, "the engine's defaults, as `simulate --seed` uses"
-            if random_seed is not None else "the settings its gait was evolved with")
+    warnings = warnings + settings_warnings(
+        creature, terrain_params if settings.ground == 'SEED' else None, physics,
+        "the engine's defaults, as `simulate --seed` uses" if random_seed is not None
+        else "the settings its gait was evolved with")
     try:
         check_under(terrain, model)
     except TerrainError as e:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import datetime
+import errno
 import os
 import re
 import secrets
@@ -21,8 +22,9 @@ import numpy as np
 
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, ResumeMismatch, SettingsError,
-                                    check_resume, settings_from_flags)
+                                    check_ground, check_resume, settings_from_flags)
 from ..creeper_addon.genome import model_hash
+from ..creeper_addon.terrain import TerrainError
 from . import graph, mesh_model
 from .bake import creature_poll
 from .evolve_process import EvolveProcess
@@ -88,6 +90,9 @@ def runs_root() -> str:
     addon = bpy.context.preferences.addons.get(ADDON_PACKAGE)
     chosen = addon.preferences.runs_folder if addon and addon.preferences else ""
     if chosen:
+        if chosen.startswith("//"):
+            raise OSError(errno.EINVAL, "a Runs Folder serves every .blend, so it cannot be "
+                                        "relative to one", chosen)
         path = os.path.abspath(os.path.expanduser(chosen))
         os.makedirs(path, exist_ok=True)
         return path
@@ -323,8 +328,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             return {'CANCELLED'}
         if not self.resume:
             try:
-                settings_from_flags(settings_flags(obj.creeper))
-            except SettingsError as e:
+                check_ground(model, settings_from_flags(settings_flags(obj.creeper)))
+            except (SettingsError, TerrainError) as e:
                 self.report({'ERROR'}, f"{obj.name}: {e}")
                 return {'CANCELLED'}
         run_dir = self._resume_dir(obj, model) if self.resume else self._new_dir(obj)

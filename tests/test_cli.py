@@ -127,8 +127,8 @@ def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):
                    "muscle 1 2\n")
     r = run("evolve", str(far), "--out", str(tmp_path / "far"))
     assert r.returncode == 2 and not (tmp_path / "far").exists()
-    assert ("random terrain (seed 0) covers x = -20 to 420 m, but the creature's points span "
-            "x = 4999.8 to 5000.2 m") in r.stderr
+    assert ("the random terrain covers x = -20 to 420 m, but the creature's points span "
+            "x = 4999.8 to 5000.2 m: draw it near x = 0") in r.stderr
 
 
 @pytest.mark.parametrize("command", [["simulate", BIPED, "--seconds", "0.1"],
@@ -148,6 +148,17 @@ def test_a_reader_that_closes_stdout_stops_the_command_quietly(command, tmp_path
     assert child.wait(timeout=60) == 130 and "Traceback" not in err and "Broken pipe" not in err
 
 
+@pytest.mark.parametrize("args", [["--population", "2.5"], ["--seconds", "0"]])
+def test_bad_input_with_stdout_gone_still_exits_2_and_says_why_on_stderr(args, tmp_path):
+    child = subprocess.Popen([sys.executable, "-m", "creeper_addon", "evolve", BIPED, "--out",
+                              str(tmp_path / "run"), "--json", *args], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    child.stdout.close()
+    err = child.stderr.read()
+    assert child.wait(timeout=60) == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
 def test_evolve_in_json_mode_reports_bad_arguments_as_an_event(tmp_path):
     """The add-on reads stdout's JSON lines: a run that never starts still says why there."""
     r = run("evolve", BIPED, "--out", str(tmp_path / "run"), "--json", "--population", "2.5")
@@ -156,7 +167,8 @@ def test_evolve_in_json_mode_reports_bad_arguments_as_an_event(tmp_path):
     assert event["event"] == "error" and "invalid int value: '2.5'" in event["message"]
 
 
-def test_simulate_stopped_by_sigterm_exits_130_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("stop", ["SIGTERM", "SIGINT"])
+def test_simulate_stopped_by_sigterm_exits_130_and_writes_nothing(tmp_path, stop):
     import signal
     import time
     out = tmp_path / "t.json"
@@ -164,7 +176,7 @@ def test_simulate_stopped_by_sigterm_exits_130_and_writes_nothing(tmp_path):
                               "--seconds", "3000", "--fps", "1", "--out", str(out)], cwd=ROOT,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)                # well past start-up, inside the simulation
-    child.send_signal(signal.SIGTERM)
+    child.send_signal(getattr(signal, stop))
     _, err = child.communicate(timeout=60)
     assert child.returncode == 130 and err.strip() == "stopped"
     assert list(tmp_path.iterdir()) == []

@@ -375,12 +375,17 @@ def alive(pid):
         return False
 
 
-def start_run(worm_file, out):
-    """An endless two-worker run in its own process group, once its first generation is in."""
-    args = [worm_file, "--out", out, "--population", 6, "--generations", 1000, "--seconds", 1.0,
-            "--hidden", 3, "--json", "--workers", 2]
-    proc = subprocess.Popen([*EVOLVE, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE,
+def launch(worm_file, out, seconds=1.0):
+    """An endless two-worker run in its own process group."""
+    args = [worm_file, "--out", out, "--population", 6, "--generations", 1000, "--seconds",
+            seconds, "--hidden", 3, "--json", "--workers", 2]
+    return subprocess.Popen([*EVOLVE, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def start_run(worm_file, out):
+    """launch's run, once its first generation is in."""
+    proc = launch(worm_file, out)
     for line in proc.stdout:
         if json.loads(line)["event"] == "generation":
             return proc
@@ -419,8 +424,8 @@ def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path)
     finally:
         end_group(proc)
     assert proc.returncode == 1
-    assert err.strip() == ("error: an evaluation worker died (exit code -9); resume with "
-                           "--resume")
+    assert err.strip() == ("error: an evaluation worker died (exit code -9); the run resumes "
+                           "from its checkpoint")
     assert json.loads(rest.splitlines()[-1])["event"] == "error"
     generation = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["generation"]
     p = cli(worm_file, "--out", tmp_path / "run", "--resume", "--generations", generation + 1)
@@ -429,14 +434,19 @@ def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path)
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killing_the_run_ends_its_workers(worm_file, tmp_path):
-    """kill -9 leaves the workers no parent to answer: they end, quietly."""
-    proc = start_run(worm_file, tmp_path / "run")
+    """kill -9 leaves the workers no parent to answer: they end at once, quietly, not after
+    the chunk they are evaluating (here 3 trials of 600 s: several seconds)."""
+    proc = launch(worm_file, tmp_path / "run", seconds=600)
     try:
+        deadline = time.monotonic() + 20
+        while len(children(proc.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
         workers = children(proc.pid)
         assert len(workers) == 2
+        time.sleep(0.3)                     # into the first generation's chunks
         proc.kill()
         proc.wait()
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 2
         while any(alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not any(alive(w) for w in workers)
@@ -567,3 +577,26 @@ def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd):
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
     assert "Traceback" not in capfd.readouterr().err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks; reads /proc")
+def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkeypatch):
+    """The stop waits, blocked, until every worker is forked, and is raised when the signal
+    mask comes back: the workers already started must not be left running."""
+    import multiprocessing.context
+    start = multiprocessing.context.ForkProcess.start
+
+    def start_then_stop(process):
+        start(process)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(multiprocessing.context.ForkProcess, "start", start_then_stop)
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    ev.StopSignal().install()
+    try:
+        with pytest.raises(ev.Stopped):
+            ev.Evaluator(worm, small(), workers=2)
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+    assert children(os.getpid()) == []

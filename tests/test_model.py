@@ -111,6 +111,9 @@ def test_unreadable_file_is_a_model_error(tmp_path):
         read_model(tmp_path / "latin1.txt")
     assert str(caught.value) == (f"{tmp_path / 'latin1.txt'}:2: not UTF-8 text (byte 0xe9): "
                                  "save the model as UTF-8")
+    (tmp_path / "mac.txt").write_bytes(b"point 0 1\rpoint 0 0\rline 0 1 # caf\xe9\r")
+    with pytest.raises(ModelError, match=r"mac.txt:3: not UTF-8 text"):
+        read_model(tmp_path / "mac.txt")
 
 
 def test_a_file_saved_by_windows_tools_reads_the_same(tmp_path):

@@ -563,15 +563,23 @@ def test_two_rendered_frames_show_the_creature_where_it_walked(best_json, tmp_pa
     assert abs((seen[last] - seen[first]) - expected_shift) < 0.4 * abs(expected_shift) + 3
 
 
-def test_a_random_terrain_not_drawn_from_the_panel_says_so(best_json, ext):
-    """The bake's random ground is the run's terrain, the one the gait evolved on: while the
-    Terrain panel shows those settings nothing is said, once it shows others a warning is."""
+def test_terrain_and_physics_not_the_panels_say_so(best_json, ext):
+    """The bake's random ground and physics are the run's, those the gait evolved with: while
+    the Terrain and Physics panels show those settings nothing is said, once they show others a
+    warning is."""
     bake_module = ext("operators.bake")
     creature = add_biped(best_json)
     settings, depsgraph = creature.creeper_bake, bpy.context.evaluated_depsgraph_get()
     settings.ground = 'SEED'
     assert not [w for w in bake_module.replay(creature, settings, depsgraph)["warnings"]
-                if "terrain" in w]
+                if "panel" in w]
+    creature.creeper.gravity = 1.62
+    run = bake_module.replay(creature, settings, depsgraph)
+    assert (f"{creature.name}: warning: the physics follows the settings its gait was evolved "
+            "with (gravity 9.81 m/s², drag 0.1 1/s, self-collision off), not the Physics "
+            "panel's") in run["warnings"]
+    assert run["physics"].gravity == 9.81
+    creature.creeper.gravity = 9.81
     creature.creeper.bump_height = 0.4
     run = bake_module.replay(creature, settings, depsgraph)
     assert (f"{creature.name}: warning: the random terrain is drawn from the settings its gait "

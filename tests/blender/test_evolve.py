@@ -10,10 +10,12 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 
 import bpy
 import numpy as np
 import pytest
+from mathutils import Matrix
 
 
 def tiny(obj, generations=2, **settings):
@@ -134,6 +136,15 @@ def test_settings_the_engine_would_refuse_start_nothing(walker, mesh_state):
     before = mesh_state(obj)
     with pytest.raises(RuntimeError, match=r"walker: elites \(7\) cannot exceed the population "
                                            r"\(6\)"):
+        bpy.ops.creeper.evolve()
+    assert mesh_state(obj) == before
+    # A creature drawn beyond the random terrain's end (420 m): the engine would refuse it.
+    obj.creeper.elites = 1
+    obj.data.transform(Matrix.Translation((1000.0, 0.0, 0.0)))
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="walker: the random terrain covers x = -20 to 420 m, "
+                                           "but the creature's points span x = 999.9 to 1000.5 m: "
+                                           "draw it near x = 0"):
         bpy.ops.creeper.evolve()
     assert mesh_state(obj) == before
 
@@ -484,6 +495,13 @@ def test_runs_go_to_the_runs_folder_chosen_in_the_preferences(walker, preference
     obj = bpy.context.active_object
     before = mesh_state(obj)
     with pytest.raises(RuntimeError, match="a file: cannot create the run folder: File exists"):
+        bpy.ops.creeper.evolve()
+    assert mesh_state(obj) == before
+    with warnings.catch_warnings():     # Blender 5 warns of the // itself, and keeps it
+        warnings.simplefilter("ignore")
+        preferences.runs_folder = "//runs"
+    with pytest.raises(RuntimeError, match="//runs: cannot create the run folder: a Runs Folder "
+                                           "serves every .blend, so it cannot be relative"):
         bpy.ops.creeper.evolve()
     assert mesh_state(obj) == before
 
