@@ -158,12 +158,14 @@ def _need(cond, where, message):
         raise GenomeError(f"{where}: {message}")
 
 
-def genes_from_list(values, where: str, expected: int | None = None) -> np.ndarray:
-    """Validate a JSON list of 16-bit codes (shared with checkpoints)."""
+def genes_from_list(values, where: str, expected: int | None = None,
+                    network: str = "the network") -> np.ndarray:
+    """Validate a JSON list of 16-bit codes (shared with checkpoints); `network` names what
+    needs `expected` of them."""
     _need(isinstance(values, list), where, "genes must be a list of whole numbers")
     if expected is not None:
         _need(len(values) == expected, where,
-              f"{len(values)} genes, but the network needs {expected} (truncated or edited?)")
+              f"{len(values)} genes, but {network} needs {expected} (truncated or edited?)")
     bad = next((i for i, v in enumerate(values) if not (whole_number(v) and 0 <= v <= CODE_MAX)), None)
     _need(bad is None, where, f"gene {bad} is {values[bad]!r}, not a code from 0 to {CODE_MAX}"
           if bad is not None else "")
@@ -196,7 +198,9 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     _check_settings(settings, where)
     expected = genome_length(input_count(info["points"], info["muscles"]), hidden,
                              info["muscles"])
-    genes = genes_from_list(d.get("genes"), where, expected)
+    genes = genes_from_list(d.get("genes"), where, expected,
+                            f"a network of {hidden} hidden neurons for its model's "
+                            f"{info['points']} points and {info['muscles']} muscles")
     genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
                     hidden=hidden, genes=genes,
                     fitness=None if fitness is None else float(fitness),

@@ -204,7 +204,9 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d.update(format="something-else"), "not a Creeper genome"),
     (lambda d: d.update(version=99), "version 99 is not supported"),
-    (lambda d: d["genes"].pop(), "but the network needs"),
+    (lambda d: d["genes"].pop(), "but a network of 6 hidden neurons for its model's 4 points "
+                                 "and 2 muscles needs"),
+    (lambda d: d["model"].update(points=99), "for its model's 99 points and 2 muscles needs 670"),
     (lambda d: d["genes"].__setitem__(3, 70000), "gene 3 is 70000"),
     (lambda d: d["genes"].__setitem__(0, -1), "gene 0 is -1"),
     (lambda d: d["genes"].__setitem__(5, 1.5), "gene 5 is 1.5"),
