@@ -1,11 +1,17 @@
 import signal
 import sys
 
+
+def _stopped(*_args):
+    print("stopped", file=sys.stderr)
+    sys.exit(130)
+
+
 # Guarded: worker processes started with "spawn" (macOS, Windows) import this module again.
 if __name__ == "__main__":
-    # Until the command installs its own handlers, a stop (during the imports, say) exits as a
-    # stop does, with 130.
+    # Until the command installs its own handlers, a stop (during the imports, say) ends it as
+    # any stop does.
     for stop in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(stop, lambda *_: sys.exit(130))
+        signal.signal(stop, _stopped)
     from .cli import main
     sys.exit(main())

@@ -14,6 +14,7 @@ generation), best.json (the champion of the latest generation, a genome file), f
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import multiprocessing
@@ -245,8 +246,37 @@ def _lost(process) -> BaseException:
     code = process.exitcode
     if -code in _STOP_SIGNALS:
         return Stopped()
-    return WorkerError(f"an evaluation worker died (exit code {code}); the run resumes from "
-                       "its checkpoint")
+    return WorkerError(f"an evaluation worker died (exit code {code}); the run can resume "
+                       "from its checkpoint")
+
+
+@contextlib.contextmanager
+def _stops_held():
+    """Hold SIGINT and SIGTERM back while workers are forked, and deliver them after.
+
+    Blocked, they cannot reach a forked worker before _worker_init gives it its own handlers
+    (the parent's raises Stopped: a stop in between printed a worker's traceback). Recorded by
+    a handler of their own, they cannot raise in the parent between a fork and the bookkeeping
+    after it either: another thread (--watch-stdin's, say) has them unblocked, and its signal
+    runs the main thread's handler at any moment. A recorded stop is handled on the way out."""
+    held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+            if hasattr(signal, "pthread_sigmask") else None)
+    main = threading.current_thread() is threading.main_thread()
+    arrived = []
+    handlers = {sig: signal.signal(sig, lambda signum, _: arrived.append(signum))
+                for sig in _STOP_SIGNALS} if main else {}
+    try:
+        yield
+    finally:
+        if held is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        for sig in arrived[:1]:
+            if callable(handlers[sig]):
+                handlers[sig](sig, None)
+            else:
+                signal.raise_signal(sig)
 
 
 class _Workers:
@@ -259,13 +289,8 @@ class _Workers:
         context = multiprocessing.get_context(
             "fork" if sys.platform.startswith("linux") else "spawn")
         self.processes, self.pipes = [], []
-        # A forked worker has the parent's stop handler, which raises Stopped, until
-        # _worker_init replaces it: a stop in between printed a worker's traceback. The stop
-        # signals wait, blocked, until the worker has its own handlers.
-        held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
-                if hasattr(signal, "pthread_sigmask") else None)
         try:
-            try:
+            with _stops_held():
                 for _ in range(count):
                     mine, theirs = context.Pipe()
                     process = context.Process(target=_worker_main, daemon=True,
@@ -275,12 +300,10 @@ class _Workers:
                     theirs.close()
                     self.processes.append(process)
                     self.pipes.append(mine)
-            finally:
-                if held is not None:
-                    signal.pthread_sigmask(signal.SIG_SETMASK, held)   # a stop raises here
         except BaseException as e:
             self.close()
-            if isinstance(e, OSError):      # fork out of memory, say: not the user's input
+            if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
+                # Fork out of memory, say: not the user's input. (A closed stdout stops.)
                 message = f"cannot start the evaluation workers: {e.strerror or e}"
                 raise WorkerError(message) from None
             raise
@@ -653,12 +676,12 @@ def _parse_flags(flags: list[str]):
     return parser.parse_args(["MODEL", "--out", "DIR", *flags])
 
 
-def check_ground(model: Model, settings: EvolveSettings) -> None:
+def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
     """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
-    reaches under the whole creature as drawn."""
+    reaches under the whole creature as drawn; `near` says where to draw it instead."""
     ground = random_terrain(settings.terrain, 0)
     check_under(Terrain(ground.points, source="the random terrain"), model,
-                "draw it near x = 0, where every trial's terrain starts level")
+                f"draw it near {near}, where every trial's terrain starts level")
 
 
 def settings_from_flags(flags: list[str]) -> EvolveSettings:

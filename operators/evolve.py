@@ -328,7 +328,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             return {'CANCELLED'}
         if not self.resume:
             try:
-                check_ground(model, settings_from_flags(settings_flags(obj.creeper)))
+                check_ground(model, settings_from_flags(settings_flags(obj.creeper)),
+                             near="the object's origin")
             except (SettingsError, TerrainError) as e:
                 self.report({'ERROR'}, f"{obj.name}: {e}")
                 return {'CANCELLED'}

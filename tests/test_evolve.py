@@ -424,8 +424,8 @@ def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path)
     finally:
         end_group(proc)
     assert proc.returncode == 1
-    assert err.strip() == ("error: an evaluation worker died (exit code -9); the run resumes "
-                           "from its checkpoint")
+    assert err.strip() == ("error: an evaluation worker died (exit code -9); the run can "
+                           "resume from its checkpoint")
     assert json.loads(rest.splitlines()[-1])["event"] == "error"
     generation = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["generation"]
     p = cli(worm_file, "--out", tmp_path / "run", "--resume", "--generations", generation + 1)
@@ -581,22 +581,31 @@ def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks; reads /proc")
 def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkeypatch):
-    """The stop waits, blocked, until every worker is forked, and is raised when the signal
-    mask comes back: the workers already started must not be left running."""
+    """A stop sent while workers are forked must end those already started. Another thread is
+    running, as --watch-stdin's is, so the signal may reach it, and Python then runs the main
+    thread's handler at any moment, also between a fork and its bookkeeping."""
     import multiprocessing.context
-    start = multiprocessing.context.ForkProcess.start
+    import threading
+    start, forked = multiprocessing.context.ForkProcess.start, []
 
     def start_then_stop(process):
         start(process)
-        os.kill(os.getpid(), signal.SIGTERM)
+        forked.append(process.pid)
+        signal.pthread_kill(thread.ident, signal.SIGTERM)   # it has the signal unblocked
+        time.sleep(0.05)        # Python runs the handler here, in the main thread, right after
 
     monkeypatch.setattr(multiprocessing.context.ForkProcess, "start", start_then_stop)
+    bystander = threading.Event()
+    thread = threading.Thread(target=bystander.wait, daemon=True)
+    thread.start()
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     ev.StopSignal().install()
     try:
-        with pytest.raises(ev.Stopped):
+        with pytest.raises(ev.Stopped) as caught:     # kept: its frames must not keep workers
             ev.Evaluator(worm, small(), workers=2)
+        assert forked and not any(alive(pid) for pid in forked)
+        assert caught.value is not None
     finally:
+        bystander.set()
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
-    assert children(os.getpid()) == []

@@ -144,7 +144,7 @@ def test_settings_the_engine_would_refuse_start_nothing(walker, mesh_state):
     before = mesh_state(obj)
     with pytest.raises(RuntimeError, match="walker: the random terrain covers x = -20 to 420 m, "
                                            "but the creature's points span x = 999.9 to 1000.5 m: "
-                                           "draw it near x = 0"):
+                                           "draw it near the object's origin"):
         bpy.ops.creeper.evolve()
     assert mesh_state(obj) == before
 
