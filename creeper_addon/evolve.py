@@ -231,7 +231,8 @@ def _worker_main(pipe, parent_ends, parent: int, model, settings_dict) -> None:
 
 def _end_with(parent: int) -> None:
     """A daemon thread that ends this worker as soon as its parent is gone (killed with -9,
-    say), rather than after the chunk it is evaluating, which can take minutes."""
+    say), rather than after the chunk it is evaluating, which can take minutes. (On Windows
+    getppid keeps the dead parent's id: there the worker ends at its next read of its pipe.)"""
     def watch():
         while os.getppid() == parent:
             time.sleep(0.2)
