@@ -120,6 +120,9 @@ def _column(values, n, default, dtype):
 # --- the text format -------------------------------------------------------------------------
 
 _ARITY = {"name": (1, None), "point": (2, 3), "line": (2, 3), "muscle": (2, 3)}
+_LINE_END = re.compile(r"\r\n|\r|\n")
+r"""Lines end at \n, \r\n or \r only: str.splitlines also breaks at \f, \v and Unicode's
+separators, which miscounted lines and cut comments."""
 
 
 def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]:
@@ -131,9 +134,7 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
     points, masses, point_lineno = [], [], []
     lines, rigidity, muscle, line_lineno = [], [], [], []
     last_lineno = 0
-    # Lines end at \n, \r\n or \r only: str.splitlines also breaks at \f, \v and Unicode's
-    # separators, which miscounted lines and cut comments.
-    rows = re.split(r"\r\n|\r|\n", text)
+    rows = _LINE_END.split(text)
     if rows[-1] == "":
         rows.pop()      # after the last line's end
     for lineno, raw in enumerate(rows, start=1):
@@ -189,7 +190,7 @@ def read_model(path) -> tuple[Model, list[str]]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        line = len(re.split(rb"\r\n|\r|\n", data[:e.start]))    # as parse_model counts
+        line = len(_LINE_END.split(data[:e.start].decode("utf-8-sig")))  # valid up to there
         raise ModelError(f"not UTF-8 text (byte 0x{data[e.start]:02x}): save the model as UTF-8",
                          where=f"{path}:{line}") from None
     return parse_model(text, path)
@@ -253,6 +254,7 @@ MAX_COORDINATE = 1e4
 MIN_MASS, MAX_MASS = 1e-6, 1e6
 """kg: masses beyond these are refused; eq. 3 shares a line's correction by inverse mass, and a
 mass of 1e-320 has an infinite one."""
+
 
 def validate_model(model: Model, end_lineno: int = 0) -> list[str]:
     """Check that the model can be simulated; raise ModelError or return warnings.
