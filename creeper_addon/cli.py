@@ -121,11 +121,7 @@ def main(argv=None) -> int:
     except BadInput as e:
         print(str(e), file=sys.stderr)
         if argv[:1] == ["evolve"] and "--json" in argv:
-            # A program reading evolve's JSON lines learns why it never started.
-            try:
-                print(json.dumps({"event": "error", "message": str(e)}), flush=True)
-            except BrokenPipeError:
-                silence_stdout()
+            print_error_event(str(e))   # a program reading the JSON lines learns why it never ran
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("stopped", file=sys.stderr)
@@ -138,6 +134,15 @@ def main(argv=None) -> int:
 def silence_stdout() -> None:
     """Point stdout at the null device: Python's own flush of it at exit would fail again."""
     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def print_error_event(message: str) -> None:
+    """evolve --json's `error` event, after the message went to stderr: if stdout's reader has
+    gone, stderr has said it all."""
+    try:
+        print(json.dumps({"event": "error", "message": message}), flush=True)
+    except BrokenPipeError:
+        silence_stdout()
 
 
 def _load_model(path):
@@ -215,7 +220,7 @@ def cmd_simulate(args) -> int:
 
 def _check_writable(path) -> None:
     """BadInput now, rather than after the simulation, for a TRAJ file that cannot be written."""
-    folder = os.path.dirname(os.path.abspath(path)) if path else ""
+    folder = os.path.dirname(os.path.abspath(path))
     problem = ("the name is empty" if not path.strip() else
                "it is a folder" if os.path.isdir(path) else
                f"there is no folder {folder}" if not os.path.isdir(folder) else

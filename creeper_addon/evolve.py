@@ -758,11 +758,8 @@ class _Output:
     def error(self, message: str) -> None:
         print(f"error: {message}", file=sys.stderr, flush=True)
         if self.as_json:
-            try:
-                print(json.dumps({"event": "error", "message": message}), flush=True)
-            except BrokenPipeError:
-                from .cli import silence_stdout
-                silence_stdout()    # nobody reads stdout any more; stderr has said it
+            from .cli import print_error_event
+            print_error_event(message)
 
 
 def _clock(seconds: float) -> str:
