@@ -33,8 +33,8 @@ from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
-from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, metres_per_unit,
-                         model_from_object)
+from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, decimal,
+                         metres_per_unit, model_from_object)
 
 BAKE_OF = "creeper_bake_of"
 LAST_FRAME = bpy.types.Scene.bl_rna.properties["frame_end"].hard_max
@@ -138,11 +138,15 @@ def settings_warnings(creature, terrain: TerrainParams | None, physics: PhysicsP
                       source: str) -> list[str]:
     """Warnings for the replay's terrain (None: not a random terrain) and physics settings that
     are not those the Terrain and Physics panels show."""
+    panel = creature.creeper
+
     def differs(params):
-        # The panel's float32 values as the decimals shown, as the evolution is given them.
-        shown = {name: getattr(creature.creeper, name) for name in _PANEL_FIELDS[type(params)]}
-        return any(getattr(params, name) != (float(str(np.float32(v))) if isinstance(v, float)
-                                             else v) for name, v in shown.items())
+        # The fields the panel has, its float32 values as the decimals shown, as the evolution
+        # is given them.
+        shown = {f.name: getattr(panel, f.name) for f in dataclasses.fields(params)
+                 if f.name in panel.bl_rna.properties}
+        return any(getattr(params, name) != (decimal(v) if isinstance(v, float) else v)
+                   for name, v in shown.items())
     out = []
     if terrain is not None and differs(terrain):
         out.append(f"{creature.name}: warning: the random terrain is drawn from {source} (bump "
@@ -154,11 +158,6 @@ def settings_warnings(creature, terrain: TerrainParams | None, physics: PhysicsP
                    f"{physics.gravity:g} m/s², drag {physics.drag:g} 1/s, self-collision "
                    f"{'on' if physics.self_collision else 'off'}), not the Physics panel's")
     return out
-
-
-_PANEL_FIELDS = {TerrainParams: [f.name for f in dataclasses.fields(TerrainParams)],
-                 PhysicsParams: ["gravity", "drag", "self_collision"]}
-"""The settings of each kind that the Evolve panel shows."""
 
 
 def bake_span(settings, scene) -> tuple[int, int, float]:

@@ -81,8 +81,7 @@ def metres_per_unit() -> float:
     Blender itself ignores the scale). The engine works in metres; meshes, bakes and previews are
     in Blender units."""
     units = bpy.context.scene.unit_settings
-    # The property is a float32: 0.01 reads back as 0.009999999776; take the decimal typed.
-    return float(np.float32(units.scale_length).astype(str)) if units.system != 'NONE' else 1.0
+    return decimal(units.scale_length) if units.system != 'NONE' else 1.0
 
 
 def model_name(obj) -> str:
@@ -179,6 +178,12 @@ def _read_attribute(obj, mesh, name, n_vertices, n_edges):
     values = np.empty(n, dtype=dtype)
     attribute.data.foreach_get("value", values)
     return values
+
+
+def decimal(value_f32) -> float:
+    """A float property's value (32 bits: 0.01 reads back as 0.009999999776) as the shortest
+    decimal that gives the same float32: the number typed and shown (see _exact)."""
+    return float(_exact(value_f32))
 
 
 def _exact(values_f32) -> np.ndarray:

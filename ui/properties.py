@@ -5,7 +5,8 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..creeper_addon.evolve import EvolveSettings
+from ..creeper_addon.evolve import MAX_ENERGY_WEIGHT, EvolveSettings
+from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH
 from ..operators.evolve import PRESETS, SETTINGS_FLAGS
 
 _DEFAULT = EvolveSettings()
@@ -40,8 +41,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Seconds per Trial", default=_DEFAULT.seconds, min=0.5, soft_max=120.0, unit='TIME_ABSOLUTE',
         description="Simulated seconds each individual walks to earn its fitness (paper: 30 s)")
     energy_weight: FloatProperty(
-        name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, max=1000.0, soft_max=0.1,
-        precision=4,
+        name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, max=MAX_ENERGY_WEIGHT,
+        soft_max=0.1, precision=4,
         description="w_e of eq. 14: fitness = distance walked - w_e x the summed change of "
                     "the muscle outputs")
     fall_angle: FloatProperty(
@@ -50,10 +51,12 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                     "fallen (so has one whose upper half touches the ground); its trial then "
                     "counts the distance up to the fall (0: no fall rule)")
     bump_height: FloatProperty(
-        name="Bump Height", default=_TERRAIN.bump_height, min=0.0, max=100.0, soft_max=0.5,
+        name="Bump Height", default=_TERRAIN.bump_height, min=0.0, max=MAX_BUMP_HEIGHT,
+        soft_max=0.5,
         description="Typical height of the random terrain's bumps, in metres")
     bump_length: FloatProperty(
-        name="Bump Length", default=_TERRAIN.bump_length, min=0.1, max=1e4, soft_max=10.0,
+        name="Bump Length", default=_TERRAIN.bump_length, min=0.1, max=MAX_BUMP_LENGTH,
+        soft_max=10.0,
         description="Typical distance between the terrain's bumps, in metres")
     roughness: FloatProperty(
         name="Roughness", default=_TERRAIN.roughness, min=0.0, max=1.0, subtype='FACTOR',
