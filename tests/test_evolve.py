@@ -353,26 +353,27 @@ def test_stop_exits_130_with_a_resumable_checkpoint(worm_file, tmp_path, how):
     assert p.returncode == 0, p.stderr
 
 
-def children(pid):
-    """Pids of the live processes whose parent is `pid` (Linux's /proc)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            found.append(int(entry))
-    return found
+def _state_and_parent(pid):
+    """(state letter, parent pid) of a process from Linux's /proc, None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            state, parent = f.read().rsplit(")", 1)[1].split()[:2]
+    except (OSError, IndexError, ValueError):
+        return None
+    return state, int(parent)
 
 
 def alive(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+    found = _state_and_parent(pid)
+    return found is not None and found[0] != "Z"
+
+
+def children(pid):
+    """Pids of the live processes whose parent is `pid`."""
+    stats = {int(entry): _state_and_parent(entry) for entry in os.listdir("/proc")
+             if entry.isdigit()}
+    return [child for child, stat in stats.items()
+            if stat is not None and stat[0] != "Z" and stat[1] == pid]
 
 
 def launch(worm_file, out, seconds=1.0):
