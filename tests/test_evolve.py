@@ -555,33 +555,36 @@ def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp
     assert "is a file, not a folder" in capsys.readouterr().err
 
 
-def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd):
+@pytest.fixture
+def stop_signal():
+    """evolve's stop handlers in this process, as the command installs them, for one test."""
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    ev.StopSignal().install()
+    yield
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
+
+
+def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd, stop_signal):
     """A forked worker runs the parent's stop handler until _worker_init replaces it; a pool
     ended in that window (a run of 0 generations, or a stop at once) must not make a worker
     print a traceback. The window is widened here to half a second."""
-    import signal
-    import time
     started = ev._worker_init
 
     def slow_init(*args):
         time.sleep(0.5)
-        started(*args)
+        return started(*args)
 
     monkeypatch.setattr(ev, "_worker_init", slow_init)
-    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    ev.StopSignal().install()
-    try:
-        evaluator = ev.Evaluator(worm, small(), workers=2)
-        time.sleep(0.1)
-        evaluator.close()
-    finally:
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
+    evaluator = ev.Evaluator(worm, small(), workers=2)
+    time.sleep(0.1)
+    evaluator.close()
     assert "Traceback" not in capfd.readouterr().err
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks; reads /proc")
-def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkeypatch):
+def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkeypatch,
+                                                                  stop_signal):
     """A stop sent while workers are forked must end those already started. Another thread is
     running, as --watch-stdin's is, so the signal may reach it, and Python then runs the main
     thread's handler at any moment, also between a fork and its bookkeeping."""
@@ -599,8 +602,6 @@ def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkey
     bystander = threading.Event()
     thread = threading.Thread(target=bystander.wait, daemon=True)
     thread.start()
-    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    ev.StopSignal().install()
     try:
         with pytest.raises(ev.Stopped) as caught:     # kept: its frames must not keep workers
             ev.Evaluator(worm, small(), workers=2)
@@ -608,5 +609,3 @@ def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkey
         assert caught.value is not None
     finally:
         bystander.set()
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
