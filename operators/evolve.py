@@ -33,6 +33,7 @@ ADDON_PACKAGE = __package__.rpartition(".")[0]
 ENGINE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODEL_FILE = "model.txt"
 CHECKPOINT_FILE = "checkpoint.json"
+HISTORY_FILE = "history.json"
 TIMER_SECONDS = 0.25
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
@@ -221,6 +222,9 @@ def _apply(run: Run, event: dict) -> None:
     if kind == "exit":
         _runs.pop(run.object_uid, None)
         if obj is not None:
+            # A run killed after its checkpoint but before its event: the folder is ahead.
+            if os.path.isfile(os.path.join(run.run_dir, HISTORY_FILE)):
+                _load_results(obj, run)
             _finish(run, obj.creeper, event)
         return
     if obj is None:
@@ -251,7 +255,7 @@ def _load_results(obj, run: Run) -> None:
     """The run folder's best genome and history into the object; best and mean of the latest
     generation from that history, so a resumed run shows its checkpoint's numbers."""
     settings = obj.creeper
-    for name, prop in (("best.json", "best_genome"), ("history.json", "history")):
+    for name, prop in (("best.json", "best_genome"), (HISTORY_FILE, "history")):
         try:
             with open(os.path.join(run.run_dir, name), encoding="utf-8") as f:
                 setattr(settings, prop, f.read())
@@ -259,6 +263,7 @@ def _load_results(obj, run: Run) -> None:
             pass
     fitness = graph.history_fitness(settings)
     if fitness:
+        run.generation = settings.generation = len(fitness)
         run.best = settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
     graph.update_graph(obj, fitness)

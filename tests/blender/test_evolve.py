@@ -566,13 +566,21 @@ def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evol
     run = _long_run(evolve_module, obj)
     while obj.creeper.generation < 1:
         evolve_module.pump(run, timeout=1.0)
+    # Killed as soon as a checkpoint lands, likely before its generation event is printed.
+    checkpoint = os.path.join(run.run_dir, evolve_module.CHECKPOINT_FILE)
+    written, deadline = os.stat(checkpoint).st_mtime_ns, time.monotonic() + 60
+    while os.stat(checkpoint).st_mtime_ns == written:
+        assert time.monotonic() < deadline
     os.kill(run.process.process.pid, signal.SIGKILL)
     while evolve_module.pump(run, timeout=0.5):
         pass
     s = obj.creeper
     assert s.status == 'ERROR'
     assert s.message.startswith(f"Evolution failed (exit code {-signal.SIGKILL})")
+    with open(checkpoint, encoding="utf-8") as f:
+        assert s.generation == json.load(f)["generation"]
     reached = json.loads(s.history)["fitness"]
+    assert len(reached) == s.generation
     s.generations = len(reached) + 1
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert s.status == 'DONE' and s.generation == len(reached) + 1
