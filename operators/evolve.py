@@ -222,9 +222,7 @@ def _apply(run: Run, event: dict) -> None:
     if kind == "exit":
         _runs.pop(run.object_uid, None)
         if obj is not None:
-            # A run killed after its checkpoint but before its event: the folder is ahead.
-            if os.path.isfile(os.path.join(run.run_dir, HISTORY_FILE)):
-                _load_results(obj, run)
+            _load_results(obj, run.run_dir)   # killed after a checkpoint, before its event
             _finish(run, obj.creeper, event)
         return
     if obj is None:
@@ -240,7 +238,8 @@ def _apply(run: Run, event: dict) -> None:
         settings.elapsed = float(event.get("elapsed", 0.0))
         run.eta = settings.eta = float(event.get("eta", 0.0))
         if run.generation:
-            _load_results(obj, run)
+            _load_results(obj, run.run_dir)
+            run.generation, run.best = settings.generation, settings.best
         if kind == "generation" and bpy.app.background:
             # blender -b: a line per generation, as `evolve` prints in a terminal.
             print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
@@ -251,20 +250,24 @@ def _apply(run: Run, event: dict) -> None:
         settings.status = 'STOPPED'
 
 
-def _load_results(obj, run: Run) -> None:
-    """The run folder's best genome and history into the object; best and mean of the latest
-    generation from that history, so a resumed run shows its checkpoint's numbers."""
+def _load_results(obj, run_dir: str) -> None:
+    """The run folder's best genome and history into the object, if it has them yet; the
+    generation, best and mean from that history. The folder can be ahead of the object's saved
+    numbers (a resumed run, a run killed before its last event, a file saved mid-run), and it is
+    what Resume goes on from."""
+    if not run_dir or not os.path.isfile(os.path.join(run_dir, HISTORY_FILE)):
+        return
     settings = obj.creeper
     for name, prop in (("best.json", "best_genome"), (HISTORY_FILE, "history")):
         try:
-            with open(os.path.join(run.run_dir, name), encoding="utf-8") as f:
+            with open(os.path.join(run_dir, name), encoding="utf-8") as f:
                 setattr(settings, prop, f.read())
         except OSError:
             pass
     fitness = graph.history_fitness(settings)
     if fitness:
-        run.generation = settings.generation = len(fitness)
-        run.best = settings.best = float(fitness[-1].max())
+        settings.generation = len(fitness)
+        settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
     graph.update_graph(obj, fitness)
 
@@ -529,6 +532,7 @@ def _mark_interrupted(obj) -> None:
     """A creature that says RUNNING with no run of ours: that process is gone."""
     settings = obj.creeper
     if settings.status == 'RUNNING' and run_of(obj) is None:
+        _load_results(obj, settings.run_dir)
         settings.status = 'INTERRUPTED'
         settings.message = f"Interrupted after generation {settings.generation}"
 

@@ -530,7 +530,12 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
     blend = str(tmp_path / "busy.blend")
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     saved_generation = obj.creeper.generation
+    while obj.creeper.generation == saved_generation:
+        evolve_module.pump(run, timeout=1.0)
     evolve_module.stop_all()
+    with open(os.path.join(obj.creeper.run_dir, evolve_module.CHECKPOINT_FILE),
+              encoding="utf-8") as f:
+        reached = json.load(f)["generation"]
 
     body = """
     bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
@@ -543,10 +548,10 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
     print(json.dumps({"reopened": reopened, "after": [s.status, s.generation]}))
     """
     out = _fresh_blender(installed, body, blend)
-    assert out["reopened"] == ['INTERRUPTED', f"Interrupted after generation {saved_generation}",
-                               saved_generation]
-    # The checkpoint may be ahead of the saved file: Resume continues from the checkpoint.
-    assert out["after"] == ['DONE', saved_generation + 20]
+    # The run went on after the save: the creature shows its checkpoint, where Resume goes on.
+    assert reached > saved_generation
+    assert out["reopened"] == ['INTERRUPTED', f"Interrupted after generation {reached}", reached]
+    assert out["after"] == ['DONE', reached + 20]
 
 
 def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
