@@ -44,8 +44,13 @@ def write_text_atomic(path, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def json_text(obj) -> str:
+    """A JSON file's text as this engine writes it."""
+    return json.dumps(obj, separators=(",", ":")) + "\n"
+
+
 def write_json_atomic(path, obj) -> None:
-    write_text_atomic(path, json.dumps(obj, separators=(",", ":")) + "\n")
+    write_text_atomic(path, json_text(obj))
 
 
 class JsonFileError(ValueError):

@@ -22,7 +22,9 @@ import numpy as np
 
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, ResumeMismatch, SettingsError,
-                                    check_ground, check_resume, settings_from_flags)
+                                    check_ground, check_resume, load_checkpoint,
+                                    settings_from_flags)
+from ..creeper_addon.fileio import json_text
 from ..creeper_addon.genome import model_hash
 from ..creeper_addon.terrain import TerrainError
 from . import graph, mesh_model
@@ -33,7 +35,6 @@ ADDON_PACKAGE = __package__.rpartition(".")[0]
 ENGINE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODEL_FILE = "model.txt"
 CHECKPOINT_FILE = "checkpoint.json"
-HISTORY_FILE = "history.json"
 TIMER_SECONDS = 0.25
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
@@ -208,6 +209,9 @@ def pump(run: Run, timeout: float = 0.0) -> bool:
     if events:
         obj = run.find_object()
         if obj is not None:
+            if run.generation and _runs.get(run.object_uid) is run:
+                _load_results(obj, run.run_dir)   # once for all the events that came
+                run.generation, run.best = obj.creeper.generation, obj.creeper.best
             _remember(obj)
         _redraw_all()
     return _runs.get(run.object_uid) is run
@@ -237,9 +241,7 @@ def _apply(run: Run, event: dict) -> None:
                                                                      run.generations))
         settings.elapsed = float(event.get("elapsed", 0.0))
         run.eta = settings.eta = float(event.get("eta", 0.0))
-        if run.generation:
-            _load_results(obj, run.run_dir)
-            run.generation, run.best = settings.generation, settings.best
+        run.best = float(event.get("best", run.best))
         if kind == "generation" and bpy.app.background:
             # blender -b: a line per generation, as `evolve` prints in a terminal.
             print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
@@ -251,19 +253,24 @@ def _apply(run: Run, event: dict) -> None:
 
 
 def _load_results(obj, run_dir: str) -> None:
-    """The run folder's best genome and history into the object, if it has them yet; the
-    generation, best and mean from that history. The folder can be ahead of the object's saved
-    numbers (a resumed run, a run killed before its last event, a file saved mid-run), and it is
-    what Resume goes on from."""
-    if not run_dir or not os.path.isfile(os.path.join(run_dir, HISTORY_FILE)):
+    """The results of the run folder's checkpoint into the object, once it has some: best
+    genome, history, and the generation, best and mean from that history. The folder can be ahead
+    of the object (a resumed run, a run killed before its last event, a file saved mid-run), and
+    its checkpoint is where Resume goes on from: not history.json and best.json, which are written
+    before it and so can be a generation ahead of it."""
+    if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
         return
+    try:
+        model, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
+        checkpoint = load_checkpoint(os.path.join(run_dir, CHECKPOINT_FILE), model)
+    except (engine_model.ModelError, CheckpointError):
+        return      # Resume says what is wrong with the folder
+    genome = checkpoint.best_genome()
+    if genome is None:
+        return      # a new run keeps the previous gait until its first generation
     settings = obj.creeper
-    for name, prop in (("best.json", "best_genome"), (HISTORY_FILE, "history")):
-        try:
-            with open(os.path.join(run_dir, name), encoding="utf-8") as f:
-                setattr(settings, prop, f.read())
-        except OSError:
-            pass
+    settings.best_genome = json_text(genome.to_dict())
+    settings.history = json_text(checkpoint.history_dict())
     fitness = graph.history_fitness(settings)
     if fitness:
         settings.generation = len(fitness)

@@ -161,7 +161,8 @@ def test_a_new_run_keeps_the_previous_gait_until_its_first_generation(walker, ev
     while obj.creeper.generation < 1:
         assert time.monotonic() < deadline
         evolve_module.pump(run, timeout=0.5)
-    assert obj.creeper.best_genome != kept[0] and len(json.loads(obj.creeper.history)["fitness"]) == 1
+    assert obj.creeper.best_genome != kept[0]
+    assert len(json.loads(obj.creeper.history)["fitness"]) == obj.creeper.generation >= 1
     bpy.ops.creeper.evolve_stop()
     while evolve_module.pump(run, timeout=0.5):
         assert time.monotonic() < deadline
@@ -573,8 +574,9 @@ def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evol
         evolve_module.pump(run, timeout=1.0)
     # Killed as soon as a checkpoint lands, likely before its generation event is printed.
     checkpoint = os.path.join(run.run_dir, evolve_module.CHECKPOINT_FILE)
-    written, deadline = os.stat(checkpoint).st_mtime_ns, time.monotonic() + 60
-    while os.stat(checkpoint).st_mtime_ns == written:
+    # Each atomic write is a new file: a new inode, whatever the clock's resolution.
+    written, deadline = os.stat(checkpoint).st_ino, time.monotonic() + 60
+    while os.stat(checkpoint).st_ino == written:
         assert time.monotonic() < deadline
     os.kill(run.process.process.pid, signal.SIGKILL)
     while evolve_module.pump(run, timeout=0.5):
