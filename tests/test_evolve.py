@@ -302,7 +302,8 @@ def test_an_overwritten_run_keeps_nothing_of_the_old_one(worm_file, tmp_path):
 
 
 def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
-    args = ["--population", 6, "--generations", 6, "--seconds", 1.0, "--hidden", 3,
+    # Generations enough that the kill at generation 2 lands mid-run even after a stall.
+    args = ["--population", 6, "--generations", 30, "--seconds", 1.0, "--hidden", 3,
             "--seed", 9, "--json"]
     whole = tmp_path / "whole"
     assert cli(worm_file, "--out", whole, *args).returncode == 0
@@ -314,7 +315,7 @@ def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
             break
     proc.kill()
     proc.wait()
-    assert json.loads((broken / "checkpoint.json").read_text())["generation"] < 6
+    assert json.loads((broken / "checkpoint.json").read_text())["generation"] < 30
     p = cli(worm_file, "--out", broken, "--resume", "--json")
     assert p.returncode == 0, p.stderr
     assert (json.loads((broken / "checkpoint.json").read_text())
