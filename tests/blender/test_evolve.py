@@ -567,17 +567,23 @@ def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
     assert run.process.process.returncode == 130
 
 
+def _next_checkpoint(evolve_module, run, deadline):
+    """Wait for the run's next checkpoint to land; its path."""
+    checkpoint = os.path.join(run.run_dir, evolve_module.CHECKPOINT_FILE)
+    # Each atomic write is a new file: a new inode, whatever the clock's resolution.
+    written = os.stat(checkpoint).st_ino
+    while os.stat(checkpoint).st_ino == written:
+        assert time.monotonic() < deadline
+    return checkpoint
+
+
 def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evolve_module):
     obj = walker()
     run = _long_run(evolve_module, obj)
     while obj.creeper.generation < 1:
         evolve_module.pump(run, timeout=1.0)
     # Killed as soon as a checkpoint lands, likely before its generation event is printed.
-    checkpoint = os.path.join(run.run_dir, evolve_module.CHECKPOINT_FILE)
-    # Each atomic write is a new file: a new inode, whatever the clock's resolution.
-    written, deadline = os.stat(checkpoint).st_ino, time.monotonic() + 60
-    while os.stat(checkpoint).st_ino == written:
-        assert time.monotonic() < deadline
+    checkpoint = _next_checkpoint(evolve_module, run, time.monotonic() + 60)
     os.kill(run.process.process.pid, signal.SIGKILL)
     while evolve_module.pump(run, timeout=0.5):
         pass
@@ -652,16 +658,23 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
 def test_undoing_the_deletion_of_an_evolving_creature_brings_it_back_interrupted(walker,
                                                                                 evolve_module):
     busy, run, deadline = _evolving_after_an_undo_step(walker, evolve_module)
+    shown = busy.creeper.generation
     bpy.data.objects.remove(busy)
     bpy.ops.ed.undo_push(message="Delete")
+    # The run gets a generation further before it learns that its creature is gone.
+    checkpoint = _next_checkpoint(evolve_module, run, deadline)
     while evolve_module.pump(run, timeout=0.5):      # the run stops: its creature is gone
         assert time.monotonic() < deadline
+    with open(checkpoint, encoding="utf-8") as f:
+        reached = json.load(f)["generation"]
 
     assert bpy.ops.ed.undo() == {'FINISHED'}
     busy = bpy.data.objects["busy"]
-    assert busy.creeper.status == 'INTERRUPTED' and busy.creeper.generation >= 1
+    # It shows its checkpoint, where Resume goes on, not the generation it last heard of.
+    assert reached > shown
+    assert busy.creeper.status == 'INTERRUPTED' and busy.creeper.generation == reached
+    assert busy.creeper.message == f"Interrupted after generation {reached}"
     bpy.context.view_layer.objects.active = busy
-    # The checkpoint may be a generation ahead of what reached the creature before it went.
-    tiny(busy, generations=busy.creeper.generation + 3)
+    tiny(busy, generations=reached + 3)
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
     assert busy.creeper.status == 'DONE'
