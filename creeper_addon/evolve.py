@@ -471,7 +471,7 @@ class Run:
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = d.get("rng")
-        except (TypeError, ValueError, KeyError) as e:
+        except (TypeError, ValueError, KeyError, OverflowError) as e:
             raise CheckpointError(f"{where}: bad random generator state ({e})") from None
         best = d.get("best")
         if generation:

@@ -510,7 +510,8 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     one_line_error(cli(worm_file, "--out", out, "--resume"), "genome 1", "gene 0 is 1048576")
     for edit, message in ((lambda d: d["best"].update(fitness="nan"), "needs a finite fitness"),
                           (lambda d: d["history"][0].__setitem__(2, float("inf")),
-                           "history of generation 0 must list 4 finite numbers")):
+                           "history of generation 0 must list 4 finite numbers"),
+                          (lambda d: d["rng"].update(uinteger=-1), "bad random generator state")):
         d = json.loads(good)
         edit(d)
         ckpt.write_text(json.dumps(d))
