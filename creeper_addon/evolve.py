@@ -410,6 +410,13 @@ class Run:
                                         s.elites)
         self.generation += 1
 
+    def finished(self) -> bool:
+        """True once the run has all its generations or has reached its target fitness."""
+        s = self.settings
+        return self.generation >= s.generations or (
+            s.target_fitness is not None and bool(self.history)
+            and float(self.history[-1].max()) >= s.target_fitness)
+
     def best_genome(self):
         if self.best is None:
             return None
@@ -559,7 +566,7 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
         stop.check()
     started, first = time.monotonic(), run.generation
     with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
-        while run.generation < s.generations and not _reached(run, s.target_fitness):
+        while not run.finished():
             fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
             stop.writing = True
             run.advance(fitness)
@@ -575,10 +582,6 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
                     "fitness": fitness.tolist()})
             stop.check()
     return run
-
-
-def _reached(run: Run, target) -> bool:
-    return target is not None and bool(run.history) and float(run.history[-1].max()) >= target
 
 
 # --- the command line ------------------------------------------------------------------------

@@ -252,23 +252,25 @@ def _apply(run: Run, event: dict) -> None:
         settings.status = 'STOPPED'
 
 
-def _load_results(obj, run_dir: str) -> None:
+def _load_results(obj, run_dir: str):
     """The results of the run folder's checkpoint into the object, once it has some: best
-    genome, history, and the generation, best and mean from that history. The folder can be ahead
-    of the object (a resumed run, a run killed before its last event, a file saved mid-run), and
-    its checkpoint is where Resume goes on from: not history.json and best.json, which are written
-    before it and so can be a generation ahead of it."""
+    genome, history, the generation count, and the generation, best and mean from that history.
+    The folder can be ahead of the object (a resumed run, a run killed before its last event, a
+    file saved mid-run), and its checkpoint is where Resume goes on from: not history.json and
+    best.json, which are written before it and so can be a generation ahead of it. Returns the
+    checkpoint's run, None if there were no results to load."""
     if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
-        return
+        return None
     try:
         model, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
         checkpoint = load_checkpoint(os.path.join(run_dir, CHECKPOINT_FILE), model)
     except (engine_model.ModelError, CheckpointError):
-        return      # Resume says what is wrong with the folder
+        return None     # Resume says what is wrong with the folder
     genome = checkpoint.best_genome()
     if genome is None:
-        return      # a new run keeps the previous gait until its first generation
+        return None     # a new run keeps the previous gait until its first generation
     settings = obj.creeper
+    settings.generations_total = checkpoint.settings.generations
     settings.best_genome = json_text(genome.to_dict())
     settings.history = json_text(checkpoint.history_dict())
     fitness = graph.history_fitness(settings)
@@ -277,14 +279,18 @@ def _load_results(obj, run_dir: str) -> None:
         settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
     graph.update_graph(obj, fitness)
+    return checkpoint
+
+
+def _done_message(settings) -> str:
+    return f"Done: {settings.generation} generations, best fitness {settings.best:.3f}"
 
 
 def _finish(run: Run, settings, event: dict) -> None:
     code = event["returncode"]
     if code == 0:
         settings.status = 'DONE'
-        settings.message = (f"Done: {settings.generation} generations, "
-                            f"best fitness {settings.best:.3f}")
+        settings.message = _done_message(settings)
     elif code == 130 or run.process.stop_requested_at is not None and not run.error:
         settings.status = 'STOPPED'
         settings.message = f"Stopped after generation {settings.generation}"
@@ -536,12 +542,17 @@ def _on_undo_redo(*_args):
 
 
 def _mark_interrupted(obj) -> None:
-    """A creature that says RUNNING with no run of ours: that process is gone."""
+    """A creature that says RUNNING with no run of ours: that process is gone, finished if its
+    checkpoint says so (a file saved mid-run, reopened after the run ended), else interrupted."""
     settings = obj.creeper
     if settings.status == 'RUNNING' and run_of(obj) is None:
-        _load_results(obj, settings.run_dir)
-        settings.status = 'INTERRUPTED'
-        settings.message = f"Interrupted after generation {settings.generation}"
+        checkpoint = _load_results(obj, settings.run_dir)
+        if checkpoint is not None and checkpoint.finished():
+            settings.status = 'DONE'
+            settings.message = _done_message(settings)
+        else:
+            settings.status = 'INTERRUPTED'
+            settings.message = f"Interrupted after generation {settings.generation}"
 
 
 @bpy.app.handlers.persistent

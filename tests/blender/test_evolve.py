@@ -555,6 +555,28 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
     assert out["after"] == ['DONE', reached + 20]
 
 
+def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolve_module,
+                                                                   tmp_path):
+    obj = tiny(walker(), generations=10)
+    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+    deadline = time.monotonic() + 60
+    while obj.creeper.generation < 1:
+        assert evolve_module.pump(run, timeout=0.5) and time.monotonic() < deadline
+    assert obj.creeper.status == 'RUNNING'
+    blend = str(tmp_path / "busy.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
+    done = obj.creeper.message
+    assert obj.creeper.status == 'DONE' and done.startswith("Done: 10 generations")
+
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    s = bpy.data.objects["walker"].creeper
+    # Its run ended after the save: the folder says so, and there is nothing to resume.
+    assert (s.status, s.message, s.generation, s.generations_total) == ('DONE', done, 10, 10)
+
+
 def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
     obj = walker()
     run = _long_run(evolve_module, obj)
