@@ -157,15 +157,11 @@ def test_a_new_run_keeps_the_previous_gait_until_its_first_generation(walker, ev
     assert obj.creeper.generation == 0
     assert (obj.creeper.best_genome, obj.creeper.history) == kept
     assert bpy.ops.creeper.bake() == {'FINISHED'}
-    deadline = time.monotonic() + 60
-    while obj.creeper.generation < 1:
-        assert time.monotonic() < deadline
-        evolve_module.pump(run, timeout=0.5)
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     assert obj.creeper.best_genome != kept[0]
     assert len(json.loads(obj.creeper.history)["fitness"]) == obj.creeper.generation >= 1
     bpy.ops.creeper.evolve_stop()
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
 
 
 def test_two_creatures_keep_separate_runs(walker):
@@ -301,9 +297,7 @@ def test_a_failing_evolution_is_reported_with_the_engines_message(walker, evolve
     obj = tiny(walker(), elites=7)
     model, _ = evolve_module.mesh_model.model_from_object(obj)
     run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
-    deadline = time.monotonic() + 30
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
     assert obj.creeper.status == 'ERROR'
     assert obj.creeper.message == ("Evolution failed (exit code 2): elites (7) cannot exceed "
                                    "the population (6)")
@@ -314,6 +308,23 @@ def _long_run(evolve_module, obj, **settings):
     tiny(obj, generations=100000, **settings)
     model, _ = evolve_module.mesh_model.model_from_object(obj)
     return evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+
+
+def _pump_until(evolve_module, run, reached, seconds=60.0):
+    """Apply the run's events until reached() holds; fails if the run ends first or it takes
+    longer than `seconds` (a dead child must fail the test, not hang it)."""
+    deadline = time.monotonic() + seconds
+    while not reached():
+        going = evolve_module.pump(run, timeout=0.5)
+        assert going or reached(), "the run ended first"
+        assert time.monotonic() < deadline
+
+
+def _pump_to_end(evolve_module, run, seconds=60.0):
+    """Apply the run's events until it has ended."""
+    deadline = time.monotonic() + seconds
+    while evolve_module.pump(run, timeout=0.5):
+        assert time.monotonic() < deadline
 
 
 def test_reading_never_blocks_and_stop_keeps_a_resumable_checkpoint(walker, evolve_module):
@@ -333,8 +344,7 @@ def test_reading_never_blocks_and_stop_keeps_a_resumable_checkpoint(walker, evol
     assert obj.creeper.graph is not None
 
     bpy.ops.creeper.evolve_stop()
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
     assert run.process.process.returncode == 130
     assert obj.creeper.status == 'STOPPED'
     assert obj.creeper.message == f"Stopped after generation {obj.creeper.generation}"
@@ -362,8 +372,7 @@ def test_one_creature_evolves_while_another_is_edited(walker, evolve_module):
         bpy.ops.creeper.settings_preset(preset='LONG')
     assert busy.creeper.population == population
     bpy.ops.creeper.evolve_stop()
-    while evolve_module.pump(run, timeout=0.5):
-        pass
+    _pump_to_end(evolve_module, run)
     assert busy.creeper.status == 'STOPPED' and other.creeper.status == 'NONE'
 
 
@@ -526,13 +535,11 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
                                                                       installed, tmp_path):
     obj = walker()
     run = _long_run(evolve_module, obj)
-    while obj.creeper.generation < 1:
-        evolve_module.pump(run, timeout=1.0)
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     blend = str(tmp_path / "busy.blend")
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     saved_generation = obj.creeper.generation
-    while obj.creeper.generation == saved_generation:
-        evolve_module.pump(run, timeout=1.0)
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation > saved_generation)
     evolve_module.stop_all()
     with open(os.path.join(obj.creeper.run_dir, evolve_module.CHECKPOINT_FILE),
               encoding="utf-8") as f:
@@ -560,14 +567,11 @@ def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolv
     obj = tiny(walker(), generations=10)
     model, _ = evolve_module.mesh_model.model_from_object(obj)
     run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
-    deadline = time.monotonic() + 60
-    while obj.creeper.generation < 1:
-        assert evolve_module.pump(run, timeout=0.5) and time.monotonic() < deadline
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     assert obj.creeper.status == 'RUNNING'
     blend = str(tmp_path / "busy.blend")
     bpy.ops.wm.save_as_mainfile(filepath=blend)
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
     done = obj.creeper.message
     assert obj.creeper.status == 'DONE' and done.startswith("Done: 10 generations")
 
@@ -580,17 +584,15 @@ def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolv
 def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
     obj = walker()
     run = _long_run(evolve_module, obj)
-    while obj.creeper.generation < 1:
-        evolve_module.pump(run, timeout=1.0)
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     bpy.data.objects.remove(obj)
-    deadline = time.monotonic() + 30
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
     assert run.process.process.returncode == 130
 
 
-def _next_checkpoint(evolve_module, run, deadline):
+def _next_checkpoint(evolve_module, run, seconds=60.0):
     """Wait for the run's next checkpoint to land; its path."""
+    deadline = time.monotonic() + seconds
     checkpoint = os.path.join(run.run_dir, evolve_module.CHECKPOINT_FILE)
     # Each atomic write is a new file: a new inode, whatever the clock's resolution.
     written = os.stat(checkpoint).st_ino
@@ -602,13 +604,11 @@ def _next_checkpoint(evolve_module, run, deadline):
 def test_a_crashed_evolution_is_reported_and_its_checkpoint_resumes(walker, evolve_module):
     obj = walker()
     run = _long_run(evolve_module, obj)
-    while obj.creeper.generation < 1:
-        evolve_module.pump(run, timeout=1.0)
+    _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     # Killed as soon as a checkpoint lands, likely before its generation event is printed.
-    checkpoint = _next_checkpoint(evolve_module, run, time.monotonic() + 60)
+    checkpoint = _next_checkpoint(evolve_module, run)
     os.kill(run.process.process.pid, signal.SIGKILL)
-    while evolve_module.pump(run, timeout=0.5):
-        pass
+    _pump_to_end(evolve_module, run)
     s = obj.creeper
     assert s.status == 'ERROR'
     assert s.message.startswith(f"Evolution failed (exit code {-signal.SIGKILL})")
@@ -629,24 +629,21 @@ def _run_state(obj):
 
 def _evolving_after_an_undo_step(walker, evolve_module, *others):
     """Creature "busy" (and `others`) added in an undo step, then evolving past generation 1:
-    (busy, its run, a deadline for the test)."""
+    (busy, its run)."""
     walker("busy")
     for name in others:
         walker(name)
     bpy.ops.ed.undo_push(message="Add creatures")
     busy = bpy.data.objects["busy"]
     run = _long_run(evolve_module, busy)
-    deadline = time.monotonic() + 60
-    while busy.creeper.generation < 1:
-        assert time.monotonic() < deadline
-        evolve_module.pump(run, timeout=0.5)
-    return busy, run, deadline
+    _pump_until(evolve_module, run, lambda: busy.creeper.generation >= 1)
+    return busy, run
 
 
 def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
     """A run writes into its creature from outside Blender's undo steps: Ctrl+Z on an edit made
     during the run (or after it) takes back the edit, not the run's state and results."""
-    busy, run, deadline = _evolving_after_an_undo_step(walker, evolve_module, "other")
+    busy, run = _evolving_after_an_undo_step(walker, evolve_module, "other")
     other = bpy.data.objects["other"]
     other.location.x = 2.0
     bpy.ops.ed.undo_push(message="Move")
@@ -659,8 +656,7 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
 
     bpy.context.view_layer.objects.active = busy
     bpy.ops.creeper.evolve_stop()
-    while evolve_module.pump(run, timeout=0.5):
-        assert time.monotonic() < deadline
+    _pump_to_end(evolve_module, run)
     ended = _run_state(busy)
     assert busy.creeper.status == 'STOPPED' and busy.creeper.best_genome
     assert bpy.ops.ed.redo() == {'FINISHED'}
@@ -679,14 +675,13 @@ def test_undoing_an_edit_keeps_what_the_run_wrote_since(walker, evolve_module):
 
 def test_undoing_the_deletion_of_an_evolving_creature_brings_it_back_interrupted(walker,
                                                                                 evolve_module):
-    busy, run, deadline = _evolving_after_an_undo_step(walker, evolve_module)
+    busy, run = _evolving_after_an_undo_step(walker, evolve_module)
     shown = busy.creeper.generation
     bpy.data.objects.remove(busy)
     bpy.ops.ed.undo_push(message="Delete")
     # The run gets a generation further before it learns that its creature is gone.
-    checkpoint = _next_checkpoint(evolve_module, run, deadline)
-    while evolve_module.pump(run, timeout=0.5):      # the run stops: its creature is gone
-        assert time.monotonic() < deadline
+    checkpoint = _next_checkpoint(evolve_module, run)
+    _pump_to_end(evolve_module, run)      # the run stops: its creature is gone
     with open(checkpoint, encoding="utf-8") as f:
         reached = json.load(f)["generation"]
 
