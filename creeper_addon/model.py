@@ -6,6 +6,7 @@ infinite mass. Lines whose length a controller drives are muscles.
 
 from __future__ import annotations
 
+import codecs
 import math
 import re
 from dataclasses import dataclass, field
@@ -187,11 +188,14 @@ def read_model(path) -> tuple[Model, list[str]]:
             data = f.read()
     except OSError as e:
         raise ModelError(f"cannot read model: {e.strerror or e}", where=path) from None
+    # Read the same with or without the byte-order mark Notepad writes; decoding the rest alone
+    # keeps an error's offset one into these bytes.
+    body = data.removeprefix(codecs.BOM_UTF8)
     try:
-        text = data.decode("utf-8-sig")
+        text = body.decode("utf-8")
     except UnicodeDecodeError as e:
-        line = len(_LINE_END.split(data[:e.start].decode("utf-8-sig")))  # valid up to there
-        raise ModelError(f"not UTF-8 text (byte 0x{data[e.start]:02x}): save the model as UTF-8",
+        line = len(_LINE_END.split(body[:e.start].decode("utf-8")))  # valid up to there
+        raise ModelError(f"not UTF-8 text (byte 0x{body[e.start]:02x}): save the model as UTF-8",
                          where=f"{path}:{line}") from None
     return parse_model(text, path)
 

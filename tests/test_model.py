@@ -114,6 +114,14 @@ def test_unreadable_file_is_a_model_error(tmp_path):
     (tmp_path / "mac.txt").write_bytes(b"point 0 1\rpoint 0 0\rline 0 1 # caf\xe9\r")
     with pytest.raises(ModelError, match=r"mac.txt:3: not UTF-8 text"):
         read_model(tmp_path / "mac.txt")
+    # After a byte-order mark the bad byte and its line are still the file's own.
+    for name, data, where in (
+            ("bom.txt", b"\xef\xbb\xbfname a\npoint 0 0\n\xff\n", "3: not UTF-8 text (byte 0xff)"),
+            ("bom2.txt", b"\xef\xbb\xbf\xc3\xa9\xc3\xa9\xff\n", "1: not UTF-8 text (byte 0xff)")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ModelError) as caught:
+            read_model(tmp_path / name)
+        assert str(caught.value).startswith(f"{tmp_path / name}:{where}")
 
 
 def test_a_file_saved_by_windows_tools_reads_the_same(tmp_path):
