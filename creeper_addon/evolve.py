@@ -240,13 +240,14 @@ def _end_with(parent: int) -> None:
     threading.Thread(target=watch, name="creeper-watch-parent", daemon=True).start()
 
 
-def _lost(process) -> BaseException:
-    """What to raise when a worker's pipe broke: it died, stopped with the run (Stopped: the
-    stop reached the workers first) or not (WorkerError)."""
+def _lost(process) -> WorkerError:
+    """The error for a worker whose pipe broke: it died (out of memory, or killed alone). A stop
+    to the whole process group ends the workers too, but this process's own handler raises
+    Stopped: given a moment, it does so here, before that death reads as a failure."""
     process.join()
     code = process.exitcode
     if -code in _STOP_SIGNALS:
-        return Stopped()
+        time.sleep(0.1)
     return WorkerError(f"an evaluation worker died (exit code {code}); the run can resume "
                        "from its checkpoint")
 

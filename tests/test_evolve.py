@@ -418,15 +418,18 @@ def test_a_stop_sent_to_the_whole_process_group_stops_the_run(worm_file, tmp_pat
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path):
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path, how):
+    """Killed alone (the OOM killer, a stray kill), even by a stop signal: the run did not stop,
+    it failed."""
     proc = start_run(worm_file, tmp_path / "run")
     try:
-        os.kill(children(proc.pid)[0], signal.SIGKILL)
+        os.kill(children(proc.pid)[0], how)
         rest, err = proc.communicate(timeout=20)
     finally:
         end_group(proc)
     assert proc.returncode == 1
-    assert err.strip() == ("error: an evaluation worker died (exit code -9); the run can "
+    assert err.strip() == (f"error: an evaluation worker died (exit code {-how}); the run can "
                            "resume from its checkpoint")
     assert json.loads(rest.splitlines()[-1])["event"] == "error"
     generation = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["generation"]
