@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 from .cli import BadInput, Parser
-from .evolve import EvolveSettings, Evaluator, Run, default_workers, evolve
+from .evolve import EvolveSettings, Evaluator, Run, WorkerError, default_workers, evolve
 from .model import ModelError, read_model
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
@@ -73,7 +73,26 @@ def main(argv=None) -> int:
     except (ModelError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    try:
+        rows, timing = _measure(args, models, base, workers)
+    except WorkerError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps({"runs": rows, "timing": timing}))
+    else:
+        print(_table(rows, args.generations, args.population, args.seconds))
+        if timing:
+            print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
+                  f"{timing['generations']} generations, {workers} workers): "
+                  f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
+                  "generations/minute")
+    return 0
 
+
+def _measure(args, models, base: EvolveSettings, workers: int):
+    """The gait table's rows (printed as they come) and the paper-scale timing (None if not
+    asked for)."""
     rows = []
     for model in models:
         for seed in range(1, args.seeds + 1):
@@ -104,17 +123,7 @@ def main(argv=None) -> int:
         timing = {"model": biped.name, "population": 100, "seconds": 30.0,
                   "generations": args.timing_generations, "workers": workers,
                   "minutes": minutes, "generations_per_minute": args.timing_generations / minutes}
-
-    if args.json:
-        print(json.dumps({"runs": rows, "timing": timing}))
-    else:
-        print(_table(rows, args.generations, args.population, args.seconds))
-        if timing:
-            print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
-                  f"{timing['generations']} generations, {workers} workers): "
-                  f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
-                  "generations/minute")
-    return 0
+    return rows, timing
 
 
 def _check_runs(args, models, settings: EvolveSettings) -> None:

@@ -538,6 +538,17 @@ def test_gait_bench_reports_distance_in_body_lengths(worm_file, capsys):
     assert gaitbench.main(["--models", worm_file, "--population", "0"]) == 2
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_gait_bench_reports_a_dead_worker_in_one_line(worm_file, monkeypatch, capsys):
+    from creeper_addon import evolve, gaitbench
+    monkeypatch.setattr(evolve._Task, "evaluate", lambda *args: os._exit(3))
+    assert gaitbench.main(["--models", worm_file, "--seeds", "1", "--generations", "1",
+                           "--population", "4", "--seconds", "0.5", "--workers", "2",
+                           "--no-timing"]) == 1
+    assert capsys.readouterr().err == ("error: an evaluation worker died (exit code 3); the run "
+                                       "can resume from its checkpoint\n")
+
+
 def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp_path, capsys):
     from creeper_addon import gaitbench
     quick = ["--models", worm_file, "--seeds", "1", "--generations", "1", "--population", "4",
