@@ -581,10 +581,11 @@ def stop_signal():
         signal.signal(sig, handler)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks")
 def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd, stop_signal):
-    """A forked worker runs the parent's stop handler until _worker_init replaces it; a pool
-    ended in that window (a run of 0 generations, or a stop at once) must not make a worker
-    print a traceback. The window is widened here to half a second."""
+    """A forked worker has the parent's stop handler until _worker_init replaces it; a stop to
+    the process group in that window must end it as a stop ends a worker, not make it raise
+    the parent's Stopped and print a traceback. The window is widened here to half a second."""
     started = ev._worker_init
 
     def slow_init(*args):
@@ -593,8 +594,15 @@ def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd, 
 
     monkeypatch.setattr(ev, "_worker_init", slow_init)
     evaluator = ev.Evaluator(worm, small(), workers=2)
-    time.sleep(0.1)
-    evaluator.close()
+    workers = list(evaluator.pool.processes)
+    try:
+        for worker in workers:
+            os.kill(worker.pid, signal.SIGTERM)
+        for worker in workers:
+            worker.join(20)
+        assert [worker.exitcode for worker in workers] == [-signal.SIGTERM] * 2
+    finally:
+        evaluator.close()
     assert "Traceback" not in capfd.readouterr().err
 
 
