@@ -72,6 +72,9 @@ def read_json(path, kind: str) -> dict:
                             "truncated or not JSON?)") from None
     except RecursionError:
         raise JsonFileError(f"{path}: not a {kind} file (nested too deeply)") from None
+    except ValueError:      # not a decoding error: an integer of over 4300 digits
+        raise JsonFileError(f"{path}: not a valid {kind} file (a number too long to read)") \
+            from None
     if not isinstance(obj, dict):
         raise JsonFileError(f"{path}: not a {kind} file (expected a JSON object)")
     return obj

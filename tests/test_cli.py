@@ -121,6 +121,14 @@ def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):
     (tmp_path / "g.json").write_text(json.dumps(genome))
     r = run("simulate", CRAWLER, "--genome", str(tmp_path / "g.json"))
     assert r.returncode == 2 and "time step 1e-300 s must be in [1e-05, 0.05]" in r.stderr
+    checkpoint = tmp_path / "run" / "checkpoint.json"
+    d = json.loads(checkpoint.read_text())
+    d["generation"] = "huge"
+    checkpoint.write_text(json.dumps(d).replace('"huge"', "9" * 5000))
+    r = run("evolve", CRAWLER, "--out", str(tmp_path / "run"), "--resume")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert r.stderr == (f"error: {checkpoint}: not a valid checkpoint file (a number too long "
+                        "to read)\n")
 
     far = tmp_path / "far.txt"
     far.write_text("point 5000 1\npoint 5000.2 0\npoint 4999.8 0\nline 0 1\nline 0 2\n"
