@@ -48,7 +48,9 @@ class GenomeError(ValueError):
 
 def model_hash(model) -> str:
     """Identity of a model's exact geometry and structure (its text form, name included)."""
-    return "sha256:" + hashlib.sha256(format_model(model).encode("utf-8")).hexdigest()
+    # surrogatepass: a name read from a genome's JSON may hold what no model file can.
+    text = format_model(model).encode("utf-8", "surrogatepass")
+    return "sha256:" + hashlib.sha256(text).hexdigest()
 
 
 def model_info(model) -> dict:

@@ -233,3 +233,10 @@ def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
     renamed.write_text(Path(BIPED).read_text().replace("name biped", "name rex"))
     r = run("simulate", str(renamed), "--genome", str(tmp_path / "g.json"), "--seconds", "1")
     assert r.returncode == 0 and r.stderr == ""
+    # A name no model file can hold (a lone surrogate is valid JSON) is no rename: a warning.
+    genome = json.loads((tmp_path / "g.json").read_text())
+    genome["model"]["name"] = "\ud800"
+    (tmp_path / "odd.json").write_text(json.dumps(genome))
+    r = run("simulate", str(moved), "--genome", str(tmp_path / "odd.json"), "--seconds", "1")
+    assert r.returncode == 0
+    assert "differs in shape or settings, so the gait may not replay as evolved" in r.stderr
