@@ -220,11 +220,18 @@ def cmd_simulate(args) -> int:
 
 def _check_writable(path) -> None:
     """BadInput now, rather than after the simulation, for a TRAJ file that cannot be written."""
-    folder = os.path.dirname(os.path.abspath(path))
+    from .fileio import atomic_target
     problem = ("the name is empty" if not path.strip() else
-               "it is a folder" if os.path.isdir(path) else
-               f"there is no folder {folder}" if not os.path.isdir(folder) else
-               f"the folder {folder} is not writable" if not os.access(folder, os.W_OK) else None)
+               "it is a folder" if os.path.isdir(path) else None)
+    if problem is None:
+        try:
+            folder = os.path.dirname(atomic_target(path))
+        except OSError as e:
+            problem = e.strerror
+        else:
+            problem = (f"there is no folder {folder}" if not os.path.isdir(folder) else
+                       f"the folder {folder} is not writable"
+                       if not os.access(folder, os.W_OK) else None)
     if problem:
         raise BadInput(f"--out {path!r}: cannot write trajectory: {problem}")
 

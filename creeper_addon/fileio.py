@@ -9,14 +9,21 @@ import secrets
 import stat
 
 
+def atomic_target(path) -> str:
+    """The file write_bytes_atomic(path) replaces: where symbolic links point. OSError if that
+    is not a regular file (a device, a folder), which it never writes over."""
+    path = os.path.realpath(os.fspath(path))
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise OSError(errno.EINVAL, "not a regular file", path)
+    return path
+
+
 def write_bytes_atomic(path, data: bytes) -> None:
     """Write `data` to a temporary file beside `path`, flush it to disk, then rename it over.
 
     Through a symbolic link to where it points; with the mode of the file it replaces, or for a
     new file the umask's (as open() would give it); never over what is not a regular file."""
-    path = os.path.realpath(os.fspath(path))
-    if os.path.exists(path) and not os.path.isfile(path):
-        raise OSError(errno.EINVAL, "not a regular file", path)
+    path = atomic_target(path)
     folder, name = os.path.split(path)
     tmp = os.path.join(folder, f".tmp-{secrets.token_hex(6)}-{name}")
     try:

@@ -89,6 +89,8 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", BIPED, "--seconds", "0.001"], "--seconds 0.001 is shorter than one time step"),
     (["simulate", BIPED, "--out", ""], "--out '': cannot write trajectory: the name is empty"),
     (["simulate", BIPED, "--out", "nowhere/t.json"], "cannot write trajectory: there is no folder"),
+    (["simulate", BIPED, "--out", "/dev/null"],
+     "--out '/dev/null': cannot write trajectory: not a regular file"),
     (["simulate", BIPED, "--out", "models"], "--out 'models': cannot write trajectory: it is a "
                                              "folder"),
     (["evolve", BIPED, "--out", "run", "--energy-weight", "1.7e308"],
