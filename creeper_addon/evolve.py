@@ -29,7 +29,8 @@ import numpy as np
 
 from . import ga
 from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_outputs, random_genes
-from .fileio import JsonFileError, read_json, write_bytes_atomic, write_json_atomic
+from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
+                     write_json_atomic)
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
                      model_info, save_genome)
 from .model import Model, ModelError, read_model
@@ -506,6 +507,10 @@ def load_checkpoint(path, model) -> Run:
     return Run.from_checkpoint(d, model, where=os.fspath(path))
 
 
+OUTPUTS = ("history.json", "best.json", "fitness.png", "checkpoint.json")
+"""The files write_outputs writes into a run folder."""
+
+
 def write_outputs(run: Run, out: str) -> None:
     """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
     write_json_atomic(os.path.join(out, "history.json"), run.history_dict())
@@ -561,6 +566,7 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
     report = report or (lambda event: None)
     if out is not None:
         os.makedirs(out, exist_ok=True)
+        remove_temporaries(out, OUTPUTS)    # of a run killed while it wrote
         stop.writing = True
         write_outputs(run, out)
         stop.writing = False

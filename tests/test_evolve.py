@@ -316,12 +316,17 @@ def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
     proc.kill()
     proc.wait()
     assert json.loads((broken / "checkpoint.json").read_text())["generation"] < 30
+    # What a kill in the middle of a write leaves: a temporary of one of the run's files.
+    (broken / ".tmp-0123456789ab-history.json").write_text('{"format": "creeper-hist')
+    (broken / ".tmp-0123456789ab-notes.txt").write_text("the user's")
     p = cli(worm_file, "--out", broken, "--resume", "--json")
     assert p.returncode == 0, p.stderr
     assert (json.loads((broken / "checkpoint.json").read_text())
             == json.loads((whole / "checkpoint.json").read_text()))
     assert (broken / "history.json").read_text() == (whole / "history.json").read_text()
     assert (broken / "best.json").read_text() == (whole / "best.json").read_text()
+    assert sorted(f.name for f in broken.iterdir()) == [".tmp-0123456789ab-notes.txt",
+                                                         *sorted(ev.OUTPUTS)]
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "stdin", "SIGTERM+SIGINT"])
