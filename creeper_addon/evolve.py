@@ -199,13 +199,20 @@ _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 class WorkerError(RuntimeError):
-    """An evaluation worker failed or died (out of memory, say); str() says how."""
+    """An evaluation worker failed or died (out of memory, say); str() says how. `died`: its
+    process is gone, not an error of its evaluation, so the run can resume from its checkpoint."""
+
+    def __init__(self, message: str, died: bool = False):
+        super().__init__(message)
+        self.died = died
 
 
 def _worker_init(model, settings_dict) -> _Task:
-    # Ctrl-C reaches the whole process group: the parent alone handles it and ends the workers.
+    # Stops reach the whole process group (Ctrl-C, `timeout`, systemd), or the workers before
+    # the parent (a tree kill): the parent alone handles them and ends the workers (close), as
+    # its death does (_end_with). A worker a stop could end would read as one that died.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)   # see _Workers
     return _Task(model, EvolveSettings.from_dict(settings_dict))
@@ -242,15 +249,9 @@ def _end_with(parent: int) -> None:
 
 
 def _lost(process) -> WorkerError:
-    """The error for a worker whose pipe broke: it died (out of memory, or killed alone). A stop
-    to the whole process group ends the workers too, but this process's own handler raises
-    Stopped: given a moment, it does so here, before that death reads as a failure."""
+    """The error for a worker whose pipe broke: it died (out of memory, or killed alone)."""
     process.join()
-    code = process.exitcode
-    if -code in _STOP_SIGNALS:
-        time.sleep(0.1)
-    return WorkerError(f"an evaluation worker died (exit code {code}); the run can resume "
-                       "from its checkpoint")
+    return WorkerError(f"an evaluation worker died (exit code {process.exitcode})", died=True)
 
 
 @contextlib.contextmanager
@@ -560,7 +561,8 @@ class StopSignal:
 def evolve(run: Run, out: str | None = None, workers: int | None = None, report=None,
            stop: StopSignal | None = None) -> Run:
     """Run generations until settings.generations or target_fitness; `report(event)` receives
-    a dict per generation (as the --json lines). Raises Stopped when `stop` fires."""
+    the start and a dict per generation (as the --json lines). Raises Stopped when `stop`
+    fires."""
     s = run.settings
     stop = stop or StopSignal()
     report = report or (lambda event: None)
@@ -571,6 +573,9 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
         write_outputs(run, out)
         stop.writing = False
         stop.check()
+    # After the first write: a reader told of the start finds the run's settings in its folder.
+    report({"event": "start", "generation": run.generation, "generations": s.generations,
+            "population": s.population, "out": out, "model": run.model.name})
     started, first = time.monotonic(), run.generation
     with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
         while not run.finished():
@@ -821,9 +826,6 @@ def run_evolve_command(args) -> int:
             raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
             _watch_stdin()
-        output.event({"event": "start", "generation": run.generation,
-                      "generations": run.settings.generations,
-                      "population": run.settings.population, "out": out, "model": model.name})
         evolve(run, out, report=output.event, stop=stop)
     except Stopped:
         output.event({"event": "stopped", "generation": run.generation if run else 0})
@@ -837,7 +839,7 @@ def run_evolve_command(args) -> int:
         output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
         return 2
     except WorkerError as e:
-        output.error(str(e))
+        output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
         return 1
     best = run.best
     output.event({"event": "done", "generation": run.generation,

@@ -195,8 +195,17 @@ def test_target_fitness_stops_early(worm):
 # --- output files ----------------------------------------------------------------------------
 
 def test_output_files_describe_the_run(worm, tmp_path):
-    events = []
-    run = ev.evolve(ev.Run.start(worm, small()), str(tmp_path), workers=1, report=events.append)
+    events, folder_at_start = [], []
+
+    def report(event):
+        if event["event"] == "start":
+            folder_at_start.append(json.loads((tmp_path / "checkpoint.json").read_text()))
+        else:
+            events.append(event)
+
+    run = ev.evolve(ev.Run.start(worm, small()), str(tmp_path), workers=1, report=report)
+    # A reader told of the start (the add-on) finds the run as it starts in its folder.
+    assert [(c["generation"], c["settings"]["generations"]) for c in folder_at_start] == [(0, 3)]
     assert [e["generation"] for e in events] == [1, 2, 3]
     history = json.loads((tmp_path / "history.json").read_text())
     assert history["fitness"] == [e["fitness"] for e in events]
@@ -423,18 +432,34 @@ def test_a_stop_sent_to_the_whole_process_group_stops_the_run(worm_file, tmp_pat
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
-def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path, how):
-    """Killed alone (the OOM killer, a stray kill), even by a stop signal: the run did not stop,
-    it failed."""
+def test_a_stop_that_reaches_the_workers_first_stops_the_run(worm_file, tmp_path):
+    """A tree kill signals the children before the parent: the workers leave stops to it, so
+    the run stops (130) however long the parent's signal takes, rather than fail."""
     proc = start_run(worm_file, tmp_path / "run")
     try:
-        os.kill(children(proc.pid)[0], how)
+        workers = children(proc.pid)
+        for pid in workers:
+            os.kill(pid, signal.SIGTERM)
+        time.sleep(0.5)
+        assert all(alive(pid) for pid in workers)
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    finally:
+        end_group(proc)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path):
+    """Killed alone (the OOM killer, say): the run did not stop, it failed."""
+    proc = start_run(worm_file, tmp_path / "run")
+    try:
+        os.kill(children(proc.pid)[0], signal.SIGKILL)
         rest, err = proc.communicate(timeout=20)
     finally:
         end_group(proc)
     assert proc.returncode == 1
-    assert err.strip() == (f"error: an evaluation worker died (exit code {-how}); the run can "
+    assert err.strip() == ("error: an evaluation worker died (exit code -9); the run can "
                            "resume from its checkpoint")
     assert json.loads(rest.splitlines()[-1])["event"] == "error"
     generation = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["generation"]
@@ -550,8 +575,7 @@ def test_gait_bench_reports_a_dead_worker_in_one_line(worm_file, monkeypatch, ca
     assert gaitbench.main(["--models", worm_file, "--seeds", "1", "--generations", "1",
                            "--population", "4", "--seconds", "0.5", "--workers", "2",
                            "--no-timing"]) == 1
-    assert capsys.readouterr().err == ("error: an evaluation worker died (exit code 3); the run "
-                                       "can resume from its checkpoint\n")
+    assert capsys.readouterr().err == "error: an evaluation worker died (exit code 3)\n"
 
 
 def test_gait_bench_refuses_what_it_cannot_run_or_would_overwrite(worm_file, tmp_path, capsys):
@@ -587,10 +611,11 @@ def stop_signal():
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks")
-def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd, stop_signal):
+def test_a_stop_while_workers_start_leaves_them_to_the_parent(worm, monkeypatch, capfd,
+                                                             stop_signal):
     """A forked worker has the parent's stop handler until _worker_init replaces it; a stop to
-    the process group in that window must end it as a stop ends a worker, not make it raise
-    the parent's Stopped and print a traceback. The window is widened here to half a second."""
+    the process group in that window must leave it to the parent, as any stop, not make it
+    raise the parent's Stopped and print a traceback. The window is widened to half a second."""
     started = ev._worker_init
 
     def slow_init(*args):
@@ -603,9 +628,8 @@ def test_a_stop_while_workers_start_ends_them_quietly(worm, monkeypatch, capfd, 
     try:
         for worker in workers:
             os.kill(worker.pid, signal.SIGTERM)
-        for worker in workers:
-            worker.join(20)
-        assert [worker.exitcode for worker in workers] == [-signal.SIGTERM] * 2
+        time.sleep(1.0)
+        assert [worker.exitcode for worker in workers] == [None, None]
     finally:
         evaluator.close()
     assert "Traceback" not in capfd.readouterr().err
