@@ -254,7 +254,7 @@ def _apply(run: Run, event: dict) -> None:
 
 def _load_results(obj, run_dir: str):
     """The results of the run folder's checkpoint into the object, once it has some: best
-    genome, history, the generation count, and the generation, best and mean from that history.
+    genome, history, and the generation, best and mean from that history.
     The folder can be ahead of the object (a resumed run, a run killed before its last event, a
     file saved mid-run), and its checkpoint is where Resume goes on from: not history.json and
     best.json, which are written before it and so can be a generation ahead of it. Returns the
@@ -270,7 +270,6 @@ def _load_results(obj, run_dir: str):
     if genome is None:
         return None     # a new run keeps the previous gait until its first generation
     settings = obj.creeper
-    settings.generations_total = checkpoint.settings.generations
     settings.best_genome = json_text(genome.to_dict())
     settings.history = json_text(checkpoint.history_dict())
     fitness = graph.history_fitness(settings)
@@ -546,8 +545,13 @@ def _mark_interrupted(obj) -> None:
     checkpoint says so (a file saved mid-run, reopened after the run ended), else interrupted."""
     settings = obj.creeper
     if settings.status == 'RUNNING' and run_of(obj) is None:
+        asked = settings.generations_total
         checkpoint = _load_results(obj, settings.run_dir)
-        if checkpoint is not None and checkpoint.finished():
+        # The folder may know of more generations (resumed further elsewhere) or of fewer (a
+        # resume for more, cut off before its first write: not done).
+        total = asked if checkpoint is None else checkpoint.settings.generations
+        settings.generations_total = max(asked, total)
+        if checkpoint is not None and checkpoint.finished() and asked <= total:
             settings.status = 'DONE'
             settings.message = _done_message(settings)
         else:

@@ -581,6 +581,41 @@ def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolv
     assert (s.status, s.message, s.generation, s.generations_total) == ('DONE', done, 10, 10)
 
 
+def _resumed_for_more(evolve_module, obj, generations):
+    """A run of `obj` evolved to its end, then resumed for `generations` in all."""
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    obj.creeper.generations = generations
+    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    return evolve_module.start_run(obj, model, obj.creeper.run_dir, resume=True)
+
+
+def test_a_resumed_run_shows_the_generations_it_was_asked_for(walker, evolve_module):
+    obj = tiny(walker(), generations=2)
+    run = _resumed_for_more(evolve_module, obj, 4)
+    seen = []
+    while evolve_module.pump(run, timeout=0.5):
+        seen.append((obj.creeper.generation, obj.creeper.generations_total))
+    # Never "Generation 2 / 2" for a run on its way to 4, also before its first new generation.
+    assert seen and {total for _, total in seen} == {4}
+    assert (obj.creeper.status, obj.creeper.generation) == ('DONE', 4)
+
+
+def test_a_file_saved_as_a_resume_began_reopens_interrupted(walker, evolve_module, tmp_path):
+    """Saved and cut off before the resumed run wrote its folder: the folder says 2 of 2, done,
+    but 6 were asked for."""
+    obj = tiny(walker(), generations=2)
+    run = _resumed_for_more(evolve_module, obj, 6)
+    blend = str(tmp_path / "resuming.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    os.kill(run.process.process.pid, signal.SIGKILL)
+    _pump_to_end(evolve_module, run)
+
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    s = bpy.data.objects["walker"].creeper
+    assert (s.status, s.generation, s.generations_total) == ('INTERRUPTED', 2, 6)
+    assert s.message == "Interrupted after generation 2"
+
+
 def test_deleting_an_evolving_creature_stops_its_run(walker, evolve_module):
     obj = walker()
     run = _long_run(evolve_module, obj)
