@@ -19,16 +19,19 @@ def atomic_target(path) -> str:
     return path
 
 
-def temporary_name(name: str) -> str:
+def _temporary_name(name: str) -> str:
     """The name of the temporary file write_bytes_atomic writes beside `name`."""
     return f".tmp-{secrets.token_hex(6)}-{name}"
 
 
+_TEMPORARY = re.compile(r"\.tmp-[0-9a-f]{12}-(.*)")
+"""What _temporary_name gives, with the name it is for."""
+
+
 def remove_temporaries(folder, names) -> None:
     """Remove the temporaries of `names` that a writer killed mid-write (kill -9) left behind."""
-    pattern = re.compile(r"\.tmp-[0-9a-f]{12}-(.*)")
     for entry in os.listdir(folder):
-        found = pattern.fullmatch(entry)
+        found = _TEMPORARY.fullmatch(entry)
         if found and found.group(1) in names:
             try:
                 os.unlink(os.path.join(folder, entry))
@@ -43,7 +46,7 @@ def write_bytes_atomic(path, data: bytes) -> None:
     new file the umask's (as open() would give it); never over what is not a regular file."""
     path = atomic_target(path)
     folder, name = os.path.split(path)
-    tmp = os.path.join(folder, temporary_name(name))
+    tmp = os.path.join(folder, _temporary_name(name))
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
                      0o666)

@@ -188,8 +188,8 @@ def read_model(path) -> tuple[Model, list[str]]:
             data = f.read()
     except OSError as e:
         raise ModelError(f"cannot read model: {e.strerror or e}", where=path) from None
-    # Read the same with or without the byte-order mark Notepad writes; decoding the rest alone
-    # keeps an error's offset one into these bytes.
+    # Read the same with or without the byte-order mark Notepad writes; the rest is decoded
+    # alone, so that an error's offset counts in it.
     body = data.removeprefix(codecs.BOM_UTF8)
     try:
         text = body.decode("utf-8")

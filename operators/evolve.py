@@ -254,11 +254,11 @@ def _apply(run: Run, event: dict) -> None:
 
 def _load_results(obj, run_dir: str):
     """The results of the run folder's checkpoint into the object, once it has some: best
-    genome, history, and the generation, best and mean from that history.
-    The folder can be ahead of the object (a resumed run, a run killed before its last event, a
-    file saved mid-run), and its checkpoint is where Resume goes on from: not history.json and
-    best.json, which are written before it and so can be a generation ahead of it. Returns the
-    checkpoint's run, None if there were no results to load."""
+    genome, history, and the generation, best and mean from that history. The folder can be ahead
+    of the object (a resumed run, a run killed before its last event, a file saved mid-run), and
+    its checkpoint is where Resume goes on from: not history.json and best.json, which are written
+    before it and so can be a generation ahead of it. Returns the checkpoint's run, None if there
+    were no results to load."""
     if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
         return None
     try:
