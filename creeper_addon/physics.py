@@ -52,6 +52,12 @@ class PhysicsParams(Params):
             raise ValueError(f"clearance {self.clearance} must be in [0, 1] m")
 
 
+# Scalars as 0-d arrays: a numpy call costs some 0.4 µs less with one than with a Python float
+# operand, with the same result bit for bit (every operand is float64).
+_ZERO, _ONE = np.array(0.0), np.array(1.0)
+_NONZERO = np.array(1e-300)
+"""added to or floored at, so that nothing divides by zero."""
+
 MAX_JOINT_GAIN = 1.6
 """Largest sum of eq. 3 rigidities at one point (see Body.gain)."""
 MAX_ERROR = 0.2
@@ -181,7 +187,7 @@ class StepPlan:
         """N s: gravity's pull on each movable point per step (0 for fixed points), x and y."""
         # Eq. 3's gain r / t² per line, times t: Δv = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt, (n, n_lines)).ravel()
-        self.velocity_kept = 1.0 - params.drag * params.dt
+        self.velocity_kept = np.array(1.0 - params.drag * params.dt)
         """share of its velocity a point keeps through drag in one step."""
         limit = MAX_ERROR * body.rest_length
         limit[body.muscle_lines] = np.minimum(
@@ -189,7 +195,9 @@ class StepPlan:
             params.muscle_strength * params.dt ** 2 / body.gain[body.muscle_lines])
         self.error_high = np.broadcast_to(limit, (n, n_lines)).ravel()
         self.error_low = -self.error_high
-        self.turn_limit2 = (MAX_TURN_PER_STEP / params.dt) ** 2
+        self.turn_limit2 = np.array((MAX_TURN_PER_STEP / params.dt) ** 2)
+        self.dt, self.half_dt = np.array(params.dt), np.array(0.5 * params.dt)
+        """seconds: the step and half of it (the plan is made for one time step)."""
         # The share of a line's excess spin its brake takes out per step, shared out like the
         # gains so that the brakes of all lines at a point never sum to more than the excess.
         self.brake_gain = np.broadcast_to(1.0 / body.crowd, (n, n_lines)).ravel()
@@ -213,25 +221,29 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     # per step (N s), f = force × t.
     rel = (state.motion.reshape(4 * n, p) @ plan.incidence).reshape(4, -1)  # dx, dy, dvx, dvy
     sq = rel * rel
-    length2, spin2 = sq[0::2] + sq[1::2]
+    length_spin2 = sq[0::2] + sq[1::2]
+    length2, spin2 = length_spin2[0], length_spin2[1]
     length = np.sqrt(length2)
-    u = rel[:2] / (length + 1e-300)
+    u = rel[:2] / (length + _NONZERO)
     dv = rel[2:]
     along = dv * u
     rate = along[0] + along[1]
     w = (inv_mass.reshape(n, p) @ plan.incidence_abs).ravel()
     # A line with both ends held or fixed moves nothing and pushes on nothing.
-    share = (w > 0) / np.maximum(w, 1e-300)
+    share = (w > _ZERO) / np.maximum(w, _NONZERO)
     error = np.minimum(np.maximum(state.target_length.ravel() - length, plan.error_low), plan.error_high)
-    force = plan.gain * (error - rate * dt) * share
+    force = plan.gain * (error - rate * plan.dt) * share
     f = force * u
     # The explicit step cannot follow a line turning by more than about a radian per step: brake
     # any line spinning faster than MAX_TURN_PER_STEP back to that rate (equal and opposite, so
     # momentum is kept). Gaits never come near it; random drives that pump energy in would.
-    limit2 = plan.turn_limit2 * length2
-    if (spin2 > limit2).any():
-        brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
-        f -= dv * (brake * plan.brake_gain * share)
+    # The fastest spin against the shortest line's limit first: when even that is within it,
+    # so is every line (rounding is monotonic), and the full test is skipped (most steps).
+    if not np.maximum.reduce(spin2) <= plan.turn_limit2 * np.minimum.reduce(length2):
+        limit2 = plan.turn_limit2 * length2
+        if np.logical_or.reduce(spin2 > limit2):
+            brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
+            f -= dv * (brake * plan.brake_gain * share)
     # A line pulls its first end towards the second (-f) and the second towards the first (+f).
     impulse = plan.gravity_impulse.copy()
     np.subtract.at(impulse.reshape(-1), plan.first_ends, f.reshape(-1))
@@ -252,12 +264,12 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
     # A new array (flat, N·P), which the hits below may mark.
     pull = impulse * state.contact_normal.reshape(2, -1)
-    contact = held & (pull[0] + pull[1] <= 0)
+    contact = held & (pull[0] + pull[1] <= _ZERO)
 
     # Eqs. 1–2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
     new_motion = np.empty_like(motion)
     new_vel = np.add(vel * plan.velocity_kept, impulse * inv_mass, out=new_motion[2:])
-    new_pos = np.add(pos, (vel + new_vel) * (0.5 * dt), out=new_motion[:2])
+    new_pos = np.add(pos, (vel + new_vel) * plan.half_dt, out=new_motion[:2])
     if released is not None and released.size:
         selfcontact.release(new_pos, released, released_from[released],
                             contact_u.ravel()[released], state.contact_normal.reshape(2, -1),
@@ -270,8 +282,7 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     hits = _collide_terrain(motion, new_motion, free, plan, ground)
     if hits is not None:
         idx, at, ground_normal = hits
-        new_motion[:2, idx] = at
-        new_motion[2:, idx] = 0.0
+        new_motion[:, idx] = at
         contact[idx] = True
         if normal is state.contact_normal:
             normal = normal.copy()
@@ -286,51 +297,66 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
 _EPS = 1e-9
 """Tolerance of the hit test in t and u, so that rounding never lets a point slip through the
 ground at its surface or between two segments."""
-_TINY = 1e-30
+_TINY = np.array(1e-30)
 """D × E below this is a point that does not move across the segment."""
-_LOW = np.array([-_EPS, -_EPS])[:, None, None]
-_HIGH = np.array([1.0, 1.0 + _EPS])[:, None, None]
-"""Bounds of (t, u) for a hit."""
+_LOW, _U_HIGH = np.array(-_EPS), np.array(1.0 + _EPS)
+"""Bounds of a hit: t in [-ε, 1], u in [-ε, 1 + ε]."""
+_NAN, _INF = np.array(np.nan), np.array(np.inf)
 
 
 def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
-    from `old` to `new`: the flat indices of the points that hit, where (2, H) and the ground's
-    unit normals there (2, H); None if none did."""
-    lo_x, lo_y = np.minimum(old[:2], new[:2])
-    cell = ground.flat_cell(lo_x.reshape(plan.n, -1)).ravel()
+    from `old` to `new`: the flat indices of the points that hit, their new motion (4, H): where
+    they hit, at rest, and the ground's unit normals there (2, H); None if none did."""
+    lo = np.minimum(old[:2], new[:2])
+    lo_x, lo_y = lo[0], lo[1]
+    cell = ground.flat_cell_of_points(lo_x, lo_x.size // plan.n)
     # §3.1 bounding boxes: while no point moves further than `reach`, the highest ground in the
     # cells next to a motion's start bounds the ground under it, and the scanned segments cover
     # it. A faster step tests every free point and catches the fastest ones below (far).
-    fast = np.abs(new[0] - old[0]).max() >= ground.reach
+    fast = np.maximum.reduce(np.abs(new[0] - old[0])) >= ground.reach
     maybe = free if fast else free & (lo_y <= ground.cell_top_near.take(cell))
-    cand = np.flatnonzero(maybe)
-    if cand.size == 0:
+    cand = maybe.nonzero()[0]
+    n_cand = cand.size
+    if n_cand == 0:
         return None
-    p, q = old[:2].take(cand, axis=1), new[:2].take(cand, axis=1)
-    # Arrays are (S, C): the scanned segments of each candidate, candidates along the fast axis.
-    seg = ground.scan[:, None] + ground.first_segment.take(cell.take(cand))
-    g = ground.segments.take(seg, axis=1)      # (8, S, C), see TerrainBatch.segments
-    d = q - p
-    g[3:6:2] = d[:, None, :]
-    wx, wy = p[:, None, :] - g[:2]
+    # Flat arrays of length K = C·S, candidate-major: the scanned segments of each candidate side
+    # by side. (Same-shaped flat operands keep every numpy call on its cheapest path.)
+    n_scan = len(ground.scan)
+    if n_cand > ground.scan_capacity:
+        ground.grow_scan(n_cand)
+    point = cand.repeat(n_scan)
+    seg = ground.first_segment.take(cell.take(point)) + ground.scan_tiled[:point.size]
+    g = ground.segments.take(seg, axis=1)      # (10, K), see TerrainBatch.segments
+    p = old[:2].take(point, axis=1)
+    d = new[:2].take(point, axis=1) - p
+    w = p - g[:2]
+    wx, wy = w[0], w[1]
+    ex, ey = g[4], g[5]
+    dx, dy = d[0], d[1]
     # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
     # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0,
     # and any other D × E becomes NaN, which fails every bound.
-    ex_dy, dx_ey = g[2:4] * g[5:3:-1]
-    cross = dx_ey - ex_dy
-    tu = (g[2:4] * wy - g[4:6] * wx) / np.where(cross > _TINY, cross, np.nan)
-    hit = ((tu >= _LOW) & (tu <= _HIGH)).all(axis=0)
-    rows = np.flatnonzero(hit.any(axis=0))
-    first_hit = np.where(hit[:, rows], tu[0][:, rows], np.inf).argmin(axis=0)
-    pick = first_hit * len(cand) + rows
-    ground_at = g.reshape(8, -1).take(pick, axis=1)
-    u_hit = np.minimum(np.maximum(tu[1].ravel().take(pick), 0.0), 1.0)
-    idx, at, normal = cand[rows], ground_at[:2] + ground_at[2:5:2] * u_hit, ground_at[6:]
+    cross = dx * ey - ex * dy
+    den = np.where(cross > _TINY, cross, _NAN)
+    t = (ex * wy - ey * wx) / den
+    u = (dx * wy - dy * wx) / den
+    # min(t, u) >= -ε is t >= -ε and u >= -ε, NaN failing both.
+    hit = (np.minimum(t, u) >= _LOW) & (t <= _ONE) & (u <= _U_HIGH)
+    first_hit = np.where(hit, t, _INF).reshape(n_cand, n_scan).argmin(axis=1)
+    pick_all = first_hit + ground.scan_starts[:n_cand]
+    rows = hit.take(pick_all).nonzero()[0]
+    pick = pick_all.take(rows)
+    ground_at = g.take(pick, axis=1)
+    u_hit = np.minimum(np.maximum(u.take(pick), _ZERO), _ONE)
+    # Positions A + E u and velocities 0 (4, H).
+    idx, at, normal = cand.take(rows), ground_at[:4] + ground_at[4:8] * u_hit, ground_at[8:]
     if fast:
         # A point that moved past the scanned segments and ends below the ground is put back on
         # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
         # speed.
+        q = new[:2].take(cand, axis=1)
+        d = q - old[:2].take(cand, axis=1)
         missed = np.ones(len(cand), dtype=bool)
         missed[rows] = False
         far = np.flatnonzero(missed & (np.abs(d[0]) >= ground.reach))
@@ -341,8 +367,10 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
             below = q[1, far] < ground_y
             end = end[below]
             idx = np.concatenate([idx, cand[far[below]]])
-            at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below]])], axis=1)
-            normal = np.concatenate([normal, ground.segments[6:, end]], axis=1)
+            zero = np.zeros(len(end))
+            at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below], zero, zero])],
+                                axis=1)
+            normal = np.concatenate([normal, ground.segments[8:, end]], axis=1)
     if idx.size == 0:
         return None
     return idx, at, normal

@@ -226,22 +226,24 @@ class TerrainBatch:
         self.first_segment = first.ravel()
         self.segments_per_cell = per_cell
         # Per flat segment (the one from point k to k + 1), gathered by a step in one take:
-        # rows start A (x, y), direction E = B - A as x, spare, y, spare (the step writes a
-        # point's motion into the spares and takes cross products of the pairs), and the unit
-        # normal pointing up out of the ground (x, y).
-        table = np.zeros((8, len(self.xs)))
+        # rows start A (x, y, 0, 0), direction E = B - A (x, y, 0, 0) and the unit normal
+        # pointing up out of the ground (x, y). The zero rows make a hit's position and
+        # velocity, A + E u and 0, one product of four rows.
+        table = np.zeros((10, len(self.xs)))
         table[0], table[1] = self.xs, self.ys
-        ex, ey = table[2], table[4]
+        ex, ey = table[4], table[5]
         np.subtract(self.xs[1:], self.xs[:-1], out=ex[:-1])
         np.subtract(self.ys[1:], self.ys[:-1], out=ey[:-1])
         norm = np.maximum(np.sqrt(ex * ex + ey * ey), 1e-300)
-        np.divide(ey, norm, out=table[6])
-        np.negative(table[6], out=table[6])
-        np.divide(ex, norm, out=table[7])
+        np.divide(ey, norm, out=table[8])
+        np.negative(table[8], out=table[8])
+        np.divide(ex, norm, out=table[9])
         self.segments = table
         self.scan = np.arange(per_cell + 1)
         """Segments tested from a cell's first one: they cover the cell and at least `reach`
         beyond it."""
+        self.scan_capacity = 0
+        self.grow_scan(64)
         self.reach = min(self.cell, min_dx)
         """metres: a motion shorter than this along x stays within the scanned segments and
         within the cells next to its start cell."""
@@ -254,18 +256,31 @@ class TerrainBatch:
         self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
         self._point_cells = {}
 
+    def grow_scan(self, n_points: int) -> None:
+        """Make scan_tiled (scan repeated, one copy per point) and scan_starts (where each copy
+        starts) cover n_points points, more than they do (a step's candidates for a hit)."""
+        self.scan_capacity = max(n_points, 2 * self.scan_capacity)
+        self.scan_tiled = np.tile(self.scan, self.scan_capacity)
+        self.scan_starts = np.arange(0, self.scan_tiled.size, len(self.scan))
+
     def flat_cell(self, x):
         """Flat cell index of each x (N, P), row n on individual n's ground (clamped to it)."""
-        p = x.shape[1]
-        if p not in self._point_cells:
+        return self.flat_cell_of_points(x.reshape(-1), x.shape[1]).reshape(x.shape)
+
+    def flat_cell_of_points(self, x, p: int):
+        """flat_cell of the flat x (N·P,) of N individuals of P points, as a flat array."""
+        cells = self._point_cells.get(p)
+        if cells is None:
             # cell + base = x / cell + offset, clamped to the row: per point, so that every
             # operation runs over one flat array (broadcasting a row over short rows is slow).
             first = np.repeat(self.base_cell.ravel(), p).astype(np.float64)
-            self._point_cells[p] = (first - self.x0 * self.inv_cell, first,
-                                    first + (self.n_cells - 1))
-        offset, first, last = self._point_cells[p]
-        s = x.reshape(-1) * self.inv_cell + offset
-        return np.minimum(np.maximum(s, first), last).astype(np.intp).reshape(x.shape)
+            cells = self._point_cells[p] = (first - self.x0 * self.inv_cell, first,
+                                            first + (self.n_cells - 1), np.array(self.inv_cell))
+        offset, first, last, inv_cell = cells
+        s = x * inv_cell
+        s += offset
+        np.maximum(s, first, out=s)
+        return np.minimum(s, last, out=s).astype(np.intp)
 
     def cell_of(self, x):
         """Cell index of each x (clamped to the grid), not yet offset by the individual."""
