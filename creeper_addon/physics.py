@@ -53,7 +53,7 @@ class PhysicsParams(Params):
 
 
 # Scalars as 0-d arrays: a numpy call costs some 0.4 µs less with one than with a Python float
-# operand, with the same result bit for bit (every operand is float64).
+# operand, with the same result bit for bit on the float64 states the step works on.
 _ZERO, _ONE = np.array(0.0), np.array(1.0)
 _NONZERO = np.array(1e-300)
 """added to or floored at, so that nothing divides by zero."""
@@ -242,7 +242,7 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     if not np.maximum.reduce(spin2) <= plan.turn_limit2 * np.minimum.reduce(length2):
         limit2 = plan.turn_limit2 * length2
         if np.logical_or.reduce(spin2 > limit2):
-            brake = np.maximum(1.0 - np.sqrt(limit2 / np.maximum(spin2, 1e-300)), 0.0)
+            brake = np.maximum(_ONE - np.sqrt(limit2 / np.maximum(spin2, _NONZERO)), _ZERO)
             f -= dv * (brake * plan.brake_gain * share)
     # A line pulls its first end towards the second (-f) and the second towards the first (+f).
     impulse = plan.gravity_impulse.copy()

@@ -277,10 +277,11 @@ class TerrainBatch:
             cells = self._point_cells[p] = (first - self.x0 * self.inv_cell, first,
                                             first + (self.n_cells - 1), np.array(self.inv_cell))
         offset, first, last, inv_cell = cells
-        s = x * inv_cell
-        s += offset
-        np.maximum(s, first, out=s)
-        return np.minimum(s, last, out=s).astype(np.intp)
+        s = x * inv_cell + offset
+        # fmax and fmin put a NaN x (an individual that blew up) in its row's first cell, where
+        # its motion's test fails quietly: the rest of the batch goes on.
+        np.fmax(s, first, out=s)
+        return np.fmin(s, last, out=s).astype(np.intp)
 
     def cell_of(self, x):
         """Cell index of each x (clamped to the grid), not yet offset by the individual."""

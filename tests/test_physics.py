@@ -203,6 +203,22 @@ def test_same_inputs_give_bit_identical_trajectories_whatever_the_batch():
     assert np.array_equal(batch.energy, np.repeat(alone.energy, 100))
 
 
+def test_an_individual_that_blew_up_leaves_the_rest_of_the_batch_alone():
+    """NaN positions (a blow-up the physics should never give, but evolution must survive) are
+    scored 0 after the rollout; meanwhile the step goes on for everyone, the others unchanged."""
+    model = biped()
+    terrains = [random_terrain(TerrainParams(), 11), random_terrain(TerrainParams(), 12)]
+    _, ground, params, plan, state = world(model, terrains)
+    _, ground_alone, _, plan_alone, alone = world(model, terrains[:1])
+    for k in range(400):
+        if k == 100:
+            state.motion[:, 1] = np.nan
+        state = step(state, plan, ground, params)
+        alone = step(alone, plan_alone, ground_alone, params)
+    assert np.isnan(state.motion[:, 1]).all()
+    assert np.array_equal(state.motion[:, :1], alone.motion)
+
+
 def test_fixed_points_never_move():
     model, _ = parse_model("point 0 2 fixed\npoint 0.5 2\npoint 1 2\nline 0 1\nline 1 2\n")
     body, ground, params, plan, state = world(model, [flat_terrain()])
