@@ -592,9 +592,10 @@ def _resumed_for_more(evolve_module, obj, generations):
 def test_a_resumed_run_shows_the_generations_it_was_asked_for(walker, evolve_module):
     obj = tiny(walker(), generations=2)
     run = _resumed_for_more(evolve_module, obj, 4)
-    seen = []
+    seen, deadline = [], time.monotonic() + 60
     while evolve_module.pump(run, timeout=0.5):
         seen.append((obj.creeper.generation, obj.creeper.generations_total))
+        assert time.monotonic() < deadline
     # Never "Generation 2 / 2" for a run on its way to 4, also before its first new generation.
     assert seen and {total for _, total in seen} == {4}
     assert (obj.creeper.status, obj.creeper.generation) == ('DONE', 4)
