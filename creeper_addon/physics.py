@@ -323,10 +323,9 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     # Flat arrays of length K = C·S, candidate-major: the scanned segments of each candidate side
     # by side. (Same-shaped flat operands keep every numpy call on its cheapest path.)
     n_scan = len(ground.scan)
-    if n_cand > ground.scan_capacity:
-        ground.grow_scan(n_cand)
+    scan, starts = ground.scan_of_points(n_cand)
     point = cand.repeat(n_scan)
-    seg = ground.first_segment.take(cell.take(point)) + ground.scan_tiled[:point.size]
+    seg = ground.first_segment.take(cell.take(point)) + scan
     g = ground.segments.take(seg, axis=1)      # (10, K), see TerrainBatch.segments
     p = old[:2].take(point, axis=1)
     d = new[:2].take(point, axis=1) - p
@@ -344,7 +343,7 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     # min(t, u) >= -ε is t >= -ε and u >= -ε, NaN failing both.
     hit = (np.minimum(t, u) >= _LOW) & (t <= _ONE) & (u <= _U_HIGH)
     first_hit = np.where(hit, t, _INF).reshape(n_cand, n_scan).argmin(axis=1)
-    pick_all = first_hit + ground.scan_starts[:n_cand]
+    pick_all = first_hit + starts
     rows = hit.take(pick_all).nonzero()[0]
     pick = pick_all.take(rows)
     ground_at = g.take(pick, axis=1)
@@ -356,7 +355,7 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
         # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
         # speed.
         q = new[:2].take(cand, axis=1)
-        d = q - old[:2].take(cand, axis=1)
+        d = d[:, ::n_scan]      # each candidate's motion, from its first scanned segment's row
         missed = np.ones(len(cand), dtype=bool)
         missed[rows] = False
         far = np.flatnonzero(missed & (np.abs(d[0]) >= ground.reach))

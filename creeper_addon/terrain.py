@@ -242,8 +242,7 @@ class TerrainBatch:
         self.scan = np.arange(per_cell + 1)
         """Segments tested from a cell's first one: they cover the cell and at least `reach`
         beyond it."""
-        self.scan_capacity = 0
-        self.grow_scan(64)
+        self._scan_tiled = self._scan_starts = np.empty(0, dtype=np.intp)
         self.reach = min(self.cell, min_dx)
         """metres: a motion shorter than this along x stays within the scanned segments and
         within the cells next to its start cell."""
@@ -256,12 +255,15 @@ class TerrainBatch:
         self.base_cell = (np.arange(self.n) * self.n_cells)[:, None]
         self._point_cells = {}
 
-    def grow_scan(self, n_points: int) -> None:
-        """Make scan_tiled (scan repeated, one copy per point) and scan_starts (where each copy
-        starts) cover n_points points, more than they do (a step's candidates for a hit)."""
-        self.scan_capacity = max(n_points, 2 * self.scan_capacity)
-        self.scan_tiled = np.tile(self.scan, self.scan_capacity)
-        self.scan_starts = np.arange(0, self.scan_tiled.size, len(self.scan))
+    def scan_of_points(self, n_points: int):
+        """For n_points points whose scanned segments lie side by side: `scan` once per point
+        (n_points·S,) and where each point's copy starts (n_points,). Views of arrays kept for
+        the next step, grown when a step has more candidates than any before it."""
+        if n_points > len(self._scan_starts):
+            capacity = max(n_points, 2 * len(self._scan_starts))
+            self._scan_tiled = np.tile(self.scan, capacity)
+            self._scan_starts = np.arange(0, self._scan_tiled.size, len(self.scan))
+        return self._scan_tiled[:n_points * len(self.scan)], self._scan_starts[:n_points]
 
     def flat_cell(self, x):
         """Flat cell index of each x (N, P), row n on individual n's ground (clamped to it)."""
