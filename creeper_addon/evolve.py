@@ -509,20 +509,20 @@ def load_checkpoint(path, model) -> Run:
 
 
 OUTPUTS = ("history.json", "best.json", "fitness.png", "checkpoint.json")
-"""The files write_outputs writes into a run folder."""
+"""The files write_outputs writes into a run folder, in that order."""
 
 
 def write_outputs(run: Run, out: str) -> None:
     """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
-    write_json_atomic(os.path.join(out, "history.json"), run.history_dict())
-    genome, best = run.best_genome(), os.path.join(out, "best.json")
+    history, best, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
+    write_json_atomic(history, run.history_dict())
+    genome = run.best_genome()
     if genome is not None:
         save_genome(genome, best)
     elif os.path.exists(best):
         os.remove(best)     # an overwritten run's champion, not this run's: it has none yet
-    write_bytes_atomic(os.path.join(out, "fitness.png"),
-                       encode_png(render_fitness_graph(run.history)))
-    write_json_atomic(os.path.join(out, "checkpoint.json"), run.checkpoint())
+    write_bytes_atomic(graph, encode_png(render_fitness_graph(run.history)))
+    write_json_atomic(checkpoint, run.checkpoint())
 
 
 # --- the loop --------------------------------------------------------------------------------
