@@ -508,7 +508,9 @@ def load_checkpoint(path, model) -> Run:
     return Run.from_checkpoint(d, model, where=os.fspath(path))
 
 
-OUTPUTS = ("history.json", "best.json", "fitness.png", "checkpoint.json")
+CHECKPOINT_FILE = "checkpoint.json"
+"""The file of a run folder that Resume reads."""
+OUTPUTS = ("history.json", "best.json", "fitness.png", CHECKPOINT_FILE)
 """The files write_outputs writes into a run folder, in that order."""
 
 
@@ -805,7 +807,7 @@ def run_evolve_command(args) -> int:
     stop = StopSignal()
     stop.install()
     out = args.out
-    path = os.path.join(out, "checkpoint.json")
+    path = os.path.join(out, CHECKPOINT_FILE)
     run = None
     try:
         model, warnings = read_model(args.model)

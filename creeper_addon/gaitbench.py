@@ -20,7 +20,8 @@ from dataclasses import replace
 import numpy as np
 
 from .cli import BadInput, Parser
-from .evolve import EvolveSettings, Evaluator, Run, WorkerError, default_workers, evolve
+from .evolve import (CHECKPOINT_FILE, EvolveSettings, Evaluator, Run, WorkerError,
+                     default_workers, evolve)
 from .model import ModelError, read_model
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
@@ -140,7 +141,7 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
     for model in models:
         for seed in range(1, args.seeds + 1):
             folder = os.path.join(args.out, f"{model.name}-seed{seed}")
-            if os.path.exists(os.path.join(folder, "checkpoint.json")):
+            if os.path.exists(os.path.join(folder, CHECKPOINT_FILE)):
                 raise ValueError(f"{folder} already holds a run; choose another --out")
 
 

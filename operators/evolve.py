@@ -21,9 +21,9 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.evolve import (CheckpointError, EvolveSettings, ResumeMismatch, SettingsError,
-                                    check_ground, check_resume, load_checkpoint,
-                                    settings_from_flags)
+from ..creeper_addon.evolve import (CHECKPOINT_FILE, CheckpointError, EvolveSettings,
+                                    ResumeMismatch, SettingsError, check_ground, check_resume,
+                                    load_checkpoint, settings_from_flags)
 from ..creeper_addon.fileio import json_text
 from ..creeper_addon.genome import model_hash
 from ..creeper_addon.terrain import TerrainError
@@ -34,7 +34,6 @@ from .evolve_process import EvolveProcess
 ADDON_PACKAGE = __package__.rpartition(".")[0]
 ENGINE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODEL_FILE = "model.txt"
-CHECKPOINT_FILE = "checkpoint.json"
 TIMER_SECONDS = 0.25
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
