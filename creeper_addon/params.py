@@ -7,8 +7,14 @@ from dataclasses import asdict, fields
 
 
 def finite_number(v) -> bool:
-    """A finite JSON number: an int or a float, not a bool, NaN or an infinity."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    """A finite JSON number: an int or a float, not a bool, NaN, an infinity or an int too large
+    for a float."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def whole_number(v) -> bool:

@@ -542,8 +542,19 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     ckpt.write_text(json.dumps(d))
     one_line_error(cli(worm_file, "--out", out, "--resume"), "genome 1", "gene 0 is 1048576")
     for edit, message in ((lambda d: d["best"].update(fitness="nan"), "needs a finite fitness"),
+                          (lambda d: d["best"].update(fitness=10 ** 400), "needs a finite fitness"),
                           (lambda d: d["history"][0].__setitem__(2, float("inf")),
                            "history of generation 0 must list 4 finite numbers"),
+                          (lambda d: d["history"][0].__setitem__(1, 10 ** 400),
+                           "history of generation 0 must list 4 finite numbers"),
+                          (lambda d: d["history"][0].__setitem__(3, True),
+                           "history of generation 0 must list 4 finite numbers"),
+                          (lambda d: d["population"][2].__setitem__(3, True),
+                           "genome 2: gene 3 is True"),
+                          (lambda d: d["settings"]["physics"].update(gravity=10 ** 400),
+                           "gravity must be a number"),
+                          (lambda d: d["settings"].update(seconds=10 ** 400),
+                           "seconds must be a number"),
                           (lambda d: d["rng"].update(uinteger=-1), "bad random generator state")):
         d = json.loads(good)
         edit(d)
