@@ -34,7 +34,7 @@ from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_a
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
                      model_info, save_genome)
 from .model import Model, ModelError, read_model
-from .params import finite_number, whole_number
+from .params import finite_number, finite_numbers, whole_number
 from .png import encode_png, render_fitness_graph
 from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
 from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_terrain
@@ -474,10 +474,10 @@ class Run:
         history = d.get("history")
         need(isinstance(history, list) and len(history) == generation,
              f"\"history\" must hold one list per generation ({generation})")
-        for k, h in enumerate(history):
-            need(isinstance(h, list) and len(h) == settings.population
-                 and all(finite_number(v) for v in h),
-                 f"history of generation {k} must list {settings.population} finite numbers")
+        fitness = [finite_numbers(h, settings.population) for h in history]
+        bad = next((k for k, h in enumerate(fitness) if h is None), None)
+        need(bad is None,
+             f"history of generation {bad} must list {settings.population} finite numbers")
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = d.get("rng")
@@ -496,8 +496,7 @@ class Run:
                 raise CheckpointError(f"{where}: bad \"best\" ({e})") from None
         else:
             best = None
-        return cls(model, settings, generation, genes, rng,
-                   [np.array(h, dtype=np.float64) for h in history], best)
+        return cls(model, settings, generation, genes, rng, fitness, best)
 
 
 def load_checkpoint(path, model) -> Run:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .fileio import JsonFileError, read_json, write_json_atomic
 from .model import format_model
-from .params import finite_number, whole_number
+from .params import finite_number, whole_number, whole_numbers
 
 CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
@@ -168,10 +168,11 @@ def genes_from_list(values, where: str, expected: int | None = None,
     if expected is not None:
         _need(len(values) == expected, where,
               f"{len(values)} genes, but {network} needs {expected} (truncated or edited?)")
-    bad = next((i for i, v in enumerate(values) if not (whole_number(v) and 0 <= v <= CODE_MAX)), None)
-    _need(bad is None, where, f"gene {bad} is {values[bad]!r}, not a code from 0 to {CODE_MAX}"
-          if bad is not None else "")
-    return np.array(values, dtype=np.uint16)
+    codes = whole_numbers(values, 0, CODE_MAX)
+    if codes is None:
+        bad = next(i for i, v in enumerate(values) if not (whole_number(v) and 0 <= v <= CODE_MAX))
+        raise GenomeError(f"{where}: gene {bad} is {values[bad]!r}, not a code from 0 to {CODE_MAX}")
+    return codes.astype(np.uint16)
 
 
 def genome_from_dict(d, model=None, where: str = "genome") -> Genome:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, fields
 
+import numpy as np
+
 
 def finite_number(v) -> bool:
     """A finite JSON number: an int or a float, not a bool, NaN, an infinity or an int too large
@@ -15,6 +17,36 @@ def finite_number(v) -> bool:
         return math.isfinite(v)
     except OverflowError:
         return False
+
+
+def _numbers_only(values: list, kinds) -> bool:
+    """Every item of `values` is of one of `kinds`, none a bool: by the items' types, so a long
+    list costs one pass in C."""
+    return all(issubclass(t, kinds) and not issubclass(t, bool) for t in set(map(type, values)))
+
+
+def finite_numbers(values, length: int):
+    """`values` as a float64 array if it is a list of `length` finite numbers (each as
+    finite_number has it), else None."""
+    if not (isinstance(values, list) and len(values) == length
+            and _numbers_only(values, (int, float))):
+        return None
+    try:
+        array = np.array(values, dtype=np.float64)
+    except OverflowError:
+        return None
+    return array if np.isfinite(array).all() else None
+
+
+def whole_numbers(values: list, low: int, high: int):
+    """`values` as an int64 array if every item is a whole number in [low, high], else None."""
+    if not _numbers_only(values, int):
+        return None
+    try:
+        array = np.array(values, dtype=np.int64)
+    except OverflowError:
+        return None
+    return array if ((array >= low) & (array <= high)).all() else None
 
 
 def whole_number(v) -> bool:

@@ -271,7 +271,7 @@ def _load_results(obj, run_dir: str):
     settings = obj.creeper
     settings.best_genome = json_text(genome.to_dict())
     settings.history = json_text(checkpoint.history_dict())
-    fitness = graph.history_fitness(settings)
+    fitness = checkpoint.history
     if fitness:
         settings.generation = len(fitness)
         settings.best = float(fitness[-1].max())
