@@ -13,5 +13,7 @@ if __name__ == "__main__":
     # any stop does.
     for stop in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop, _stopped)
+    # A name or message the terminal's encoding cannot show is escaped, not a UnicodeEncodeError.
+    sys.stdout.reconfigure(errors="backslashreplace")
     from .cli import main
     sys.exit(main())

@@ -42,8 +42,10 @@ class ControlParams(Params):
             raise ValueError(f"control rate {self.rate_hz} Hz must be in (0, 1000]")
         if not (0 < self.max_delta <= 1):
             raise ValueError(f"max_delta {self.max_delta} must be in (0, 1]")
-        if not (0 < self.min_ratio <= 1 <= self.max_ratio) or self.min_ratio == self.max_ratio:
-            raise ValueError("muscle limits need 0 < min_ratio <= 1 <= max_ratio, not equal")
+        # The network reads a muscle's length as a share of its room to grow (max_ratio - 1).
+        if not (0 < self.min_ratio <= 1 < self.max_ratio):
+            raise ValueError(f"muscle limits need 0 < min_ratio <= 1 < max_ratio, not "
+                             f"{self.min_ratio:g} and {self.max_ratio:g}")
         if not (0 < self.length_filter <= 1):
             raise ValueError(f"length_filter {self.length_filter} must be in (0, 1]")
 

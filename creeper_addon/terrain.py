@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import Params
+from .params import Params, finite_number
 
 from .fileio import JsonFileError, read_json
 
@@ -67,7 +67,11 @@ class Terrain:
     """A polyline ground: `points` (K, 2) metres with strictly increasing x."""
 
     def __init__(self, points, source: str = "terrain"):
-        pts = np.asarray(points, dtype=np.float64)
+        try:
+            pts = np.asarray(points, dtype=np.float64)
+        except OverflowError:       # a JSON integer beyond any float
+            k = next(k for k, p in enumerate(points) if not all(finite_number(v) for v in p))
+            raise TerrainError(f"{source}: point {k} is not a pair of finite numbers") from None
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
             raise TerrainError(f"{source}: a terrain needs at least two [x, y] points")
         if not np.all(np.isfinite(pts)):

@@ -1,6 +1,7 @@
 """The engine's command line (DESIGN.md §4), run as a user runs it."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +21,16 @@ def run(*args):
 def test_validate_summarises_a_good_model():
     r = run("validate", BIPED)
     assert r.returncode == 0 and "biped" in r.stdout and "muscles" in r.stdout
+
+
+def test_a_name_the_terminal_cannot_show_is_escaped(tmp_path):
+    """A farm node logging in ASCII (or cp1252) still gets the summary, not a traceback."""
+    model = tmp_path / "bird.txt"
+    model.write_text(Path(BIPED).read_text().replace("name biped", "name pájaro"))
+    r = subprocess.run([sys.executable, "-m", "creeper_addon", "validate", str(model)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PYTHONIOENCODING": "ascii"})
+    assert r.returncode == 0 and r.stdout.startswith("p\\xe1jaro: 11 points"), r.stderr
 
 
 def test_validate_reports_file_and_line_without_traceback(tmp_path):
@@ -114,6 +125,11 @@ def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):
     r = run("simulate", BIPED, "--terrain", str(deep))
     assert r.returncode == 2
     assert r.stderr.strip() == f"{deep}: not a terrain file (nested too deeply)"
+    huge = tmp_path / "huge.json"
+    huge.write_text('{"points": [[-1, 0], [1' + "0" * 400 + ', 0]]}')
+    r = run("simulate", BIPED, "--terrain", str(huge))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"{huge}: point 1 is not a pair of finite numbers"
 
     r = run("evolve", CRAWLER, "--out", str(tmp_path / "run"), "--population", "4",
             "--generations", "1", "--seconds", "1")

@@ -226,6 +226,8 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     (lambda d: d["settings"].update(physics={"clearance": -0.5}), r"clearance -0\.5 must be in"),
     (lambda d: d["settings"].update(control={"rate_hz": 0}), r"control rate 0(\.0)? Hz"),
     (lambda d: d["settings"].update(control={"max_delta": 1e300}), "max_delta"),
+    (lambda d: d["settings"].update(control={"max_ratio": 1.0}),
+     "muscle limits need 0 < min_ratio <= 1 < max_ratio, not 0.6 and 1"),
     (lambda d: d["settings"].update(terrain={"roughness": float("nan")}), "roughness must be"),
     (lambda d: d["settings"].update(energy_weight="heavy"),
      "settings: energy_weight must be a number"),
