@@ -5,11 +5,14 @@ The mapping, which scripts may rely on:
   that is not flat in its local XZ plane is projected, with a warning);
 - edge k is line k, in the mesh's edge order; faces only contribute their edges;
 - the boolean EDGE attribute ``creeper_muscle`` marks muscles (absent = no muscles);
-- the float POINT attribute ``creeper_mass`` is a vertex's mass in kg (absent = 1);
+- the float POINT attribute ``creeper_mass`` is a vertex's mass in kg (absent or 0 = 1);
 - the boolean POINT attribute ``creeper_fixed`` marks fixed points (infinite mass: anchors,
   pivots); their ``creeper_mass`` is ignored;
-- the float EDGE attribute ``creeper_rigidity`` is a line's rigidity r (absent = the engine's
-  default).
+- the float EDGE attribute ``creeper_rigidity`` is a line's rigidity r (absent or 0 = the
+  engine's default).
+
+A mass or rigidity of 0 is what Blender gives a vertex or edge added to a mesh that has the
+attribute (F, extrude, Ctrl+J), and never a valid one: it reads as the default.
 
 Blender stores coordinates and attributes as 32-bit floats. Each value is read back as the
 shortest decimal that gives the same 32-bit float, so a model file whose numbers have up to seven
@@ -177,6 +180,8 @@ def _read_attribute(obj, mesh, name, n_vertices, n_edges):
     check_attribute(obj, mesh, name)
     values = np.empty(n, dtype=dtype)
     attribute.data.foreach_get("value", values)
+    if data_type == "FLOAT":
+        values[values == 0] = default      # an element added since (see the module docstring)
     return values
 
 

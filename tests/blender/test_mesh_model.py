@@ -181,9 +181,46 @@ def test_an_attribute_of_the_wrong_kind_is_named(make_mesh):
 
 
 def test_non_positive_mass_is_an_error_naming_the_vertex(make_mesh):
-    make_mesh("light", [(0, 0), (1, 0), (0, 1)], [(0, 1), (1, 2), (2, 0)], masses=[1, 0, 1])
-    with pytest.raises(RuntimeError, match="light: vertex 1 has mass 0"):
+    make_mesh("light", [(0, 0), (1, 0), (0, 1)], [(0, 1), (1, 2), (2, 0)], masses=[1, -0.5, 1])
+    with pytest.raises(RuntimeError, match="light: vertex 1 has mass -0.5"):
         bpy.ops.creeper.check_model()
+
+
+def _join_with_edge(obj, a, b):
+    """Select vertices a and b of obj and join them with an edge (F in edit mode)."""
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_mode(type='VERT')
+    bpy.ops.mesh.select_all(action='DESELECT')
+    bpy.ops.object.mode_set(mode='OBJECT')
+    obj.data.vertices[a].select = obj.data.vertices[b].select = True
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.edge_face_add()
+    bpy.ops.object.mode_set(mode='OBJECT')
+
+
+def test_edges_and_vertices_added_to_a_creature_get_the_default_mass_and_rigidity(
+        make_mesh, mesh_model):
+    """A bundled creature has mass and rigidity attributes; Blender gives an edge drawn with F,
+    or the vertices of a mesh joined in with Ctrl+J, a 0 in them."""
+    bpy.ops.creeper.add_model(model="biped")
+    obj = bpy.context.active_object
+    drawn, _ = mesh_model.model_from_object(obj)
+    make_mesh("brace", [(0.1, 0.9), (0.3, 0.9)], [(0, 1)])
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.join() == {'FINISHED'}
+    p = drawn.n_points
+    _join_with_edge(obj, p, 0)
+    _join_with_edge(obj, p + 1, 1)
+    _join_with_edge(obj, 0, 5)
+    assert bpy.ops.creeper.check_model() == {'FINISHED'}
+    model, _ = mesh_model.model_from_object(obj)
+    assert model.n_points == p + 2 and model.n_lines == drawn.n_lines + 4
+    np.testing.assert_array_equal(model.mass[:p], drawn.mass)
+    np.testing.assert_array_equal(model.mass[p:], [1.0, 1.0])
+    np.testing.assert_array_equal(model.rigidity[:drawn.n_lines], drawn.rigidity)
+    np.testing.assert_array_equal(model.rigidity[drawn.n_lines:],
+                                  mesh_model.engine_model.DEFAULT_RIGIDITY)
 
 
 def _chain(n):
