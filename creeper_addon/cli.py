@@ -1,6 +1,7 @@
 """`python -m creeper_addon validate|simulate|evolve|bench` (DESIGN.md §4).
 
-Exit codes: 0 done, 2 bad input (a one-line message on stderr, never a traceback), 130 stopped.
+Exit codes: 0 done, 1 failed (out of memory, say), 2 bad input (a one-line message on stderr, never
+a traceback), 130 stopped.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 
 import numpy as np
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 1, 2, 130
 
 
 class BadInput(Exception):
@@ -129,6 +130,10 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         silence_stdout()      # the reader of stdout went away (`| head`): stop, quietly
         return EXIT_STOPPED
+    except MemoryError:
+        print("error: out of memory (a smaller population, fewer seconds or frames may fit)",
+              file=sys.stderr)
+        return EXIT_FAILED
 
 
 def silence_stdout() -> None:

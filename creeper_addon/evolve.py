@@ -227,14 +227,18 @@ def _worker_main(pipe, parent_ends, parent: int, model, settings_dict) -> None:
     _end_with(parent)
     try:
         while True:
-            job = pipe.recv()
-            try:
-                answer = ("done", task.evaluate(*job))
-            except Exception as e:
-                answer = ("failed", f"{type(e).__name__}: {e}")
-            pipe.send(answer)
+            pipe.send(_answer(task, pipe.recv()))
     except (EOFError, OSError):
         pass                # the parent is gone (killed, say): nobody wants the result
+
+
+def _answer(task: _Task, job) -> tuple:
+    """("done", the job's result), or ("failed", why) for an evaluation that raised (out of
+    memory, say), in a worker or in the main process alike."""
+    try:
+        return "done", task.evaluate(*job)
+    except Exception as e:
+        return "failed", f"{type(e).__name__}: {e}"
 
 
 def _end_with(parent: int) -> None:
@@ -313,7 +317,7 @@ class _Workers:
             raise
 
     def map(self, jobs: list) -> list:
-        """One job per worker, the results in order."""
+        """One job per worker, their answers (see _answer) in order."""
         for pipe, process, job in zip(self.pipes, self.processes, jobs):
             try:
                 pipe.send(job)
@@ -325,10 +329,7 @@ class _Workers:
                 answers.append(pipe.recv())
             except (EOFError, OSError):
                 raise _lost(process) from None
-        failed = [value for outcome, value in answers if outcome == "failed"]
-        if failed:
-            raise WorkerError(f"an evaluation worker failed: {failed[0]}")
-        return [value for _, value in answers]
+        return answers
 
     def close(self) -> None:
         for process in self.processes:
@@ -354,9 +355,14 @@ class Evaluator:
         chunks = np.array_split(np.arange(len(genes)), self.workers)
         jobs = [(genes[c], generation, int(c[0])) for c in chunks if len(c)]
         if self.pool is None:
-            parts = [self.task.evaluate(*job) for job in jobs]
+            answers = [_answer(self.task, job) for job in jobs]
         else:
-            parts = self.pool.map(jobs)
+            answers = self.pool.map(jobs)
+        failed = [value for outcome, value in answers if outcome == "failed"]
+        if failed:
+            where = "worker " if self.pool is not None else ""
+            raise WorkerError(f"an evaluation {where}failed: {failed[0]}")
+        parts = [value for _, value in answers]
         distance = np.concatenate([p[0] for p in parts])
         energy = np.concatenate([p[1] for p in parts])
         return fitness(distance, energy, self.task.settings.energy_weight), distance, energy

@@ -468,6 +468,26 @@ def test_a_worker_that_dies_is_reported_and_the_run_resumes(worm_file, tmp_path)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS is Linux's")
+def test_an_evaluation_out_of_memory_in_the_main_process_is_reported_in_one_line(tmp_path):
+    """With one worker (a one-core node's default) the main process evaluates: a MemoryError
+    is reported as a worker's is, not as a traceback. 5000 terrains of 1764 points need an array
+    of 673 MB, beyond the 600 MB the process may map."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (600_000_000, 600_000_000))
+
+    p = cli(os.path.join(ROOT, "models", "biped.txt"), "--out", tmp_path / "run",
+            "--population", 5000, "--generations", 1, "--seconds", 0.01, "--workers", 1,
+            "--json", preexec_fn=limit, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert p.returncode == 1
+    assert p.stderr.startswith("error: an evaluation failed: MemoryError: ")
+    assert len(p.stderr.strip().splitlines()) == 1
+    event = json.loads(p.stdout.splitlines()[-1])
+    assert event["event"] == "error" and event["message"] == p.stderr[len("error: "):].strip()
+
+
 def test_killing_the_run_ends_its_workers(worm_file, tmp_path):
     """kill -9 leaves the workers no parent to answer: they end at once, quietly, not after
     the chunk they are evaluating (here 3 trials of 600 s: several seconds)."""
