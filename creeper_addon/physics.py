@@ -143,13 +143,15 @@ class State:
 
 
 def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> State:
-    """Every individual in the drawn pose, at rest, lifted to stand just clear of its ground."""
+    """Every individual in the drawn pose, at rest, set down to stand just clear of its ground;
+    one with fixed points (anchors, pivots) stays where it is drawn, since those never move."""
     n, p = ground.n, body.n_points
     motion = np.zeros((4, n, p))
     motion[0] = body.model.points[:, 0]
     motion[1] = body.model.points[:, 1]
-    lift = np.max(np.where(body.movable, ground.height_at(motion[0]) - motion[1], -np.inf), axis=1)
-    motion[1] += (lift + params.clearance)[:, None]
+    if body.movable.all():
+        lift = np.max(ground.height_at(motion[0]) - motion[1], axis=1)
+        motion[1] += (lift + params.clearance)[:, None]
     return State(motion=motion,
                  target_length=np.broadcast_to(body.rest_length, (n, body.n_lines)).copy(),
                  contact=np.zeros((n, p), dtype=bool), contact_normal=np.zeros((2, n, p)),

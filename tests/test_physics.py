@@ -78,7 +78,8 @@ def test_pendulum_period_matches_two_pi_root_l_over_g():
     model, _ = parse_model(f"point 0 3 fixed\npoint {math.sin(angle)!r} {3 - math.cos(angle)!r} 1\n"
                            "line 0 1 1.0\n")
     body, ground, params, plan, state = world(model, [flat_terrain()], drag=0.0)
-    state.pos[1] = model.points[:, 1]
+    # Drawn 2 m above the ground and held by its pivot, it starts where it is drawn.
+    np.testing.assert_array_equal(state.pos.transpose(1, 2, 0)[0], model.points)
     xs = []
     for _ in range(int(20 / params.dt)):
         state = step(state, plan, ground, params)
