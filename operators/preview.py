@@ -39,11 +39,11 @@ class _Session:
         self.muted = [m for obj in bpy.data.objects if obj.data == self.mesh
                       for m in obj.modifiers if m.type == 'ARMATURE' and m.show_viewport]
         self.mute(True)
-        self.ground = None
+        self.ground = self.ground_args = None
         if ground_points is not None:
             x = frames[..., 0]
-            self.ground = build_ground(creature, ground_points,
-                                       (x.min() - 3 * size, x.max() + 3 * size), size)
+            self.ground_args = (ground_points, (x.min() - 3 * size, x.max() + 3 * size), size)
+            self.add_ground()
 
     def show(self, k):
         """Put the mesh at frame k; ReferenceError once the creature is gone."""
@@ -65,32 +65,55 @@ class _Session:
         previews.pop(self.uid, None)
         self.put_back()
         self.mute(False)
-        self._remove_ground()
+        self.remove_ground()
 
     def abandon(self):
         """The creature (or its whole file) is gone: drop what is left of the preview."""
         previews.pop(self.uid, None)
-        try:
-            self._remove_ground()
-        except ReferenceError:
-            pass
+        self.remove_ground()
 
-    def _remove_ground(self):
+    def add_ground(self):
+        if self.ground_args is None:
+            return
+        created = self.creature.creeper_bake.created
+        listed = len(created)
+        ground = build_ground(self.creature, *self.ground_args)
+        self.ground = [ground, ground.data, *ground.data.materials]
+        # build_ground lists what it makes as the creature's bake, which a re-bake deletes by
+        # name: the preview's own ground is no part of it.
+        while len(created) > listed:
+            created.remove(listed)
+
+    def remove_ground(self):
+        """Also when the person deleted some of it during the preview."""
         if self.ground is not None:
-            bpy.data.batch_remove([self.ground, self.ground.data, *self.ground.data.materials])
+            bpy.data.batch_remove([block for block in self.ground if _alive(block)])
+            self.ground = None
+
+
+def _alive(block):
+    try:
+        block.name
+    except ReferenceError:
+        return False
+    return True
 
 
 @persistent
 def _drawn_mesh_for_saving(*_args):
-    """A file saved during a preview keeps the drawn creature, not the frame on show."""
+    """A file saved during a preview is the scene without it: the drawn creature, not the
+    frame on show, and no preview ground (removed, not unlinked: an unlinked object still
+    saves its mesh and material)."""
     for session in previews.values():
         session.put_back()
         session.mute(False)
+        session.remove_ground()
 
 
 @persistent
 def _previews_on_after_saving(*_args):
     for session in previews.values():
+        session.add_ground()
         session.mute(True)
         session.show(session.shown)
 
@@ -221,6 +244,7 @@ CLASSES = (CREEPER_OT_preview,)
 def register_properties():
     bpy.app.handlers.save_pre.append(_drawn_mesh_for_saving)
     bpy.app.handlers.save_post.append(_previews_on_after_saving)
+    bpy.app.handlers.save_post_fail.append(_previews_on_after_saving)
 
 
 def unregister_properties():
@@ -230,5 +254,6 @@ def unregister_properties():
             session.restore()
         except ReferenceError:
             session.abandon()
+    bpy.app.handlers.save_post_fail.remove(_previews_on_after_saving)
     bpy.app.handlers.save_post.remove(_previews_on_after_saving)
     bpy.app.handlers.save_pre.remove(_drawn_mesh_for_saving)

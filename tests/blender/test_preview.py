@@ -66,6 +66,7 @@ def test_preview_plays_the_engines_simulation_and_restores_the_mesh(best_json, t
     assert np.ptp(shown[..., 0]) > 0.01, "the mesh should have moved"
     assert np.array_equal(recorder.seen[-1], rest) and np.array_equal(mesh_co(creature), rest)
     assert sorted(bpy.data.objects.keys()) == objects
+    assert not creature.creeper_bake.created, "the preview's ground is no bake of the creature"
 
 
 def test_preview_of_a_baked_creature_mutes_its_rig_and_restores_it(best_json, watch):
@@ -106,28 +107,64 @@ def test_preview_of_a_creature_with_shape_keys_is_refused(best_json):
     assert np.array_equal(mesh_co(creature), rest)
 
 
-def test_a_file_saved_during_a_preview_holds_the_drawn_creature(best_json, tmp_path):
+def baked_list(creature):
+    return [(item.kind, item.block) for item in creature.creeper_bake.created]
+
+
+def test_a_file_saved_during_a_preview_is_the_scene_without_it(best_json, tmp_path):
+    """Ctrl+S while a preview plays: the file holds the drawn creature and its own bake, not the
+    frame on show nor the preview's ground, and the preview goes on with both after the save."""
     creature = add_biped(best_json)
     bake(creature, seconds=1.0, ground='FLAT')
     rest = mesh_co(creature).copy()
+    kinds = ("objects", "meshes", "materials")
+    scene = {kind: sorted(getattr(bpy.data, kind).keys()) for kind in kinds}
+    baked = baked_list(creature)
     path = tmp_path / "during.blend"
-    moved = []
+    moved, playing = [], []
 
     def save_midway(scene, depsgraph):
         if not moved and not np.array_equal(mesh_co(creature), rest):
             moved.append(mesh_co(creature).copy())
+            playing.append(sorted(bpy.data.objects.keys()))
             bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
             moved.append(mesh_co(creature).copy())
+            playing.append(sorted(bpy.data.objects.keys()))
 
     bpy.app.handlers.depsgraph_update_post.append(save_midway)
     try:
         assert bpy.ops.creeper.preview(seconds=1.0, frames=8) == {'FINISHED'}
     finally:
         bpy.app.handlers.depsgraph_update_post.remove(save_midway)
-    # The preview went on showing its frame after the save.
+    # The preview went on showing its frame, on its own ground, after the save.
     assert np.array_equal(moved[0], moved[1])
+    assert len(playing[0]) == len(scene["objects"]) + 1 and playing[1] == playing[0]
+    # And once it ended, the creature's bake is the one it had.
+    assert baked_list(creature) == baked
     name = creature.name
     bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert {kind: sorted(getattr(bpy.data, kind).keys()) for kind in kinds} == scene
     saved = bpy.data.objects[name]
+    assert baked_list(saved) == baked
     assert np.array_equal(mesh_co(saved), rest)
     assert all(m.show_viewport for m in saved.modifiers if m.type == 'ARMATURE')
+
+
+def test_a_preview_whose_ground_was_deleted_ends_cleanly(best_json):
+    """The person may delete the preview's ground while it plays: the end removes the rest of
+    it (its mesh and material) without a traceback."""
+    creature = add_biped(best_json)
+    scene = {kind: sorted(getattr(bpy.data, kind).keys()) for kind in ("objects", "meshes",
+                                                                        "materials")}
+
+    def delete_ground(scene, depsgraph):
+        ground = [obj for obj in bpy.data.objects if obj.name.startswith("biped Ground")]
+        if ground:
+            bpy.data.objects.remove(ground[0])
+
+    bpy.app.handlers.depsgraph_update_post.append(delete_ground)
+    try:
+        assert bpy.ops.creeper.preview(seconds=1.0, frames=4) == {'FINISHED'}
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(delete_ground)
+    assert {kind: sorted(getattr(bpy.data, kind).keys()) for kind in scene} == scene
