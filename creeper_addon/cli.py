@@ -203,7 +203,7 @@ def cmd_simulate(args) -> int:
                                    ("self_collision", args.self_collision)) if v is not None}
     try:
         physics = PhysicsParams.from_dict({**physics.to_dict(), **overrides})
-        terrain = terrain_from_spec(args.terrain, args.seed, terrain_params)
+        terrain = terrain_from_spec(args.terrain, args.seed, terrain_params, model)
         check_under(terrain, model)
     except (TerrainError, ValueError) as e:
         raise BadInput(str(e)) from None

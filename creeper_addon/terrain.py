@@ -117,9 +117,15 @@ def check_under(terrain: Terrain, model,
                            f"but the creature's points span x = {lo:g} to {hi:g} m: {remedy}")
 
 
-def flat_terrain() -> Terrain:
-    """The line y = 0, as a polyline long enough for any walk."""
-    return Terrain([[TERRAIN_START, 0.0], [TERRAIN_END, 0.0]], source="flat")
+def flat_terrain(model=None) -> Terrain:
+    """The line y = 0, as a polyline long enough for any walk: from TERRAIN_START to
+    TERRAIN_END, or as far around a creature `model` drawn beyond them."""
+    start, end = TERRAIN_START, TERRAIN_END
+    if model is not None:
+        lo, hi = float(model.points[:, 0].min()), float(model.points[:, 0].max())
+        if lo < TERRAIN_START or hi > TERRAIN_END:
+            start, end = min(start, lo + TERRAIN_START), max(end, hi + TERRAIN_END)
+    return Terrain([[start, 0.0], [end, 0.0]], source="flat")
 
 
 def random_terrain(params: TerrainParams, seed: int) -> Terrain:
@@ -165,10 +171,12 @@ def load_terrain(path) -> Terrain:
     return Terrain(points, source=path)
 
 
-def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParams()) -> Terrain:
-    """The command line's --terrain: "flat", "rough" (random from params and seed) or a FILE."""
+def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParams(),
+                      model=None) -> Terrain:
+    """The command line's --terrain: "flat" (under `model` wherever it is drawn), "rough"
+    (random from params and seed) or a FILE."""
     if spec == "flat":
-        return flat_terrain()
+        return flat_terrain(model)
     if spec == "rough":
         return random_terrain(params, seed)
     return load_terrain(spec)

@@ -78,6 +78,20 @@ def test_simulate_passes_gravity_and_drag_to_the_physics(tmp_path):
     assert not np.array_equal(centre_height("--gravity", "0", "--drag", "20"), floating)
 
 
+def test_flat_ground_lies_under_a_creature_drawn_far_from_the_origin(tmp_path):
+    lines = Path(CRAWLER).read_text().splitlines()
+    far = tmp_path / "far.txt"
+    far.write_text("\n".join(f"point {float(w[1]) - 3000} {' '.join(w[2:])}"
+                             if (w := line.split()) and w[0] == "point" else line
+                             for line in lines) + "\n")
+    out = tmp_path / "t.json"
+    r = run("simulate", str(far), "--terrain", "flat", "--seconds", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    traj = json.loads(out.read_text())
+    assert traj["terrain"][0][0] <= -3000 - 20 and traj["terrain"][-1][0] >= -3000 + 420
+    assert {y for _, y in traj["terrain"]} == {0.0}
+
+
 def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     ground = tmp_path / "beside.json"
     ground.write_text(json.dumps({"points": [[1, 0], [10, 0]]}))
