@@ -252,12 +252,8 @@ def bake_ids(creature) -> list:
     if not created:
         return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
                 if block.get(BAKE_OF) == creature]
-    found = []
-    for item in created:
-        block = getattr(bpy.data, item.kind).get((item.block, None))
-        if block is not None and block.get(BAKE_OF) == creature:
-            found.append(block)
-    return found
+    return [block for block in _blocks(created)
+            if block is not None and block.get(BAKE_OF) == creature]
 
 
 def _camera_before(scene, name):
@@ -270,27 +266,25 @@ def _camera_before(scene, name):
     return camera
 
 
-def remove_bake(creature, scene) -> None:
-    """Undo what a bake did to the creature and the scene's camera, and delete what it created;
-    nothing else."""
-    created = bake_ids(creature)
-    if scene.camera is not None and scene.camera in created:
+def remove_bake(creature, scene, blocks) -> None:
+    """Undo what the bake made of `blocks` (its datablocks, as bake_ids found them) did to the
+    creature and the scene's camera, and delete those blocks; nothing else."""
+    if scene.camera is not None and scene.camera in blocks:
         scene.camera = _camera_before(scene, creature.creeper_bake.replaced_camera)
     names = set()
-    for block in created:
+    for block in blocks:
         if isinstance(block, bpy.types.Armature):
             names.update(bone.name for bone in block.bones)
     for modifier in list(creature.modifiers):
         # Also a copied creature's binding to its original's rig, or to a rig since removed.
         copied = modifier.name.startswith(MODIFIER) and (modifier.object is None
                                                          or BAKE_OF in modifier.object)
-        if modifier.type == 'ARMATURE' and (modifier.object in created or copied):
+        if modifier.type == 'ARMATURE' and (modifier.object in blocks or copied):
             creature.modifiers.remove(modifier)
     for group in list(creature.vertex_groups):
         if group.name in names:
             creature.vertex_groups.remove(group)
-    bpy.data.batch_remove(created)
-    creature.creeper_bake.created.clear()
+    bpy.data.batch_remove(blocks)
 
 
 # --- keys ------------------------------------------------------------------------------------
@@ -306,7 +300,7 @@ def fcurves_for(owner, name: str):
     if bpy.app.version < (4, 4, 0):
         owner.animation_data.action = action
         return action, action.fcurves
-    slot = action.slots.new(id_type='OBJECT', name=owner.name)
+    slot = action.slots.new(id_type='OBJECT', name=name)   # the owner's name once the bake is in
     owner.animation_data.action = action
     owner.animation_data.action_slot = slot
     strip = action.layers.new("Creeper").strips.new(type='KEYFRAME')
@@ -364,8 +358,8 @@ def _xz(points_2d, y=0.0):
 
 # --- the rig ---------------------------------------------------------------------------------
 
-def build_rig(context, creature, model, frames, start):
-    """The armature, keyed on every frame, and the creature bound to it."""
+def build_rig(creature, model, frames, start):
+    """The armature, keyed on every frame (bind_rig binds the creature to it)."""
     names = bone_names(model)
     lines = model.lines
     data = _tag(bpy.data.armatures.new(f"{creature.name} Gait"), creature)
@@ -374,14 +368,19 @@ def build_rig(context, creature, model, frames, start):
     rig.show_in_front = True
 
     rest_points = _xz(model.points)
-    view_layer = context.view_layer
-    view_layer.objects.active = rig
-    bpy.ops.object.mode_set(mode='EDIT')
-    for name, (i, j) in zip(names, lines.tolist()):
-        bone = data.edit_bones.new(name)
-        bone.head, bone.tail = rest_points[i], rest_points[j]
-        bone.align_roll((0.0, -1.0, 0.0))
-    bpy.ops.object.mode_set(mode='OBJECT')
+    # Bones are made in edit mode, which mode_set enters on the context's active object (and its
+    # edit object, the view layer's active one): the rig's, whatever the caller's context holds
+    # (a script's temp_override of the creature, say).
+    bpy.context.view_layer.objects.active = rig
+    with bpy.context.temp_override(active_object=rig, object=rig):
+        bpy.ops.object.mode_set(mode='EDIT')
+        try:
+            for name, (i, j) in zip(names, lines.tolist()):
+                bone = data.edit_bones.new(name)
+                bone.head, bone.tail = rest_points[i], rest_points[j]
+                bone.align_roll((0.0, -1.0, 0.0))
+        finally:
+            bpy.ops.object.mode_set(mode='OBJECT')
 
     rest = np.array([np.array(data.bones[name].matrix_local) for name in names])
     rotation, head_rest = rest[:, :3, :3], rest[:, :3, 3]
@@ -408,8 +407,13 @@ def build_rig(context, creature, model, frames, start):
         channels += [(f"{bone}.rotation_quaternion", k, quaternion[:, b, k]) for k in range(4)]
         channels.append((f"{bone}.scale", 1, stretch[:, b]))
     key_channels(fcurves, channels, start + np.arange(len(frames)))
+    return rig
 
-    # Each vertex follows, fully, the first bone it is an end of.
+
+def bind_rig(creature, model, rig) -> None:
+    """The creature deformed by the rig: each vertex follows, fully, the first bone it is an end
+    of."""
+    names, lines = bone_names(model), model.lines
     points, first = np.unique(lines.ravel(), return_index=True)
     owner = np.full(model.n_points, -1)
     owner[points] = first // 2
@@ -425,7 +429,6 @@ def build_rig(context, creature, model, frames, start):
     modifier = creature.modifiers.new(MODIFIER, 'ARMATURE')
     modifier.object = rig
     creature.modifiers.move(len(creature.modifiers) - 1, 0)
-    return rig
 
 
 # --- ground, render body, camera, light ------------------------------------------------------
@@ -541,7 +544,8 @@ def _moving_average(values, window):
 
 def build_camera(context, creature, frames, fps, start, size):
     """A camera that follows the creature's smoothed centre from the front (local -Y), far
-    enough back that every point stays in the picture on every frame, with a margin."""
+    enough back that every point stays in the picture on every frame, with a margin (bake()
+    makes it the scene's)."""
     data = _tag(bpy.data.cameras.new(f"{creature.name} Camera"), creature)
     data.lens = 50.0
     centre = _moving_average(frames.mean(axis=1), max(1, int(round(CAMERA_SMOOTHING * fps))))
@@ -568,9 +572,6 @@ def build_camera(context, creature, frames, fps, start, size):
     _tag(action, creature)
     key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
                  start + np.arange(len(frames)))
-    previous = context.scene.camera
-    creature.creeper_bake.replaced_camera = previous.name if previous is not None else ""
-    context.scene.camera = camera
     return camera
 
 
@@ -585,8 +586,11 @@ def build_light(creature, frames, size):
 
 
 def bake(context, creature, settings) -> dict:
-    """Simulate and build the bake of `creature`; raises BakeError before changing anything."""
-    if settings.ground == 'OBJECT' and settings.ground_object in bake_ids(creature):
+    """Simulate and build the bake of `creature`, then replace its previous bake with it;
+    raises BakeError before changing anything, and a bake that fails on the way leaves the
+    previous one as it was."""
+    previous = bake_ids(creature)
+    if settings.ground == 'OBJECT' and settings.ground_object in previous:
         raise BakeError(f"ground object {settings.ground_object.name} is part of "
                         f"{creature.name}'s last bake, which baking again removes: duplicate it "
                         "(Shift+D) to keep it as a ground of your own")
@@ -595,35 +599,73 @@ def bake(context, creature, settings) -> dict:
     simulated = time.perf_counter()
     if context.mode != 'OBJECT':
         bpy.ops.object.mode_set(mode='OBJECT')
-    # By name: a selected object may be part of the bake about to be replaced.
-    selected = [obj.name for obj in context.selected_objects]
-    for obj in context.selected_objects:
+    view_layer, scene = context.view_layer, context.scene
+    # By name: a selected object may be part of the bake about to be replaced. The view layer's
+    # own selection, as edit mode on the new rig would take in every selected armature.
+    selected, active = [obj.name for obj in view_layer.objects.selected], view_layer.objects.active
+    for obj in list(view_layer.objects.selected):
         obj.select_set(False)
-    remove_bake(creature, context.scene)
+    listed = creature.creeper_bake.created
+    kept = len(listed)
+    try:
+        rig, camera = build(context, creature, settings, run)
+    except BaseException:
+        bpy.data.batch_remove(_blocks(list(listed)[kept:]))
+        while len(listed) > kept:
+            listed.remove(kept)
+        _reselect(view_layer, selected, active)
+        raise
+    built = _blocks(list(listed)[kept:])
 
+    remove_bake(creature, scene, previous)
+    listed.clear()
+    for block in built:
+        # Made while the previous bake still held its names, they got Blender's ".001": now
+        # they are free.
+        stem, dot, number = block.name.rpartition(".")
+        if dot and number.isdigit():
+            block.name = stem
+        item = listed.add()
+        item.kind, item.block = _KIND_OF[block.id_type], block.name
+    bind_rig(creature, run["model"], rig)
+    if camera is not None:
+        settings.replaced_camera = scene.camera.name if scene.camera is not None else ""
+        scene.camera = camera
+    start, count = run["start"], len(run["frames"])
+    scene.frame_start, scene.frame_end = start, start + count - 1
+    scene.frame_set(start)
+    _reselect(view_layer, selected + [creature.name], creature)
+    run["seconds"] = {"simulate": simulated - began, "build": time.perf_counter() - simulated}
+    return run
+
+
+def build(context, creature, settings, run):
+    """Every object of the bake, beside the creature's previous bake: (rig, camera or None)."""
     model, frames, start, fps = run["model"], run["frames"], run["start"], run["fps"]
     size = creature_size(model)
-    rig = build_rig(context, creature, model, frames, start)
+    rig = build_rig(creature, model, frames, start)
     if settings.ground != 'OBJECT':
         reach = (3.0 if settings.camera else 1.0) * size
         build_ground(creature, run["terrain_points"],
                      (frames[..., 0].min() - reach, frames[..., 0].max() + reach), size)
     build_body(creature, rig, 0.02 * size)
-    if settings.camera:
-        build_camera(context, creature, frames, fps, start, size)
+    camera = build_camera(context, creature, frames, fps, start, size) if settings.camera else None
     if settings.light:
         build_light(creature, frames, size)
+    return rig, camera
 
-    scene = context.scene
-    scene.frame_start, scene.frame_end = start, start + len(frames) - 1
-    scene.frame_set(start)
-    for name in selected:
-        if name in context.view_layer.objects:
-            context.view_layer.objects[name].select_set(True)
-    creature.select_set(True)
-    context.view_layer.objects.active = creature
-    run["seconds"] = {"simulate": simulated - began, "build": time.perf_counter() - simulated}
-    return run
+
+def _blocks(items):
+    """The datablocks of this file that bake-list items name."""
+    return [getattr(bpy.data, item.kind).get((item.block, None)) for item in items]
+
+
+def _reselect(view_layer, names, active):
+    """Select the objects named (those still there) and make `active` the active one."""
+    for name in names:
+        if name in view_layer.objects:
+            view_layer.objects[name].select_set(True)
+    view_layer.objects.active = active
 
 
 def creature_poll(cls, context, select_message: str = "Select the creature's mesh",

@@ -411,6 +411,43 @@ def test_rebake_keeps_copies_the_user_made_of_baked_objects(best_json):
     assert [m.object for m in twin.modifiers if m.type == 'ARMATURE'] == [rig_of(twin)]
 
 
+def test_a_script_bakes_through_a_context_override(best_json, tmp_path):
+    """A farm script hands the operator its creature by temp_override, with another object
+    active: the bake replaces the previous one and plays the engine's trajectory."""
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='FLAT')
+    mine = baked_objects(creature)
+    bpy.ops.object.armature_add()                   # active and selected in the view layer
+    with bpy.context.temp_override(active_object=creature, object=creature,
+                                   selected_objects=[creature]):
+        assert bpy.ops.creeper.bake() == {'FINISHED'}
+    assert baked_objects(creature) == mine
+    assert len(rig_of(creature).data.bones) == len(creature.data.edges)
+    expected, _ = engine_frames(tmp_path, best_json, 2.0)
+    bpy.context.scene.frame_set(2 * FPS + 1)
+    assert np.abs(evaluated_world(creature) - expected_world(creature, expected[-1])).max() \
+        < TOLERANCE
+
+
+def test_a_bake_that_fails_on_the_way_leaves_the_previous_bake(best_json, ext, monkeypatch):
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED', camera=True, light=True)
+    mine = baked_objects(creature)
+    before = scene_state(creature)
+
+    def broken(*args):
+        raise RuntimeError("out of luck")
+    monkeypatch.setattr(ext("operators.bake"), "build_light", broken)
+    with pytest.raises(RuntimeError, match="out of luck"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+    assert creature.modifiers[0].object == rig_of(creature)
+    monkeypatch.undo()
+    bake(creature, seconds=3.0)                     # and the next bake replaces it whole
+    assert baked_objects(creature) == mine
+    assert bpy.context.scene.frame_end == 3 * FPS + 1
+
+
 def test_a_bake_from_a_file_older_than_the_bake_list_is_still_replaced(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, ground='SEED')
