@@ -12,8 +12,9 @@ weighted fully to one bone it is an end of, so it lands on its simulated point a
 
 Every object and datablock a bake creates is listed in its creature's bake settings and carries
 the custom property BAKE_OF pointing at its creature: re-baking removes exactly those that are both
-(a copy of a baked object is listed nowhere; a copy of the creature lists blocks that say they are
-its original's), plus the creature's Armature modifier and the vertex groups named after the bones.
+(a copy of a baked object is listed nowhere), plus the creature's Armature modifier and the vertex
+groups named after the bones. A copy of the creature lists blocks that say they are its
+original's: its bake is every block that says it is the copy's (see bake_ids).
 """
 
 from __future__ import annotations
@@ -245,15 +246,17 @@ _KIND_OF = {'OBJECT': "objects", 'ARMATURE': "armatures", 'MESH': "meshes", 'CAM
 
 
 def bake_ids(creature) -> list:
-    """Every datablock the last bake of `creature` created that is still there. A file baked
-    before bakes were listed has an empty list: there, every block that says it is the
-    creature's."""
-    created = creature.creeper_bake.created
-    if not created:
-        return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
-                if block.get(BAKE_OF) == creature]
-    return [block for block in _blocks(created)
-            if block is not None and block.get(BAKE_OF) == creature]
+    """Every datablock the last bake of `creature` created that is still there. Where its list
+    names none that say they are the creature's, every block that does: a file baked before
+    bakes were listed has an empty list, and a copy of a baked creature (a Full Copy of its
+    scene, or Shift+D of it with its bake) has its original's, while Blender made the copies
+    of the bake's blocks, copied with it, say they are the copy's."""
+    listed = [block for block in _blocks(creature.creeper_bake.created)
+              if block is not None and block.get(BAKE_OF) == creature]
+    if listed:
+        return listed
+    return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
+            if block.get(BAKE_OF) == creature]
 
 
 def _camera_before(scene, name):

@@ -448,6 +448,36 @@ def test_a_bake_that_fails_on_the_way_leaves_the_previous_bake(best_json, ext, m
     assert bpy.context.scene.frame_end == 3 * FPS + 1
 
 
+@pytest.mark.parametrize("how", ["full copy", "duplicate"])
+def test_rebaking_a_copy_made_with_its_bake_replaces_the_copys_bake_only(best_json, how):
+    """Scene > New > Full Copy, or Shift+D of the creature and its bake's objects: the copy's
+    list names its original's blocks, while the copied bake says it is the copy's."""
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='SEED', camera=True, light=True)
+    mine = baked_objects(creature)
+    if how == "full copy":
+        bpy.ops.scene.new(type='FULL_COPY')
+        copy = bpy.context.scene.objects["biped.001"]
+    else:
+        for name in mine:
+            bpy.data.objects[name].select_set(True)
+        bpy.ops.object.duplicate()               # the body cannot be selected: it stays out
+        copy = bpy.data.objects["biped.001"]
+        copy.location.y = 3.0
+    copied = set(bpy.data.objects.keys()) - {creature.name, *mine}
+    assert copy.name in copied and len(copied) > 3
+    bpy.context.view_layer.objects.active = copy
+    bake(copy, seconds=3.0, ground='SEED', camera=True, light=True)
+    theirs = baked_objects(copy)
+    assert theirs == [f"biped.001 {what}" for what in ("Body", "Camera", "Gait", "Ground", "Sun")]
+    # Nothing of the copied bake is left, and nothing of the original's bake went.
+    assert set(bpy.data.objects.keys()) == {creature.name, *mine, copy.name, *theirs}
+    assert baked_objects(creature) == mine
+    assert [m.object for m in creature.modifiers if m.type == 'ARMATURE'] == [rig_of(creature)]
+    assert [m.object for m in copy.modifiers if m.type == 'ARMATURE'] == [rig_of(copy)]
+    assert bpy.context.scene.camera == bpy.data.objects["biped.001 Camera"]
+
+
 def test_a_bake_from_a_file_older_than_the_bake_list_is_still_replaced(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, ground='SEED')
