@@ -41,8 +41,11 @@ BAKE_OF = "creeper_bake_of"
 LAST_FRAME = bpy.types.Scene.bl_rna.properties["frame_end"].hard_max
 """Blender's last frame: a scene's range cannot reach past it, so neither may a bake."""
 
-GROUND_BINS = 4000
-"""Most points of a ground profile taken from an object (its top surface, binned along X)."""
+SAME_X = 1e-9
+"""metres: ground profile points closer than this along x are one."""
+STEP_SHIFT = 1e-3
+"""Where a ground profile jumps, its lower side's point moves this share of its segment along,
+so that x keeps increasing."""
 CAMERA_PITCH = math.radians(12.0)
 """The follow camera looks down this much, so the ground's top shows."""
 CAMERA_SMOOTHING = 1.0
@@ -82,38 +85,117 @@ def stored_genome(creature, model):
 
 
 def ground_profile(ground, creature, depsgraph) -> Terrain:
-    """The top surface along X of a mesh or curve object, in the creature's drawing plane.
-
-    The evaluated geometry (modifiers applied, curves as their mesh) is taken to the creature's
-    local space; its vertices are binned along local X and the highest Z of each bin kept.
-    """
+    """A mesh or curve object's ground in the creature's drawing plane (its local XZ plane):
+    the top of where the evaluated geometry (modifiers applied, curves as their mesh) crosses
+    that plane."""
     if ground.type not in {'MESH', 'CURVE'}:
         raise BakeError(f"ground object {ground.name} is not a mesh or a curve "
                         f"(it is of type {ground.type.lower()})")
     evaluated = ground.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
     try:
-        co = np.empty(len(mesh.vertices) * 3, dtype=np.float64)
+        # In Blender's own types, which foreach_get copies at once (others go value by value).
+        co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
         mesh.vertices.foreach_get("co", co)
+        edges = np.empty(len(mesh.edges) * 2, dtype=np.int32)
+        mesh.edges.foreach_get("vertices", edges)
+        mesh.calc_loop_triangles()
+        triangles = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
+        mesh.loop_triangles.foreach_get("vertices", triangles)
     finally:
         evaluated.to_mesh_clear()
-    co = co.reshape(-1, 3)
     to_creature = np.array(creature.matrix_world.inverted() @ ground.matrix_world)
+    co = co.reshape(-1, 3).astype(np.float64)
     local = (co @ to_creature[:3, :3].T + to_creature[:3, 3]) * metres_per_unit()
-    x, z = local[:, 0], local[:, 2]
-    if len(x) < 2 or np.ptp(x) <= 1e-6:
+    a, b = cross_section(local, edges.reshape(-1, 2), triangles.reshape(-1, 3))
+    if not len(a):
+        raise BakeError(f"ground object {ground.name} does not cross {creature.name}'s drawing "
+                        "plane (its local XZ plane), so there is no ground under it: move it "
+                        "to cross that plane under the creature")
+    points = upper_envelope(a, b)
+    if len(points) < 2 or np.ptp(points[:, 0]) <= 1e-6:
         raise BakeError(f"ground object {ground.name} has no extent along {creature.name}'s "
                         "X axis, so it has no profile to walk on")
-    n_bins = min(GROUND_BINS, len(x))
-    bins = np.minimum(((x - x.min()) / np.ptp(x) * n_bins).astype(np.int64), n_bins - 1)
-    # Highest vertex per bin: sort by (bin, z) and keep each bin's last.
-    order = np.lexsort((z, bins))
-    last = np.flatnonzero(np.diff(bins[order], append=n_bins))
-    top = order[last]
-    points = np.column_stack([x[top], z[top]])
-    points = points[np.argsort(points[:, 0], kind="stable")]
-    keep = np.concatenate([[True], np.diff(points[:, 0]) > 1e-9])
-    return Terrain(points[keep], source=f"ground object {ground.name}")
+    return Terrain(points, source=f"ground object {ground.name}")
+
+
+def cross_section(points, edges, triangles):
+    """Where a mesh crosses the plane y = 0, as segments from a to b, each (N, 2) of (x, z):
+    the cuts of its triangles with vertices on both sides, and its edges lying in the plane (a
+    curve drawn in it, a face's border). `points` (V, 3), `edges` (E, 2) and `triangles` (T, 3)
+    vertex indices."""
+    # Vertices within rounding of the plane lie in it: taken to the creature's frame, a curve
+    # drawn in the plane is seldom exactly in it.
+    near = 1e-6 * max(1.0, float(np.abs(points).max(initial=0.0)))
+    side = (np.sign(points[:, 1]) * (np.abs(points[:, 1]) > near)).astype(np.int8)
+    xz = points[:, [0, 2]]
+    lying = edges[(side[edges] == 0).all(axis=1)]
+    sides = side[triangles]
+    cut = triangles[(sides.min(axis=1) < 0) & (sides.max(axis=1) > 0)]
+    # Each such triangle meets the plane in two points: at a vertex in it, or where an edge with
+    # its ends on both sides crosses it. Each edge is taken from its lower vertex index, so that
+    # the two triangles sharing it get the very same point.
+    after = np.roll(cut, -1, axis=1)
+    lo, hi = np.minimum(cut, after), np.maximum(cut, after)
+    crosses = side[lo] * side[hi] < 0
+    y_lo = points[lo, 1]
+    t = y_lo / np.where(crosses, y_lo - points[hi, 1], 1.0)
+    candidates = np.concatenate([xz[cut], xz[lo] + t[..., None] * (xz[hi] - xz[lo])], axis=1)
+    valid = np.concatenate([side[cut] == 0, crosses], axis=1)
+    rows = np.arange(len(cut))
+    first, last = valid.argmax(axis=1), valid.shape[1] - 1 - valid[:, ::-1].argmax(axis=1)
+    return (np.concatenate([xz[lying[:, 0]], candidates[rows, first]]),
+            np.concatenate([xz[lying[:, 1]], candidates[rows, last]]))
+
+
+def upper_envelope(a, b):
+    """The highest of the segments from a to b ((N, 2) of (x, z)) at every x they cover, as a
+    polyline with increasing x; segments with no width (walls seen edge-on) cover none. Where
+    the highest jumps (one surface ending above another), both heights are kept, the lower
+    STEP_SHIFT of its segment away."""
+    swap = (a[:, 0] > b[:, 0])[:, None]
+    a, b = np.where(swap, b, a), np.where(swap, a, b)
+    wide = b[:, 0] > a[:, 0]
+    a, b = a[wide], b[wide]
+    if not len(a):
+        return np.empty((0, 2))
+    slope = (b[:, 1] - a[:, 1]) / (b[:, 0] - a[:, 0])
+    xs = np.unique(np.concatenate([a[:, 0], b[:, 0]]))
+    while True:
+        # Every (segment, interval between consecutive xs it spans) pair, and the segment's
+        # heights at the interval's ends.
+        first = np.searchsorted(xs, a[:, 0])
+        span = np.searchsorted(xs, b[:, 0]) - first
+        seg = np.repeat(np.arange(len(a)), span)
+        interval = np.arange(len(seg)) - np.repeat(np.cumsum(span) - span - first, span)
+        left = a[seg, 1] + slope[seg] * (xs[interval] - a[seg, 0])
+        right = a[seg, 1] + slope[seg] * (xs[interval + 1] - a[seg, 0])
+        # Per interval, the highest at its left end (on a tie, the one rising more) and at its
+        # right end: last of each interval's run.
+        by_left = np.lexsort((right, left, interval))
+        by_right = np.lexsort((left, right, interval))
+        ends = np.flatnonzero(np.diff(interval[by_left], append=-1))
+        top_left, top_right = by_left[ends], by_right[ends]
+        k = interval[top_left]
+        # Two segments on top at the two ends cross in between, where the envelope bends: a
+        # new x, until every interval has one segment on top.
+        above = left[top_left] - left[top_right]
+        below = right[top_left] - right[top_right]
+        bends = above - below > 0
+        x = xs[k] + above / np.where(bends, above - below, 1.0) * (xs[k + 1] - xs[k])
+        new = x[bends & (x > xs[k] + SAME_X) & (x < xs[k + 1] - SAME_X)]
+        if not len(new):
+            break
+        xs = np.union1d(xs, new)
+    x0, x1, z0, z1 = xs[k], xs[k + 1], left[top_left], right[top_right]
+    shift = STEP_SHIFT * (x1 - x0)
+    joined = k[1:] == k[:-1] + 1
+    down = np.concatenate([[False], joined & (z1[:-1] > z0[1:] + SAME_X)])
+    up = np.concatenate([joined & (z0[1:] > z1[:-1] + SAME_X), [False]])
+    starts = np.column_stack([x0 + down * shift, z0 + down * STEP_SHIFT * (z1 - z0)])
+    ends = np.column_stack([x1 - up * shift, z1 - up * STEP_SHIFT * (z1 - z0)])
+    points = np.stack([starts, ends], axis=1).reshape(-1, 2)
+    return points[np.concatenate([[True], np.diff(points[:, 0]) > SAME_X])]
 
 
 def bake_terrain(settings, terrain_params, creature, depsgraph) -> Terrain:

@@ -31,12 +31,13 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
         items=(('SEED', "Random Terrain", "Terrain drawn from the seed and the terrain settings "
                 "the gait was evolved with"),
                ('FLAT', "Flat", "Level ground at the creature's local Z = 0"),
-               ('OBJECT', "Object", "The top surface, along the creature's X axis, of a mesh or "
-                "curve object")),
+               ('OBJECT', "Object", "The top of a mesh or curve object where the creature's "
+                "drawing plane (its local XZ plane) cuts it")),
         default='SEED')
     terrain_seed: IntProperty(name="Seed", description="Which random terrain", default=0, min=0)
     ground_object: PointerProperty(name="Ground Object", type=bpy.types.Object,
-                                   description="Mesh or curve whose top surface is the ground")
+                                   description="Mesh or curve whose top, where the "
+                                               "creature's drawing plane cuts it, is the ground")
     camera: BoolProperty(name="Follow Camera", default=True,
                          description="Add a camera that keeps the creature framed, and make it "
                          "the scene camera")

@@ -267,14 +267,17 @@ def test_bake_of_the_scene_frame_range(best_json, tmp_path):
 
 
 def profile_object(kind, xs, heights, make_mesh):
-    """A mesh strip (with something lower beneath, which its top must hide) or a poly curve whose
-    top surface along X is the profile (xs, heights)."""
+    """A mesh strip across the creature's drawing plane (with a lower strip beneath, which its
+    top must hide, and a higher one behind, which does not cross the plane) or a poly curve in
+    that plane, whose top along X is the profile (xs, heights)."""
     if kind == "mesh":
         n = len(xs)
-        vertices = [(x, y, z) for y in (-1.0, 1.0) for x, z in zip(xs, heights)]
-        vertices += [(x, 0.0, -3.0) for x in xs]
-        return make_mesh("hills", vertices, faces=[(k, k + 1, n + k + 1, n + k)
-                                                   for k in range(n - 1)])
+        vertices = []
+        for lift, depths in ((0.0, (-1.0, 1.0)), (-3.0, (-1.0, 1.0)), (2.0, (1.5, 4.0))):
+            vertices += [(x, y, z + lift) for y in depths for x, z in zip(xs, heights)]
+        faces = [(s + k, s + k + 1, s + n + k + 1, s + n + k)
+                 for s in range(0, 6 * n, 2 * n) for k in range(n - 1)]
+        return make_mesh("hills", vertices, faces=faces)
     curve = bpy.data.curves.new("hills", 'CURVE')
     curve.dimensions = '3D'
     spline = curve.splines.new('POLY')
@@ -305,6 +308,40 @@ def test_ground_from_an_objects_top_surface(best_json, tmp_path, make_mesh, kind
             < TOLERANCE
     # The ground object is the ground: no second ground mesh.
     assert not any(name.endswith("Ground") for name in set(bpy.data.objects.keys()) - others)
+
+
+def test_a_tilted_ground_is_walked_where_it_crosses_the_drawing_plane(best_json, tmp_path):
+    """A grid tilted across the walking direction rises 2.6 m behind the creature: it walks on
+    the grid where its drawing plane cuts it, the line z = 0."""
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=40, y_subdivisions=40, size=20)
+    ground = bpy.context.active_object
+    ground.rotation_euler.x = math.radians(15)
+    creature = add_biped(best_json)
+    bake(creature, seconds=2.0, ground='OBJECT', ground_object=ground)
+    profile = tmp_path / "level.json"
+    profile.write_text(json.dumps({"points": [[-10.0, 0.0], [10.0, 0.0]]}))
+    expected, _ = engine_frames(tmp_path, best_json, 2.0, str(profile))
+    for k in (0, FPS, 2 * FPS):
+        bpy.context.scene.frame_set(1 + k)
+        assert np.abs(evaluated_world(creature) - expected_world(creature, expected[k])).max() \
+            < TOLERANCE
+
+
+def test_where_surfaces_cross_the_drawing_plane_the_highest_is_the_ground(make_mesh, ext):
+    """Two slopes crossing each other (a V), a high plate behind the plane, and a step."""
+    creature = add_biped()
+    ground = make_mesh("vee", [(x, y, 0.1 * x * sign) for sign in (-1, 1) for y in (-1, 1)
+                               for x in (-5, 5)] + [(x, y, 9.0) for y in (2, 3) for x in (-5, 5)],
+                       faces=[(0, 1, 3, 2), (4, 5, 7, 6), (8, 9, 11, 10)])
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    terrain = ext("operators.bake").ground_profile(ground, creature, depsgraph)
+    x = np.linspace(-5, 5, 41)
+    assert np.abs(terrain.height_at(x) - 0.1 * np.abs(x)).max() < 1e-6
+
+    steps = make_mesh("steps", [(x, y, z) for x, z in ((-5, 0.2), (0, 0.2), (0, 0), (5, 0))
+                                for y in (-1, 1)], faces=[(0, 1, 3, 2), (4, 5, 7, 6)])
+    terrain = ext("operators.bake").ground_profile(steps, creature, depsgraph)
+    assert terrain.height_at([-5, -0.01, 0.01, 5]) == pytest.approx([0.2, 0.2, 0, 0], abs=1e-6)
 
 
 def test_follow_camera_keeps_the_creature_in_frame(best_json):
@@ -711,14 +748,18 @@ def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind)
 @pytest.mark.parametrize("choice, message", [
     ("none", "ground is set to an object, but no ground object is chosen"),
     ("itself", "biped cannot be its own ground"),
-    ("flat mesh", "ground object hills has no extent along biped's X axis"),
+    ("upright edge", "ground object hills has no extent along biped's X axis"),
     ("beside", "ground object strip covers x = 1 to 9 m, but the creature's points span"),
+    ("behind", "ground object plate does not cross biped's drawing plane (its local XZ plane), "
+               "so there is no ground under it"),
 ])
 def test_a_missing_or_unusable_ground_object_is_refused(best_json, make_mesh, choice, message):
     creature = add_biped(best_json)
     ground = {"none": None, "itself": creature,
-              "flat mesh": make_mesh("hills", [(0, 0, 0), (0, 1, 0.5)], [(0, 1)]),
-              "beside": make_mesh("strip", [(1, 0, 0), (9, 0, 0)], [(0, 1)])}[choice]
+              "upright edge": make_mesh("hills", [(0, 0, 0), (0, 0, 0.5)], [(0, 1)]),
+              "beside": make_mesh("strip", [(1, 0, 0), (9, 0, 0)], [(0, 1)]),
+              "behind": make_mesh("plate", [(x, y, 0) for y in (0.5, 3) for x in (-5, 5)],
+                                  faces=[(0, 1, 3, 2)])}[choice]
     bpy.context.view_layer.objects.active = creature
     creature.creeper_bake.ground = 'OBJECT'
     creature.creeper_bake.ground_object = ground
