@@ -757,14 +757,20 @@ def creature_poll(cls, context, select_message: str = "Select the creature's mes
                   previewing_message: str = "Stop the creature's preview first (Esc)",
                   object_mode: bool = False, local: bool = True) -> bool:
     """Poll of the operators that run a creature: its mesh is active (in Object Mode if asked),
-    not previewing and (if asked) local; otherwise say which, through the operator's poll
-    message."""
+    not previewing nor sharing its mesh with a creature that is, and (if asked) local;
+    otherwise say which, through the operator's poll message."""
     obj = context.active_object
     if obj is None or obj.type != 'MESH' or (object_mode and context.mode != 'OBJECT'):
         cls.poll_message_set(select_message)
         return False
     if obj.session_uid in previews:
         cls.poll_message_set(previewing_message)
+        return False
+    previewing = _previewing(obj.data)
+    if previewing is not None:
+        # A linked duplicate (Alt+D) shows the preview's simulated frame as much as its creature.
+        cls.poll_message_set(f"{obj.name} shares its mesh with {previewing.name}, which is "
+                             "previewing: stop its preview first (Esc)")
         return False
     library = _library_of(obj) if local else None
     if library is not None:
@@ -773,6 +779,14 @@ def creature_poll(cls, context, select_message: str = "Select the creature's mes
                              "(Object > Relations > Make Local > Selected Objects and Data)")
         return False
     return True
+
+
+def _previewing(mesh):
+    """The creature previewing on `mesh`, or None."""
+    if not previews:
+        return None
+    return next((obj for obj in bpy.data.objects
+                 if obj.session_uid in previews and obj.data == mesh), None)
 
 
 def _library_of(obj):

@@ -560,6 +560,44 @@ def test_a_creature_from_a_library_is_refused_until_made_local(best_json, tmp_pa
     assert out.read_text().startswith("name biped")
 
 
+def test_a_linked_duplicate_of_a_previewing_creature_waits_for_the_preview(best_json, tmp_path):
+    """An Alt+D copy shares the mesh that shows the preview's simulated frame: Bake, Evolve,
+    Export and Preview refuse it while the preview plays, naming the creature that previews."""
+    creature = add_biped(best_json)
+    bpy.ops.object.duplicate(linked=True)
+    twin = bpy.context.active_object
+    twin.name = "twin"
+    bpy.context.view_layer.objects.active = creature
+    drawn = [tuple(v.co) for v in creature.data.vertices]
+    seen = []
+
+    def during_the_preview(scene, depsgraph):
+        if seen or [tuple(v.co) for v in creature.data.vertices] == drawn:
+            return
+        with bpy.context.temp_override(active_object=twin, object=twin, selected_objects=[twin]):
+            seen.append([operator.poll() for operator in (
+                bpy.ops.creeper.bake, bpy.ops.creeper.evolve, bpy.ops.creeper.preview,
+                bpy.ops.export_scene.creeper_model)])
+            try:
+                bpy.ops.creeper.bake()
+            except RuntimeError as e:
+                seen.append(str(e))
+
+    bpy.app.handlers.depsgraph_update_post.append(during_the_preview)
+    try:
+        assert bpy.ops.creeper.preview(seconds=1.0, frames=5) == {'FINISHED'}
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(during_the_preview)
+    assert seen[0] == [False] * 4
+    assert "twin shares its mesh with biped, which is previewing: stop its preview first " \
+           "(Esc)" in seen[1]
+    bpy.context.view_layer.objects.active = twin       # and once it has ended, it is free
+    out = tmp_path / "twin.txt"
+    assert bpy.ops.export_scene.creeper_model(filepath=str(out)) == {'FINISHED'}
+    assert [float(v) for v in out.read_text().splitlines()[1].split()[1:3]] == \
+        pytest.approx([drawn[0][0], drawn[0][2]])
+
+
 def test_the_last_bakes_ground_as_ground_object_is_refused(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, ground='SEED')
