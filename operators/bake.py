@@ -695,7 +695,8 @@ def bake(context, creature, settings) -> dict:
     try:
         rig, camera = build(context, creature, settings, run)
     except BaseException:
-        bpy.data.batch_remove(_blocks(list(listed)[kept:]))
+        # Whatever went wrong, the previous bake stays: take away what this one made so far.
+        bpy.data.batch_remove([b for b in _blocks(list(listed)[kept:]) if b is not None])
         while len(listed) > kept:
             listed.remove(kept)
         _reselect(view_layer, selected, active)
