@@ -149,6 +149,24 @@ def test_every_evaluated_vertex_follows_the_engines_trajectory(best_json, tmp_pa
     assert np.ptp(top[:, 0]) > np.ptp(expected[..., 0])
 
 
+@pytest.mark.parametrize("fps, fps_base", [(25, 1.0), (30, 1.001)])
+def test_a_bake_at_another_frame_rate_follows_the_engine_at_that_rate(best_json, tmp_path, fps,
+                                                                      fps_base):
+    """At 25 or 29.97 fps frames fall between the engine's steps (1/180 s), unlike at 24."""
+    creature = add_biped(best_json)
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = fps, fps_base
+    bake(creature, seconds=2.0, ground='FLAT')
+    expected, _ = engine_frames(tmp_path, best_json, 2.0, fps=repr(fps / fps_base))
+    assert scene.frame_end - scene.frame_start + 1 == len(expected)
+    worst = 0.0
+    for k, positions in enumerate(expected):
+        scene.frame_set(scene.frame_start + k)
+        worst = max(worst, float(np.abs(evaluated_world(creature)
+                                        - expected_world(creature, positions)).max()))
+    assert worst < TOLERANCE
+
+
 def test_a_bake_rides_along_with_a_moving_creature(best_json, tmp_path):
     """A creature carried by a keyed parent (a cart): at every frame its mesh and render body
     are the engine's trajectory under its transform of that frame, on its own ground."""
@@ -246,6 +264,8 @@ def test_one_bone_per_line_keyed_on_every_frame(best_json):
         keys = np.empty(len(curve.keyframe_points) * 2)
         curve.keyframe_points.foreach_get("co", keys)
         assert keys[0::2].tolist() == list(range(11, 11 + 2 * FPS + 1))
+        # Linear between frames: motion blur and a retimed playback show no Bezier overshoot.
+        assert {key.interpolation for key in curve.keyframe_points} == {'LINEAR'}
     modifier = creature.modifiers[0]
     assert modifier.type == 'ARMATURE' and modifier.object == rig
     assert {g.name for g in creature.vertex_groups} <= {b.name for b in rig.data.bones}
@@ -418,6 +438,17 @@ def test_rebake_replaces_that_creatures_bake_and_nothing_else(best_json):
     # The other creature still plays its own bake.
     assert rig_of(second).animation_data.action is not None
     assert second.modifiers[0].object == rig_of(second)
+
+
+def test_rebake_after_a_line_is_redrawn_leaves_no_vertex_group_of_the_old_bones(best_json):
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    assert "p1-p2" in creature.vertex_groups
+    creature.data.edges[1].vertices = (2, 5)    # chest-tail redrawn as tail-heel: same counts
+    bake(creature, seconds=1.0, ground='FLAT')
+    bones = {b.name for b in rig_of(creature).data.bones}
+    assert "p2-p5" in bones and "p1-p2" not in bones
+    assert {g.name for g in creature.vertex_groups} <= bones
 
 
 def _duplicate(obj):

@@ -426,12 +426,14 @@ def test_blender_leaves_no_evolution_process_behind(installed, how):
     evolve = importlib.import_module({installed!r} + ".operators.evolve")
     bpy.ops.creeper.add_model(model="biped")
     obj = bpy.context.active_object
-    for k, v in dict(population=6, generations=100000, seconds=1.0, workers=1).items():
+    # A generation of a minute or more: the run writes nothing while Blender goes, so only its
+    # watch of its stdin (or the stop on quitting) can end it in time.
+    for k, v in dict(population=6, generations=100000, seconds=3600.0, workers=1).items():
         setattr(obj.creeper, k, v)
     model = evolve.mesh_model.model_from_object(obj)[0]
     run = evolve.start_run(obj, model, evolve.new_run_dir(obj))
-    while obj.creeper.generation < 1:
-        evolve.pump(run, timeout=1.0)
+    while not os.path.exists(os.path.join(run.run_dir, "checkpoint.json")):
+        evolve.pump(run, timeout=0.2)
     print(json.dumps(run.process.process.pid), flush=True)
     if {how!r} == "killed":
         os.kill(os.getpid(), signal.SIGKILL)
