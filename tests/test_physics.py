@@ -345,3 +345,23 @@ def test_the_body_of_the_bundled_creatures_is_their_upper_half():
     quadruped = read_model(Path(__file__).parent.parent / "models" / "quadruped.txt")[0]
     assert list(upper_points(quadruped)) == [0, 1, 2, 3, 4]    # hips, back and head, not knees
     assert list(upper_points(biped())) == [0, 1, 2, 3, 7]      # hip, body and knees, not feet
+
+
+def test_a_point_thrown_at_50_to_300_m_s_along_rough_ground_never_ends_a_step_below_it():
+    """Faster than the broad phase's reach per step (45 m/s sideways at the default step), a
+    point can pass every segment scanned from its start: it must still land on the ground."""
+    terrain = random_terrain(TerrainParams(bump_height=0.3, roughness=1.0), 5)
+    model, _ = parse_model("point 0 0\npoint 0.5 0.1\nline 0 1\n")
+    n = 40
+    body, ground, params, plan, state = world(model, [terrain] * n, drag=0.0)
+    state.pos[0] += 200.0
+    state.pos[1] = terrain.height_at(state.x) + 0.3
+    speed = np.linspace(50, 300, n) * np.where(np.arange(n) % 2, 1, -1)   # both ways
+    assert np.all(np.abs(speed) * params.dt > ground.reach)
+    state.vel[0] = speed[:, None]
+    state.vel[1] = -np.random.default_rng(1).uniform(5, 40, n)[:, None]
+    for _ in range(60):
+        state = step(state, plan, ground, params)
+        depth = terrain.height_at(state.x) - state.y
+        assert depth.max() <= 1e-9, "a point ended a step below the ground"
+    assert state.contact.all(), "every point landed and is held on the ground"
