@@ -365,3 +365,23 @@ def test_a_point_thrown_at_50_to_300_m_s_along_rough_ground_never_ends_a_step_be
         depth = terrain.height_at(state.x) - state.y
         assert depth.max() <= 1e-9, "a point ended a step below the ground"
     assert state.contact.all(), "every point landed and is held on the ground"
+
+
+def test_points_skimming_at_5_to_44_m_s_just_above_rough_ground_never_end_a_step_below_it():
+    """Slower than the broad phase's reach per step, a point is tested only against the ground
+    near where its step starts: that must include a slope rising just beyond its cell."""
+    terrain = random_terrain(TerrainParams(bump_height=0.3, roughness=1.0), 5)
+    model, _ = parse_model("point 0 0\npoint 0.5 0\nline 0 1\n")
+    n = 200
+    rng = np.random.default_rng(2)
+    body, ground, params, plan, state = world(model, [terrain] * n, drag=0.0)
+    state.pos[0] += rng.uniform(5, 100, n)[:, None]          # where the random ground is rough
+    state.pos[1] = terrain.height_at(state.x) + rng.uniform(0.001, 0.2, n)[:, None]
+    speed = rng.uniform(5, 44, n) * rng.choice([-1, 1], n)
+    assert np.all(np.abs(speed) * params.dt < ground.reach)
+    state.vel[0] = speed[:, None]
+    for _ in range(90):
+        state = step(state, plan, ground, params)
+        depth = terrain.height_at(state.x) - state.y
+        assert depth.max() <= 1e-9, "a point ended a step below the ground"
+    assert state.contact.mean() > 0.5, "most of them ran into the ground and are held on it"
