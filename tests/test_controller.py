@@ -1,6 +1,7 @@
 """The network controller (paper §4.2, eqs. 5-13) and the genome file."""
 
 import json
+from pathlib import Path
 import math
 
 import numpy as np
@@ -281,3 +282,64 @@ def test_weighted_sums_are_added_in_input_order_whatever_the_batch():
         for term in terms:
             in_order = in_order + term
         assert np.array_equal(sum_in_order(terms), in_order)
+
+
+# --- what the network reads --------------------------------------------------------------------
+
+def test_the_network_reads_filtered_lengths_their_change_and_the_touch_sensors():
+    """§4.2's inputs, as ControlParams documents them, checked against the states of a run
+    stepped here: per muscle (filtered length / drawn length - 1) / (max_ratio - 1) and (change
+    of the filtered length) / (max_delta × drawn length), where each control step the filtered
+    length takes length_filter of the way to the measured one; then a touch sensor per point."""
+    from creeper_addon.model import read_model
+    from creeper_addon.physics import Body, StepPlan, initial_state, step
+    from creeper_addon.simulate import ControlParams, rollout
+    from creeper_addon.terrain import TerrainBatch, flat_terrain
+
+    model = read_model(Path(__file__).parent.parent / "models" / "biped.txt")[0]
+    m = model.n_muscles
+
+    class Recording:
+        """Reads the inputs and keeps every muscle at its drawn length."""
+        def __init__(self):
+            self.inputs, self.times = [], []
+
+        def forward(self, inputs, t):
+            self.inputs.append(np.array(inputs[0]))
+            self.times.append(t)
+            return np.zeros((1, m))
+
+    physics, control = PhysicsParams(), ControlParams(length_filter=0.3)
+    seconds = 0.5
+    recording = Recording()
+    rollout(model, recording, [flat_terrain()], seconds, physics, control)
+
+    body, ground = Body(model), TerrainBatch([flat_terrain()])
+    plan, state = StepPlan(body, 1, physics), initial_state(body, ground, physics)
+    every = round(1 / (control.rate_hz * physics.dt))
+    i, j = model.lines[model.muscle].T
+    rest = model.rest_length[model.muscle]
+
+    def measured(s):
+        return np.hypot(s.x[0, j] - s.x[0, i], s.y[0, j] - s.y[0, i])
+
+    filtered, expected = measured(state), []
+    for k in range(int(round(seconds / physics.dt))):
+        if k % every == 0:
+            new = filtered + control.length_filter * (measured(state) - filtered)
+            expected.append((k * physics.dt, (new / rest - 1) / (control.max_ratio - 1),
+                             (new - filtered) / (control.max_delta * rest), state.touch[0]))
+            filtered = new
+        state = step(state, plan, ground, physics)
+
+    assert len(recording.inputs) == len(expected) == 10
+    for x, t, (when, length, change, touch) in zip(recording.inputs, recording.times, expected):
+        assert t == pytest.approx(when, abs=1e-12)
+        assert x[:m] == pytest.approx(length, abs=1e-12)
+        assert x[m:2 * m] == pytest.approx(change, abs=1e-12)
+        assert np.array_equal(x[2 * m:], touch.astype(np.float64))
+    # It fell the drawn millimetre and stands: heels and toes (5, 6, 9, 10) touch, the hip not;
+    # the legs flex as it settles, so lengths and their changes are not all 0.
+    assert list(np.flatnonzero(recording.inputs[1][2 * m:])) == [5, 6, 9, 10]
+    assert all(x[2 * m] == 0 for x in recording.inputs)
+    assert np.abs(np.array(recording.inputs)[1:, m:2 * m]).max() > 0.05
