@@ -272,3 +272,34 @@ def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
     r = run("simulate", str(moved), "--genome", str(tmp_path / "odd.json"), "--seconds", "1")
     assert r.returncode == 0
     assert "differs in shape or settings, so the gait may not replay as evolved" in r.stderr
+
+
+def test_a_trajectory_records_the_touch_sensors_of_each_frame(tmp_path):
+    """TRAJ "touch" is the touch sensor of each point at each frame: checked against rollouts
+    that stop at a frame's time with the network simulate draws from --seed (at 30 fps a frame
+    falls on every sixth step), whose last state holds the sensors."""
+    import numpy as np
+    from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for
+    from creeper_addon.controller import random_genes
+    from creeper_addon.model import read_model
+    from creeper_addon.simulate import rollout
+    from creeper_addon.terrain import flat_terrain
+
+    out = tmp_path / "t.json"
+    r = run("simulate", BIPED, "--seconds", "1", "--fps", "30", "--terrain", "flat", "--seed", "3",
+            "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    traj = json.loads(out.read_text())
+    touch, frames = np.array(traj["touch"]), np.array(traj["frames"])
+    assert touch.shape == (31, 11)
+    feet = [4, 5, 6, 8, 9, 10]                   # ankles, heels and toes
+    assert touch[1:, feet].any(axis=1).all(), "a foot is on the ground in every frame after the start"
+    assert not touch[:, 0].any(), "the hip never is"
+    model, _ = read_model(BIPED)
+    length = genome_length(n_inputs(model), DEFAULT_HIDDEN, model.n_muscles)
+    for k in (3, 15, 30):
+        network = network_for(model, random_genes(np.random.default_rng(3), 1, length))
+        final = rollout(model, network, [flat_terrain(model)], k / 30).final
+        assert np.array_equal(touch[k], final.touch[0].astype(int)), k
+        assert frames[k] == pytest.approx(np.column_stack([final.x[0], final.y[0]]).ravel(),
+                                          abs=1e-12)
