@@ -385,3 +385,30 @@ def test_points_skimming_at_5_to_44_m_s_just_above_rough_ground_never_end_a_step
         depth = terrain.height_at(state.x) - state.y
         assert depth.max() <= 1e-9, "a point ended a step below the ground"
     assert state.contact.mean() > 0.5, "most of them ran into the ground and are held on it"
+
+
+@pytest.mark.parametrize("fps", [24, 25])
+def test_recorded_frames_between_steps_blend_the_two_steps_around_them(fps):
+    """At 24 or 25 fps frames fall between the 1/180 s steps: a frame at time t is the linear
+    blend of the steps at s dt <= t <= (s + 1) dt. Checked against states stepped here, while
+    a biped with muscles at their drawn lengths falls onto flat ground and folds."""
+    model = biped()
+    seconds = 1.0
+    recorded = rollout(model, None, [flat_terrain()], seconds, record_fps=fps).frames[:, 0]
+    body, ground, params, plan, state = world(model, [flat_terrain()])
+    states = [state.pos[:, 0].T.copy()]
+    for _ in range(int(round(seconds / params.dt))):
+        state = step(state, plan, ground, params)
+        states.append(state.pos[:, 0].T.copy())
+    assert len(recorded) == seconds * fps + 1
+    between = 0
+    for k, frame in enumerate(recorded):
+        s, w = divmod(k / fps / params.dt, 1.0)
+        s = int(s)
+        if w > 1 - 1e-6:
+            s, w = s + 1, 0.0
+        expected = states[s] if w == 0 else (1 - w) * states[s] + w * states[s + 1]
+        assert frame == pytest.approx(expected, abs=1e-9), k
+        if w > 0.1 and np.abs(states[s + 1] - states[s]).max() > 1e-4:
+            between += 1
+    assert between >= seconds * fps / 3, "many frames fall between two steps that differ"
