@@ -412,3 +412,45 @@ def test_recorded_frames_between_steps_blend_the_two_steps_around_them(fps):
         if w > 0.1 and np.abs(states[s + 1] - states[s]).max() > 1e-4:
             between += 1
     assert between >= seconds * fps / 3, "many frames fall between two steps that differ"
+
+
+@pytest.mark.parametrize("pushed_into_the_slope", [True, False], ids=["pushed", "pulled"])
+def test_a_point_held_on_a_40_degree_slope_lets_go_when_pulled_off_along_the_normal(
+        pushed_into_the_slope):
+    """§3.3: a held point lets go when the force on it (lines and gravity) pulls it away from the
+    ground, along the ground's normal n, not merely upwards. On a 40° slope a line pushing the
+    point up and into the slope (at 30°, three times its weight) lifts it, but it stays; a line
+    pulling it straight off along n with a force equal to its weight leaves the weight's downward
+    pull stronger, but the point lets go."""
+    angle = math.radians(40)
+    terrain = Terrain([[-20, -20 * math.tan(angle)], [20, 20 * math.tan(angle)]])
+    normal = np.array([-math.sin(angle), math.cos(angle)])
+    if pushed_into_the_slope:
+        up_and_in = math.radians(30)
+        direction, times_weight = np.array([math.cos(up_and_in), math.sin(up_and_in)]), 3.0
+        assert direction @ normal < 0 and direction[1] * times_weight > 1
+    else:
+        direction, times_weight = normal, 1.0
+        assert normal[1] * times_weight < 1
+    # Point 0 (1 kg) held at the origin; point 1 (1 kg, free) half a metre from it, behind it for
+    # a push, along the direction for a pull, always above the ground.
+    far_end = -0.5 * direction if pushed_into_the_slope else 0.5 * direction
+    model = Model("stick", [[0, 0], far_end.tolist()], [[0, 1]], rigidity=[0.5])
+    body, ground, params, plan, state = world(model, [terrain])
+    state.pos[:, 0] = model.points.T
+    assert terrain.height_at(far_end[0]) < far_end[1]
+    state.contact[0, 0] = True
+    state.contact_normal[:, 0, 0] = normal
+    # Eq. 3 with the held end unmoved: the free end of mass m gets r δ / dt² along the line, so
+    # the held end r m δ / dt² the other way. δ > 0 stretches the line (a pull), < 0 a push.
+    force = times_weight * G
+    delta = force * params.dt ** 2 / 0.5
+    state.target_length[:] = 0.5 - delta if not pushed_into_the_slope else 0.5 + delta
+    after = step(state, plan, ground, params)
+    assert after.contact[0, 0] == pushed_into_the_slope
+    assert after.touch[0, 0] == pushed_into_the_slope
+    if pushed_into_the_slope:
+        for _ in range(20):
+            after = step(after, plan, ground, params)
+            assert after.contact[0, 0] and (after.x[0, 0], after.y[0, 0]) == (0, 0), \
+                "held where it touched"
