@@ -293,7 +293,7 @@ def test_a_trajectory_records_the_touch_sensors_of_each_frame(tmp_path):
     touch, frames = np.array(traj["touch"]), np.array(traj["frames"])
     assert touch.shape == (31, 11)
     feet = [4, 5, 6, 8, 9, 10]                   # ankles, heels and toes
-    assert touch[1:, feet].any(axis=1).all(), "a foot is on the ground in every frame after the start"
+    assert touch[1:, feet].any(axis=1).all(), "a foot is on the ground in every later frame"
     assert not touch[:, 0].any(), "the hip never is"
     model, _ = read_model(BIPED)
     length = genome_length(n_inputs(model), DEFAULT_HIDDEN, model.n_muscles)
