@@ -454,3 +454,37 @@ def test_a_point_held_on_a_40_degree_slope_lets_go_when_pulled_off_along_the_nor
             after = step(after, plan, ground, params)
             assert after.contact[0, 0] and (after.x[0, 0], after.y[0, 0]) == (0, 0), \
                 "held where it touched"
+
+
+def test_a_line_spinning_faster_than_the_turn_limit_is_braked_to_it_keeping_momentum():
+    """The explicit step cannot follow a line that turns more than MAX_TURN_PER_STEP radians in
+    one step: a line whose ends' relative speed exceeds that rate times its length is brought back
+    to it in one step, by equal and opposite impulses on its ends, so momentum is unchanged; and
+    it never spins faster again."""
+    from creeper_addon.physics import MAX_TURN_PER_STEP
+    model = Model("stick", [[0, 0], [1, 0]], [[0, 1]], mass=[1.0, 3.0])
+    body, ground, params, plan, state = world(model, [flat_terrain()], gravity=0.0, drag=0.0)
+    limit = MAX_TURN_PER_STEP / params.dt                                  # rad/s
+    omega = 1.6 * limit
+    mass = model.mass
+    centre = (model.points * mass[:, None]).sum(axis=0) / mass.sum()
+    state.pos[1] += 50
+    r = model.points - centre
+    state.vel[0] = -omega * r[:, 1] + 2.0
+    state.vel[1] = omega * r[:, 0] - 1.0
+    p0 = (state.vel * mass).sum(axis=2)
+
+    def length_and_spin(s):
+        """The line's length (m) and its ends' relative speed (m/s)."""
+        return (np.hypot(*(s.pos[:, 0, 1] - s.pos[:, 0, 0])),
+                np.hypot(*(s.vel[:, 0, 1] - s.vel[:, 0, 0])))
+
+    assert length_and_spin(state) == pytest.approx((1.0, omega))
+    for k in range(20):
+        length, _ = length_and_spin(state)
+        state = step(state, plan, ground, params)
+        _, spin = length_and_spin(state)
+        if k == 0:
+            assert spin == pytest.approx(limit * length, rel=1e-9), "braked to the limit"
+        assert spin <= limit * length * (1 + 1e-9), k
+        assert np.abs((state.vel * mass).sum(axis=2) - p0).max() <= 1e-12 * np.abs(p0).max()
