@@ -67,11 +67,7 @@ class Terrain:
     """A polyline ground: `points` (K, 2) metres with strictly increasing x."""
 
     def __init__(self, points, source: str = "terrain"):
-        try:
-            pts = np.asarray(points, dtype=np.float64)
-        except OverflowError:       # a JSON integer beyond any float
-            k = next(k for k, p in enumerate(points) if not all(finite_number(v) for v in p))
-            raise TerrainError(f"{source}: point {k} is not a pair of finite numbers") from None
+        pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
             raise TerrainError(f"{source}: a terrain needs at least two [x, y] points")
         if not np.all(np.isfinite(pts)):
@@ -109,12 +105,22 @@ class Terrain:
 def check_under(terrain: Terrain, model,
                 remedy: str = "draw it over the ground or make the ground longer") -> None:
     """Refuse a ground that does not reach under every movable point of `model` as drawn:
-    beyond its ends there is nothing to stand on."""
+    beyond its ends there is nothing to stand on. A creature with fixed points starts where it
+    is drawn (see physics.initial_state), so none of its movable points may be drawn below it."""
     x = model.points[~model.fixed, 0]
     lo, hi = float(np.min(x)), float(np.max(x))
     if lo < terrain.x[0] or hi > terrain.x[-1]:
         raise TerrainError(f"{terrain.source} covers x = {terrain.x[0]:g} to {terrain.x[-1]:g} m, "
                            f"but the creature's points span x = {lo:g} to {hi:g} m: {remedy}")
+    if model.fixed.any():
+        ground = terrain.height_at(model.points[:, 0])
+        below = np.flatnonzero(~model.fixed & (model.points[:, 1] < ground))
+        if below.size:
+            k = int(below[0])
+            raise TerrainError(f"point {k} is drawn below {terrain.source} (y = "
+                               f"{model.points[k, 1]:g} m, the ground {ground[k]:g} m), and the "
+                               "creature's fixed points keep it where it is drawn: draw it above "
+                               "the ground")
 
 
 def flat_terrain(model=None) -> Terrain:
@@ -168,6 +174,9 @@ def load_terrain(path) -> Terrain:
                                                         and not isinstance(v, bool) for v in p)
             for p in points):
         raise TerrainError(f'{path}: expected {{"points": [[x, y], ...]}} with numbers')
+    huge = next((k for k, p in enumerate(points) if not all(map(finite_number, p))), None)
+    if huge is not None:
+        raise TerrainError(f"{path}: point {huge} is not a pair of finite numbers")
     return Terrain(points, source=path)
 
 

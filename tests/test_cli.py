@@ -92,6 +92,20 @@ def test_flat_ground_lies_under_a_creature_drawn_far_from_the_origin(tmp_path):
     assert {y for _, y in traj["terrain"]} == {0.0}
 
 
+def test_an_anchored_creature_drawn_below_the_ground_is_refused(tmp_path):
+    """Fixed points keep a creature where it is drawn, so a movable point below the ground would
+    start inside it; one with no fixed point is set down on the ground instead."""
+    hanging = tmp_path / "hanging.txt"
+    hanging.write_text("point 0 0 fixed\npoint 0.3 -0.8\nline 0 1\n")
+    r = run("simulate", str(hanging), "--terrain", "flat", "--seconds", "0.1")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 2   # + no-muscle warning
+    assert r.stderr.strip().endswith("point 1 is drawn below flat (y = -0.8 m, the ground 0 m), "
+                                     "and the creature's fixed points keep it where it is drawn: "
+                                     "draw it above the ground")
+    hanging.write_text("point 0 0\npoint 0.3 -0.8\nline 0 1\n")
+    assert run("simulate", str(hanging), "--terrain", "flat", "--seconds", "0.1").returncode == 0
+
+
 def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     ground = tmp_path / "beside.json"
     ground.write_text(json.dumps({"points": [[1, 0], [10, 0]]}))
