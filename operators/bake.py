@@ -34,7 +34,7 @@ from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
-from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, decimal,
+from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, decimal, mesh_terms,
                          metres_per_unit, model_from_object)
 
 BAKE_OF = "creeper_bake_of"
@@ -129,6 +129,10 @@ def cross_section(points, edges, triangles):
     near = 1e-6 * max(1.0, float(np.abs(points).max(initial=0.0)))
     side = (np.sign(points[:, 1]) * (np.abs(points[:, 1]) > near)).astype(np.int8)
     xz = points[:, [0, 2]]
+    # A triangle's own edges too: a quad the plane cuts along its diagonal is two triangles,
+    # each with only an edge in the plane, and that diagonal is no edge of the mesh.
+    edges = np.concatenate([edges, triangles[:, [0, 1]], triangles[:, [1, 2]],
+                            triangles[:, [2, 0]]])
     lying = edges[(side[edges] == 0).all(axis=1)]
     sides = side[triangles]
     cut = triangles[(sides.min(axis=1) < 0) & (sides.max(axis=1) > 0)]
@@ -198,10 +202,10 @@ def upper_envelope(a, b):
     return points[np.concatenate([[True], np.diff(points[:, 0]) > SAME_X])]
 
 
-def bake_terrain(settings, terrain_params, creature, depsgraph) -> Terrain:
+def bake_terrain(settings, terrain_params, creature, model, depsgraph) -> Terrain:
     """The ground chosen in the creature's bake settings, in its drawing plane."""
     if settings.ground == 'FLAT':
-        return flat_terrain()
+        return flat_terrain(model)
     if settings.ground == 'SEED':
         try:
             return random_terrain(terrain_params, settings.terrain_seed)
@@ -281,7 +285,7 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
         control.check()
     except ValueError as e:
         raise BakeError(f"{creature.name}'s stored settings: {e}") from None
-    terrain = bake_terrain(settings, terrain_params, creature, depsgraph)
+    terrain = bake_terrain(settings, terrain_params, creature, model, depsgraph)
     warnings = warnings + settings_warnings(
         creature, terrain_params if settings.ground == 'SEED' else None, physics,
         "the engine's defaults, as `simulate --seed` uses" if random_seed is not None
@@ -289,7 +293,7 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
     try:
         check_under(terrain, model)
     except TerrainError as e:
-        raise BakeError(str(e)) from None
+        raise BakeError(f"{creature.name}: {mesh_terms(str(e))}") from None
     return {"model": model, "warnings": warnings, "controller": controller,
             "terrain": terrain, "physics": physics, "control": control}
 
@@ -328,14 +332,17 @@ _KIND_OF = {'OBJECT': "objects", 'ARMATURE': "armatures", 'MESH': "meshes", 'CAM
 
 
 def bake_ids(creature) -> list:
-    """Every datablock the last bake of `creature` created that is still there. Where its list
-    names none that say they are the creature's, every block that does: a file baked before
-    bakes were listed has an empty list, and a copy of a baked creature (a Full Copy of its
-    scene, or Shift+D of it with its bake) has its original's, while Blender made the copies
-    of the bake's blocks, copied with it, say they are the copy's."""
-    listed = [block for block in _blocks(creature.creeper_bake.created)
-              if block is not None and block.get(BAKE_OF) == creature]
-    if listed:
+    """Every datablock the last bake of `creature` created that is still there. Where there is
+    no list of its own, every block that says it is the creature's: a file baked before bakes
+    were listed has an empty list, and a copy of a baked creature (a Full Copy of its scene, or
+    Shift+D of it with its bake) lists its original's blocks, while Blender made the copies of
+    the bake's blocks, copied with it, say they are the copy's. A list whose blocks are all
+    gone names no bake: what else says it is the creature's are copies the user made."""
+    created = creature.creeper_bake.created
+    found = [block for block in _blocks(created) if block is not None]
+    listed = [block for block in found if block.get(BAKE_OF) == creature]
+    if listed or (created and not any(isinstance(block.get(BAKE_OF), bpy.types.Object)
+                                      for block in found)):
         return listed
     return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
             if block.get(BAKE_OF) == creature]
@@ -692,13 +699,20 @@ def bake(context, creature, settings) -> dict:
         obj.select_set(False)
     listed = creature.creeper_bake.created
     kept = len(listed)
+    # The previous bake steps out of the way of the names the new one is made with (Blender
+    # would give those a ".001", and cut a long name to fit it), and takes them back if the new
+    # one fails.
+    names = [block.name for block in previous]
+    for k, block in enumerate(previous):
+        block.name = f"creeper-replaced-{k}"
     try:
         rig, camera = build(context, creature, settings, run)
     except BaseException:
         # Whatever went wrong, the previous bake stays: take away what this one made so far.
         bpy.data.batch_remove([b for b in _blocks(list(listed)[kept:]) if b is not None])
-        while len(listed) > kept:
-            listed.remove(kept)
+        forget_since(listed, kept)
+        for block, name in zip(previous, names):
+            block.name = name
         _reselect(view_layer, selected, active)
         raise
     built = _blocks(list(listed)[kept:])
@@ -706,11 +720,6 @@ def bake(context, creature, settings) -> dict:
     remove_bake(creature, scene, previous)
     listed.clear()
     for block in built:
-        # Made while the previous bake still held its names, they got Blender's ".001": now
-        # they are free.
-        stem, dot, number = block.name.rpartition(".")
-        if dot and number.isdigit():
-            block.name = stem
         item = listed.add()
         item.kind, item.block = _KIND_OF[block.id_type], block.name
     bind_rig(creature, run["model"], rig)
@@ -739,6 +748,12 @@ def build(context, creature, settings, run):
     if settings.light:
         build_light(creature, frames, size)
     return rig, camera
+
+
+def forget_since(listed, kept: int) -> None:
+    """Drop the items a bake list got after its first `kept`."""
+    while len(listed) > kept:
+        listed.remove(kept)
 
 
 def _blocks(items):
@@ -784,10 +799,8 @@ def creature_poll(cls, context, select_message: str = "Select the creature's mes
 
 def _previewing(mesh):
     """The creature previewing on `mesh`, or None."""
-    if not previews:
-        return None
-    return next((obj for obj in bpy.data.objects
-                 if obj.session_uid in previews and obj.data == mesh), None)
+    return next((session.creature for session in previews.values() if session.mesh == mesh),
+                None)
 
 
 def _library_of(obj):

@@ -19,8 +19,8 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty
 from ..creeper_addon.simulate import simulate_trajectory
 from bpy.app.handlers import persistent
 
-from .bake import (BakeError, build_ground, creature_poll, creature_size, in_scene_units, previews,
-                   replay)
+from .bake import (BakeError, build_ground, creature_poll, creature_size, forget_since,
+                   in_scene_units, previews, replay)
 
 
 class _Session:
@@ -40,6 +40,8 @@ class _Session:
                       for m in obj.modifiers if m.type == 'ARMATURE' and m.show_viewport]
         self.mute(True)
         self.ground = self.ground_args = None
+        self.saved_ground_in = ()
+        """The collections the ground was in while a file was being saved (see add_ground)."""
         if ground_points is not None:
             x = frames[..., 0]
             self.ground_args = (ground_points, (x.min() - 3 * size, x.max() + 3 * size), size)
@@ -72,23 +74,37 @@ class _Session:
         previews.pop(self.uid, None)
         self.remove_ground()
 
-    def add_ground(self):
+    def add_ground(self, collections=()):
+        """The preview's ground, in `collections` if given (where it was before a save), else
+        where a bake would put it."""
         if self.ground_args is None:
             return
         created = self.creature.creeper_bake.created
-        listed = len(created)
+        kept = len(created)
         ground = build_ground(self.creature, *self.ground_args)
-        self.ground = [ground, ground.data, *ground.data.materials]
         # build_ground lists what it makes as the creature's bake, which a re-bake deletes by
         # name: the preview's own ground is no part of it.
-        while len(created) > listed:
-            created.remove(listed)
+        forget_since(created, kept)
+        if collections:
+            for collection in ground.users_collection:
+                collection.objects.unlink(ground)
+            for collection in collections:
+                collection.objects.link(ground)
+        self.ground = [ground, ground.data, *ground.data.materials]
 
-    def remove_ground(self):
-        """Also when the person deleted some of it during the preview."""
+    def remove_ground(self) -> tuple:
+        """Also when the person deleted some of it during the preview; the collections its
+        object was in. A ground object the person deleted stays deleted (add_ground does
+        nothing more)."""
+        collections = ()
         if self.ground is not None:
+            if _alive(self.ground[0]):
+                collections = tuple(self.ground[0].users_collection)
+            else:
+                self.ground_args = None
             bpy.data.batch_remove([block for block in self.ground if _alive(block)])
             self.ground = None
+        return collections
 
 
 def _alive(block):
@@ -107,13 +123,13 @@ def _drawn_mesh_for_saving(*_args):
     for session in previews.values():
         session.put_back()
         session.mute(False)
-        session.remove_ground()
+        session.saved_ground_in = session.remove_ground()
 
 
 @persistent
 def _previews_on_after_saving(*_args):
     for session in previews.values():
-        session.add_ground()
+        session.add_ground(session.saved_ground_in)
         session.mute(True)
         session.show(session.shown)
 

@@ -364,6 +364,17 @@ def test_where_surfaces_cross_the_drawing_plane_the_highest_is_the_ground(make_m
     assert terrain.height_at([-5, -0.01, 0.01, 5]) == pytest.approx([0.2, 0.2, 0, 0], abs=1e-6)
 
 
+def test_a_ground_the_drawing_plane_cuts_along_a_faces_diagonal_is_found(make_mesh, ext):
+    """A quad with two corners in the plane is two triangles that each only touch it, along a
+    diagonal that is no edge of the mesh (a grid turned 45° about Z, say)."""
+    creature = add_biped()
+    diamond = make_mesh("diamond", [(-3, 0, 0.5), (0, -1, 0.5), (3, 0, 0.5), (0, 1, 0.5)],
+                        faces=[(0, 1, 2, 3)])
+    terrain = ext("operators.bake").ground_profile(diamond, creature,
+                                                   bpy.context.evaluated_depsgraph_get())
+    np.testing.assert_allclose(terrain.points, [[-3, 0.5], [3, 0.5]], atol=1e-6)
+
+
 def test_follow_camera_keeps_the_creature_in_frame(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=8.0, ground='SEED', camera=True, light=True)
@@ -477,6 +488,30 @@ def test_rebake_keeps_copies_the_user_made_of_baked_objects(best_json):
     assert baked_objects(creature) == mine
     assert rig_of(creature).animation_data.action is not None
     assert [m.object for m in twin.modifiers if m.type == 'ARMATURE'] == [rig_of(twin)]
+
+
+def test_rebake_keeps_copies_the_user_made_after_the_bakes_own_objects_are_gone(best_json):
+    """The user keeps copies of the camera and sun, deletes the bake, and the orphaned data goes
+    (as at a reload): the next bake has nothing of its own to replace and takes nothing of theirs."""
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT')
+    for kind in ("Camera", "Sun"):
+        _duplicate(bpy.data.objects[f"biped {kind}"]).name = f"My {kind}"
+    bpy.data.batch_remove([o for o in bpy.data.objects if o.name.startswith("biped ")])
+    bpy.data.orphans_purge(do_recursive=True)
+    bpy.context.view_layer.objects.active = creature
+    bake(creature, seconds=1.0, ground='FLAT')
+    assert {"My Camera", "My Sun"} <= set(bpy.data.objects.keys())
+
+
+def test_a_creature_with_a_long_name_bakes_the_same_names_every_time(best_json):
+    """Blender cuts names at 63 bytes: a bake beside the previous one must not lose its names'
+    ends to the suffix it got meanwhile."""
+    creature = add_biped(best_json, name="d" * 61)
+    bake(creature, seconds=1.0, ground='FLAT')
+    first = baked_objects(creature)
+    bake(creature, seconds=1.0, ground='FLAT')
+    assert baked_objects(creature) == first
 
 
 def test_a_script_bakes_through_a_context_override(best_json, tmp_path):
@@ -818,7 +853,9 @@ def test_a_ground_object_that_is_not_a_mesh_or_curve_is_refused(best_json, kind)
     ("none", "ground is set to an object, but no ground object is chosen"),
     ("itself", "biped cannot be its own ground"),
     ("upright edge", "ground object hills has no extent along biped's X axis"),
-    ("beside", "ground object strip covers x = 1 to 9 m, but the creature's points span"),
+    ("beside", "ground object strip covers x = 1 to 9 m, but the creature's vertices span"),
+    ("under", "biped: vertex 1 is drawn below ground object shelf (y = 0.35 m, the ground "
+              "0.5 m), and the creature's fixed vertices keep it where it is drawn"),
     ("behind", "ground object plate does not cross biped's drawing plane (its local XZ plane), "
                "so there is no ground under it"),
 ])
@@ -827,9 +864,12 @@ def test_a_missing_or_unusable_ground_object_is_refused(best_json, make_mesh, ch
     ground = {"none": None, "itself": creature,
               "upright edge": make_mesh("hills", [(0, 0, 0), (0, 0, 0.5)], [(0, 1)]),
               "beside": make_mesh("strip", [(1, 0, 0), (9, 0, 0)], [(0, 1)]),
+              "under": make_mesh("shelf", [(-5, 0, 0.5), (5, 0, 0.5)], [(0, 1)]),
               "behind": make_mesh("plate", [(x, y, 0) for y in (0.5, 3) for x in (-5, 5)],
                                   faces=[(0, 1, 3, 2)])}[choice]
     bpy.context.view_layer.objects.active = creature
+    if choice == "under":       # the hip (0.45 m) anchored: the chest (0.35 m) is below 0.5 m
+        creature.data.attributes["creeper_fixed"].data[0].value = True
     creature.creeper_bake.ground = 'OBJECT'
     creature.creeper_bake.ground_object = ground
     before = scene_state(creature)

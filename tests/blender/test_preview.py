@@ -168,3 +168,64 @@ def test_a_preview_whose_ground_was_deleted_ends_cleanly(best_json):
     finally:
         bpy.app.handlers.depsgraph_update_post.remove(delete_ground)
     assert {kind: sorted(getattr(bpy.data, kind).keys()) for kind in scene} == scene
+
+
+def _during_preview(act, frames=4):
+    """Run a preview of the active creature, calling act() once midway (from the second
+    depsgraph update, when the preview shows a frame on its ground)."""
+    updates = []
+
+    def midway(scene, depsgraph):
+        updates.append(1)
+        if len(updates) == 2:
+            act()
+
+    bpy.app.handlers.depsgraph_update_post.append(midway)
+    try:
+        assert bpy.ops.creeper.preview(seconds=1.0, frames=frames) == {'FINISHED'}
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(midway)
+    assert len(updates) >= 2
+
+
+def _ground_scenes():
+    return sorted(scene.name for scene in bpy.data.scenes
+                  if any(o.name.startswith("biped Ground") for o in scene.objects))
+
+
+def test_a_save_from_another_scene_leaves_the_previews_ground_in_its_own(best_json, tmp_path):
+    add_biped(best_json)
+    other = bpy.data.scenes.new("Other")
+    seen = []
+
+    def save_from_the_other_scene():
+        seen.append(_ground_scenes())
+        with bpy.context.temp_override(scene=other, view_layer=other.view_layers[0]):
+            bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "a.blend"), copy=True)
+        seen.append(_ground_scenes())
+
+    _during_preview(save_from_the_other_scene)
+    assert seen == [["Scene"], ["Scene"]]
+
+
+def test_a_preview_ground_deleted_before_a_save_stays_deleted(best_json, tmp_path):
+    add_biped(best_json)
+    seen = []
+
+    def delete_then_save():
+        bpy.data.objects.remove(next(o for o in bpy.data.objects
+                                     if o.name.startswith("biped Ground")))
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "a.blend"), copy=True)
+        seen.append(_ground_scenes())
+
+    _during_preview(delete_then_save)
+    assert seen == [[]]
+
+
+def test_flat_ground_lies_under_a_creature_drawn_far_from_its_origin(best_json):
+    """As `simulate --terrain flat`: the line y = 0 reaches under the creature wherever it is."""
+    creature = add_biped(best_json)
+    for vertex in creature.data.vertices:
+        vertex.co.x += 500.0
+    creature.creeper_bake.ground = 'FLAT'
+    assert bpy.ops.creeper.preview(network='RANDOM', seconds=0.5, frames=2) == {'FINISHED'}
