@@ -149,9 +149,13 @@ def initial_state(body: Body, ground: TerrainBatch, params: PhysicsParams) -> St
     motion = np.zeros((4, n, p))
     motion[0] = body.model.points[:, 0]
     motion[1] = body.model.points[:, 1]
+    under = ground.height_at(motion[0])
     if body.movable.all():
-        lift = np.max(ground.height_at(motion[0]) - motion[1], axis=1)
+        lift = np.max(under - motion[1], axis=1)
         motion[1] += (lift + params.clearance)[:, None]
+    else:
+        # Drawn on the ground within rounding (check_under refuses deeper): on it, not in it.
+        motion[1] = np.where(body.movable, np.maximum(motion[1], under), motion[1])
     return State(motion=motion,
                  target_length=np.broadcast_to(body.rest_length, (n, body.n_lines)).copy(),
                  contact=np.zeros((n, p), dtype=bool), contact_normal=np.zeros((2, n, p)),

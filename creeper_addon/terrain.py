@@ -25,6 +25,8 @@ LEVEL_UNTIL = 2.0
 """metres: random terrain is level up to here, so every trial starts on flat ground in the drawn
 pose (draw creatures around the origin), then blends in over BLEND metres."""
 BLEND = 2.0
+ON_GROUND = 1e-6
+"""metres: a point drawn this close below the ground is on it (float32 and interpolation)."""
 MAX_COORDINATE = 1e6
 """metres: terrain points farther from the origin are refused: a ground that long would need
 collision cells metres wide, and rounding at such x moves a creature by millimetres."""
@@ -114,7 +116,9 @@ def check_under(terrain: Terrain, model,
                            f"but the creature's points span x = {lo:g} to {hi:g} m: {remedy}")
     if model.fixed.any():
         ground = terrain.height_at(model.points[:, 0])
-        below = np.flatnonzero(~model.fixed & (model.points[:, 1] < ground))
+        # On the ground within rounding (a vertex snapped onto a sloped face, say) is on it:
+        # initial_state puts it there.
+        below = np.flatnonzero(~model.fixed & (model.points[:, 1] < ground - ON_GROUND))
         if below.size:
             k = int(below[0])
             raise TerrainError(f"point {k} is drawn below {terrain.source} (y = "

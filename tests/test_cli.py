@@ -104,6 +104,16 @@ def test_an_anchored_creature_drawn_below_the_ground_is_refused(tmp_path):
                                      "draw it above the ground")
     hanging.write_text("point 0 0\npoint 0.3 -0.8\nline 0 1\n")
     assert run("simulate", str(hanging), "--terrain", "flat", "--seconds", "0.1").returncode == 0
+    # Drawn on a sloped ground, where interpolation puts the ground a rounding above them.
+    slope = tmp_path / "slope.json"
+    slope.write_text('{"points": [[-3, -1], [3, 1]]}')
+    hanging.write_text("point 0 1.3 fixed\npoint -0.3 -0.1\npoint 0.6 0.2\nline 0 1\nline 0 2\n"
+                       "muscle 1 2\n")
+    r = run("simulate", str(hanging), "--terrain", str(slope), "--seconds", "0.1", "--out",
+            str(tmp_path / "t.json"))
+    assert r.returncode == 0, r.stderr
+    start = json.loads((tmp_path / "t.json").read_text())["frames"][0]
+    assert start == pytest.approx([0, 1.3, -0.3, -0.1, 0.6, 0.2], abs=1e-6)
 
 
 def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
