@@ -336,13 +336,18 @@ def bake_ids(creature) -> list:
     no list of its own, every block that says it is the creature's: a file baked before bakes
     were listed has an empty list, and a copy of a baked creature (a Full Copy of its scene, or
     Shift+D of it with its bake) lists its original's blocks, while Blender made the copies of
-    the bake's blocks, copied with it, say they are the copy's. A list whose blocks are all
-    gone names no bake: what else says it is the creature's are copies the user made."""
-    created = creature.creeper_bake.created
+    the bake's blocks, copied with it, say they are the copy's. A list of the creature's own
+    whose blocks are all gone names no bake: what else says it is the creature's are copies the
+    user made."""
+    bake_settings = creature.creeper_bake
+    created = bake_settings.created
     found = [block for block in _blocks(created) if block is not None]
     listed = [block for block in found if block.get(BAKE_OF) == creature]
-    if listed or (created and not any(isinstance(block.get(BAKE_OF), bpy.types.Object)
-                                      for block in found)):
+    # A copy has the list under another name (Blender names every object apart); so does the
+    # creature renamed since, which then counts as a copy: only its own copies are at stake.
+    own_list = created and bake_settings.baked_for == creature.name and not any(
+        isinstance(block.get(BAKE_OF), bpy.types.Object) for block in found)
+    if listed or own_list:
         return listed
     return [block for kind in _KIND_OF.values() for block in getattr(bpy.data, kind)
             if block.get(BAKE_OF) == creature]
@@ -719,6 +724,7 @@ def bake(context, creature, settings) -> dict:
 
     remove_bake(creature, scene, previous)
     listed.clear()
+    settings.baked_for = creature.name
     for block in built:
         item = listed.add()
         item.kind, item.block = _KIND_OF[block.id_type], block.name

@@ -40,7 +40,7 @@ class _Session:
                       for m in obj.modifiers if m.type == 'ARMATURE' and m.show_viewport]
         self.mute(True)
         self.ground = self.ground_args = None
-        self.saved_ground_in = ()
+        self.saved_ground_in = None
         """The collections the ground was in while a file was being saved (see add_ground)."""
         if ground_points is not None:
             x = frames[..., 0]
@@ -74,9 +74,9 @@ class _Session:
         previews.pop(self.uid, None)
         self.remove_ground()
 
-    def add_ground(self, collections=()):
-        """The preview's ground, in `collections` if given (where it was before a save), else
-        where a bake would put it."""
+    def add_ground(self, collections=None):
+        """The preview's ground, in `collections` if given (where it was before a save, maybe
+        none), else where a bake would put it."""
         if self.ground_args is None:
             return
         created = self.creature.creeper_bake.created
@@ -85,7 +85,7 @@ class _Session:
         # build_ground lists what it makes as the creature's bake, which a re-bake deletes by
         # name: the preview's own ground is no part of it.
         forget_since(created, kept)
-        if collections:
+        if collections is not None:
             for collection in ground.users_collection:
                 collection.objects.unlink(ground)
             for collection in collections:
@@ -96,7 +96,7 @@ class _Session:
         """Also when the person deleted some of it during the preview; the collections its
         object was in. A ground object the person deleted stays deleted (add_ground does
         nothing more)."""
-        collections = ()
+        collections = None
         if self.ground is not None:
             if _alive(self.ground[0]):
                 collections = tuple(self.ground[0].users_collection)

@@ -44,6 +44,9 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     light: BoolProperty(name="Light", default=True, description="Add a sun lighting the creature")
     created: CollectionProperty(type=CREEPER_PG_baked, options={'HIDDEN'},
                                 description="What the last bake made, which baking again removes")
+    baked_for: StringProperty(options={'HIDDEN'},
+                              description="The creature's name when it made the listed bake: "
+                                          "a copy of it has another name")
     replaced_camera: StringProperty(options={'HIDDEN'},
                                     description="The scene camera before the bake's follow "
                                                 "camera replaced it, put back when that goes")

@@ -581,6 +581,25 @@ def test_rebaking_a_copy_made_with_its_bake_replaces_the_copys_bake_only(best_js
     assert bpy.context.scene.camera == bpy.data.objects["biped.001 Camera"]
 
 
+def test_a_copy_rebakes_its_own_bake_after_its_original_was_renamed_and_rebaked(best_json):
+    """Then no block the copy's list names is left: it is still a copy's list, not a list of
+    the copy's own bake that the user deleted."""
+    creature = add_biped(best_json)
+    bake(creature, seconds=1.0, ground='FLAT', camera=True, light=True)
+    for name in baked_objects(creature):
+        bpy.data.objects[name].select_set(True)
+    bpy.ops.object.duplicate()
+    copy = bpy.data.objects["biped.001"]
+    creature.name = "walker"
+    bpy.context.view_layer.objects.active = creature
+    bake(creature, seconds=1.0, ground='FLAT', camera=True, light=True)
+    bpy.context.view_layer.objects.active = copy
+    bake(copy, seconds=1.0, ground='FLAT', camera=True, light=True)
+    theirs = [f"biped.001 {what}" for what in ("Body", "Camera", "Gait", "Ground", "Sun")]
+    assert sorted(o.name for o in bpy.data.objects if o.parent == copy) == theirs
+    assert baked_objects(copy) == theirs
+
+
 def test_a_bake_from_a_file_older_than_the_bake_list_is_still_replaced(best_json):
     creature = add_biped(best_json)
     bake(creature, seconds=2.0, ground='SEED')

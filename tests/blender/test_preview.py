@@ -222,6 +222,22 @@ def test_a_preview_ground_deleted_before_a_save_stays_deleted(best_json, tmp_pat
     assert seen == [[]]
 
 
+def test_a_preview_ground_taken_out_of_every_collection_stays_out_after_a_save(best_json,
+                                                                             tmp_path):
+    add_biped(best_json)
+    seen = []
+
+    def unlink_then_save():
+        ground = next(o for o in bpy.data.objects if o.name.startswith("biped Ground"))
+        for collection in ground.users_collection:
+            collection.objects.unlink(ground)
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "a.blend"), copy=True)
+        seen.append(_ground_scenes())
+
+    _during_preview(unlink_then_save)
+    assert seen == [[]]
+
+
 def test_flat_ground_lies_under_a_creature_drawn_far_from_its_origin(best_json):
     """As `simulate --terrain flat`: the line y = 0 reaches under the creature wherever it is."""
     creature = add_biped(best_json)
