@@ -13,9 +13,9 @@ BIPED = str(ROOT / "models" / "biped.txt")
 CRAWLER = str(ROOT / "models" / "crawler.txt")
 
 
-def run(*args):
+def run(*args, **kw):
     return subprocess.run([sys.executable, "-m", "creeper_addon", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, **kw)
 
 
 def test_validate_summarises_a_good_model():
@@ -27,9 +27,7 @@ def test_a_name_the_terminal_cannot_show_is_escaped(tmp_path):
     """A farm node logging in ASCII (or cp1252) still gets the summary, not a traceback."""
     model = tmp_path / "bird.txt"
     model.write_text(Path(BIPED).read_text().replace("name biped", "name pájaro"))
-    r = subprocess.run([sys.executable, "-m", "creeper_addon", "validate", str(model)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=300,
-                       env={**os.environ, "PYTHONIOENCODING": "ascii"})
+    r = run("validate", str(model), env={**os.environ, "PYTHONIOENCODING": "ascii"})
     assert r.returncode == 0 and r.stdout.startswith("p\\xe1jaro: 11 points"), r.stderr
 
 
