@@ -1,0 +1,404 @@
+"""Walk cycles (issue 16): one stride (or N) of an evolved gait that loops without a hitch, the body
+in place and the forward travel carried separately as root motion.
+
+The steps, each a function here:
+
+1. `record` re-runs the network on flat ground, drops a warm-up and keeps every physics step
+   (frames are exact states, so a point held by its sticky contact does not move at all).
+2. `pose_distance` describes each step by the pose relative to the body (points minus the centre
+   of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
+   between steps any lag apart; `find_period` takes the first deep minimum above MIN_PERIOD_S
+   and refines it to sub-step by a parabola.
+3. `best_start` picks the start s whose window matches the window one cycle later best
+   (positions and velocities of the in-place pose, touch).
+4. `cut_cycle` samples the cycle at the animation's frame rate, splits off the root
+   r(t) = x(s) + stride (t - s) / P (horizontal only: the bob and the tilt stay in the pose) and
+   closes the loop by a ramp that moves each point only while it is off the ground, so that a
+   planted foot stays where it is planted.
+
+`walk_cycle` does all of it for a genome; it raises CycleError (one line, with the best match it
+found) for a gait with no repeating stride, which is never turned into a loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .evolve import DEFAULT_FALL_ANGLE
+from .model import Model
+from .physics import PhysicsParams
+from .simulate import ControlParams, rollout, tilt
+from .terrain import flat_terrain
+
+FORMAT = "creeper-cycle"
+VERSION = 1
+DEFAULT_WARMUP_S = 3.0
+"""seconds dropped before the recording: a creature starts from its drawn pose at rest."""
+DEFAULT_SECONDS = 20.0
+"""seconds recorded after the warm-up: the longer, the more strides to pick the best from."""
+DEFAULT_FPS = 30.0
+MIN_PERIOD_S = 0.2
+"""No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
+DEEP_SHARE = 0.25
+"""A minimum of the pose distance is deep when it lies within this share of the way from the
+deepest minimum up to the median distance: the first such one is the period, not its multiples."""
+TOUCH_WEIGHT = 0.05
+"""A touch sensor that differs counts like a point this many body lengths away."""
+WINDOW_S = 0.1
+"""seconds on either side of s (and of s + cycle) that the start's match cost compares."""
+VELOCITY_TIME_S = 0.1
+"""Velocities enter the match cost times this: a mismatch of 1 m/s weighs like 0.1 m."""
+MAX_CLOSURE_PCT = 5.0
+"""A loop whose seam would jump a point further than this share (%) of the body length is no
+repeating stride; it is refused rather than ramped over."""
+MIN_STRIDE_SHARE = 0.02
+"""body lengths a stride must carry the creature forward or back: less is twitching in place."""
+MAX_SLIDE_MM = 1.0
+"""millimetres a planted point may move within one contact in the loop with root motion."""
+MIN_MOTION_SHARE = 0.002
+"""body lengths (RMS) the pose must vary by over the recording: less is standing still."""
+
+
+class CycleError(ValueError):
+    """A gait that makes no walk cycle; str() is one line that says why and the best match."""
+
+
+class Recording(NamedTuple):
+    """A steady run on flat ground, one frame per physics step."""
+
+    dt: float
+    """seconds between frames."""
+    start_time: float
+    """simulated seconds at positions[0] (the warm-up's end)."""
+    positions: np.ndarray
+    """(F, P, 2) metres."""
+    touch: np.ndarray
+    """(F, P) bool: touch sensors."""
+    fell: bool
+    """the fall rule saw a fall, in the warm-up or after."""
+
+    @property
+    def seconds(self) -> float:
+        return (len(self.positions) - 1) * self.dt
+
+
+@dataclass(eq=False)
+class Cycle:
+    """One loop of a gait at `fps`: frames[0] == frames[-1], frame_count = len(frames) - 1 frames
+    per loop. Played with root motion, point k at frame f is frames[f, k] + root[f]; the next
+    loop continues from root[-1] (Repeat with Offset)."""
+
+    model_name: str
+    fps: float
+    strides: int
+    """strides (periods) in the loop."""
+    period_s: float
+    """seconds of one stride (the period P), as simulated."""
+    period_frames: float
+    """P in frames at fps (not a whole number: the loop is resampled to frame_count frames, so
+    it plays within half a frame of N·P)."""
+    stride_m: float
+    """metres forward (+x) the centre of mass travels per stride."""
+    speed_m_s: float
+    closure_error_pct: float
+    """largest seam jump of any point before the loop was closed, in % of the body length."""
+    match_pct: float
+    """mean pose distance (RMS over points, body frame) between frames one period apart over the
+    whole recording, in % of the body length: how periodic the gait is on average."""
+    slide_mm: float
+    """largest distance a point held on the ground moves within one contact, root motion added,
+    after closing (millimetres): 0 but for rounding, unless a point never leaves the ground."""
+    start_time: float
+    """simulated seconds (warm-up included) of the loop's first frame."""
+    body_length: float
+    frames: np.ndarray
+    """(F, P, 2) metres, in place: the centre of mass starts at x = 0, y as simulated."""
+    root: np.ndarray
+    """(F, 2) metres: the root's travel, x from 0 to strides·stride_m evenly, y always 0."""
+    touch: np.ndarray
+    """(F, P) bool: the touch sensors at the step nearest each frame."""
+    planted: np.ndarray
+    """(F, P) bool: the point is held on the ground by its contact over every step from the
+    frame before to the frame after (so it does not move between planted frames)."""
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.frames) - 1
+
+    def with_root(self) -> np.ndarray:
+        """(F, P, 2) metres: the frames with the root motion added back."""
+        return self.frames + self.root[:, None, :]
+
+    def summary(self) -> str:
+        return (f"{self.model_name}: period {self.period_s:.3f} s = {self.period_frames:.2f} "
+                f"frames at {self.fps:g} fps, stride {self.stride_m:.3f} m, speed "
+                f"{self.speed_m_s:.3f} m/s, closure error {self.closure_error_pct:.2f}% of body "
+                f"length ({self.strides} stride{'s' if self.strides > 1 else ''}, "
+                f"{self.frame_count} frames)")
+
+    def to_dict(self) -> dict:
+        """CYCLE.json: the loop's frames as TRAJ.json has them (one row [x0, y0, x1, y1, ...]
+        per frame), the root track and the figures."""
+        n = self.frames.shape[1]
+        return {"format": FORMAT, "version": VERSION, "model": self.model_name,
+                "fps": self.fps, "strides": self.strides, "frame_count": self.frame_count,
+                "period_s": self.period_s, "period_frames": self.period_frames,
+                "stride_m": self.stride_m, "speed_m_s": self.speed_m_s,
+                "closure_error_pct": self.closure_error_pct, "match_pct": self.match_pct,
+                "slide_mm": self.slide_mm, "start_time": self.start_time,
+                "body_length": self.body_length, "names": [f"p{k}" for k in range(n)],
+                "frames": self.frames.reshape(len(self.frames), -1).tolist(),
+                "root": self.root.tolist(), "touch": self.touch.astype(int).tolist(),
+                "planted": self.planted.astype(int).tolist()}
+
+
+def record(model: Model, controller, physics: PhysicsParams = PhysicsParams(),
+           control: ControlParams = ControlParams(), warmup_s: float = DEFAULT_WARMUP_S,
+           seconds: float = DEFAULT_SECONDS,
+           fall_angle: float = DEFAULT_FALL_ANGLE) -> Recording:
+    """Run `controller` (anything with rollout's forward(inputs, t)) on flat ground for warm-up
+    plus `seconds` and keep the steps after the warm-up."""
+    if not (warmup_s >= 0 and seconds > 0):
+        raise CycleError(f"warm-up {warmup_s:g} s must be >= 0 and the recording {seconds:g} s "
+                         "longer than 0")
+    dt = physics.dt
+    result = rollout(model, controller, [flat_terrain(model)], warmup_s + seconds, physics,
+                     control, record_fps=1.0 / dt, fall_angle=fall_angle or DEFAULT_FALL_ANGLE)
+    first = int(round(warmup_s / dt))
+    return Recording(dt, first * dt, result.frames[first:, 0], result.touch[first:, 0],
+                     bool(result.fell[0]) if result.fell is not None else False)
+
+
+def _body_mass(model: Model) -> np.ndarray:
+    """Masses that count for the centre of mass: fixed points (infinite mass) do not move."""
+    return np.where(model.fixed, 0.0, model.mass)
+
+
+def centre_of_mass(model: Model, positions) -> np.ndarray:
+    """(F, 2) metres: mass-weighted mean of the movable points of (F, P, 2) positions."""
+    mass = _body_mass(model)
+    return np.einsum("fpc,p->fc", positions, mass) / mass.sum()
+
+
+class _Positions(NamedTuple):
+    """Frames in the shape tilt reads a State's positions in: x and y, (F, P)."""
+    x: np.ndarray
+    y: np.ndarray
+
+
+def body_frame_pose(model: Model, positions) -> np.ndarray:
+    """(F, P, 2): each frame's points minus its centre of mass, turned back by the body's turn from
+    its drawn pose (simulate.tilt), so that a tilted body and an upright one compare by shape."""
+    mass = _body_mass(model)
+    drawn = model.points - (mass[:, None] * model.points).sum(axis=0) / mass.sum()
+    rel = positions - centre_of_mass(model, positions)[:, None, :]
+    angle = tilt(_Positions(rel[..., 0], rel[..., 1]), mass, drawn)
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return np.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], -1)
+
+
+def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
+    """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
+    of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
+    lengths. Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
+    n_points = model.n_points
+    pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
+    d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
+    d = d / math.sqrt(n_points)
+    frames = len(d)
+    size = 1 << int(math.ceil(math.log2(2 * frames)))
+    spectrum = np.fft.rfft(d, size, axis=0)
+    correlation = np.fft.irfft((spectrum * spectrum.conj()).real, size, axis=0).sum(axis=1)
+    norm = (d * d).sum(axis=1)
+    head = np.concatenate([[0.0], np.cumsum(norm)])     # head[k] = Σ_{t<k} |d(t)|²
+    lags = np.arange(max_lag + 1)
+    total = head[frames - lags] + (head[frames] - head[lags]) - 2 * correlation[lags]
+    return np.sqrt(np.maximum(total, 0.0) / (frames - lags))
+
+
+def find_period(distance: np.ndarray, min_lag: int) -> float | None:
+    """The first deep local minimum (see DEEP_SHARE) of `distance` at a lag >= min_lag, refined by
+    the parabola through it and its neighbours; None if no local minimum lies inside."""
+    d = distance
+    inner = np.arange(max(min_lag, 1), len(d) - 1)
+    minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
+    if not len(minima):
+        return None
+    deepest = d[minima].min()
+    deep = minima[d[minima] <= deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)]
+    k = int(deep[0])
+    left, mid, right = d[k - 1], d[k], d[k + 1]
+    bend = left - 2 * mid + right
+    return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
+
+
+def _at(values: np.ndarray, u) -> np.ndarray:
+    """values (F, ...) linearly interpolated at fractional frame indices u."""
+    u = np.asarray(u, dtype=np.float64)
+    j = np.minimum(np.floor(u).astype(int), len(values) - 2)
+    f = (u - j).reshape(u.shape + (1,) * (values.ndim - 1))
+    return values[j] * (1 - f) + values[j + 1] * f
+
+
+def in_place_pose(model: Model, positions) -> np.ndarray:
+    """(F, P, 2): x relative to the centre of mass, y as it is: what the loop keeps of the pose
+    once the root has taken the horizontal travel."""
+    pose = positions.copy()
+    pose[..., 0] -= centre_of_mass(model, positions)[:, None, 0]
+    return pose
+
+
+def best_start(model: Model, rec: Recording, lag: float, window: int,
+               min_travel: float) -> tuple[int, np.ndarray]:
+    """(s, cost): the step s whose frames s-window..s+window best match those `lag` steps later
+    (mean over the window of the squared in-place pose difference, the velocity difference times
+    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
+    loop carries the creature at least MIN_STRIDE_SHARE body lengths; cost[s] for every s
+    (inf where not a candidate)."""
+    scale = model.body_length
+    pose = in_place_pose(model, rec.positions) / scale
+    velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
+    d = np.concatenate([pose.reshape(len(pose), -1), velocity.reshape(len(pose), -1),
+                        TOUCH_WEIGHT * rec.touch], axis=1)
+    n = len(d) - int(math.ceil(lag)) - 1       # frames t with t + lag inside the recording
+    later = _at(d, np.arange(n) + lag)
+    error = ((later - d[:n]) ** 2).sum(axis=1) / model.n_points
+    summed = np.concatenate([[0.0], np.cumsum(error)])
+    cost = np.full(len(d), np.inf)
+    starts = np.arange(window, n - window)
+    if len(starts):
+        cost[starts] = (summed[starts + window + 1] - summed[starts - window]) / (2 * window + 1)
+        com_x = centre_of_mass(model, rec.positions)[:, 0]
+        travel = _at(com_x, starts + lag) - com_x[starts]
+        cost[starts[np.abs(travel) < min_travel]] = np.inf
+    return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost
+
+
+def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
+              strides: int = 1) -> Cycle:
+    """The loop of `lag` steps from step `start`, sampled at `fps` (frame_count = lag·dt·fps
+    rounded), root split off and closed (see the module's docstring).
+
+    The closing ramp: point k's mismatch Δk = pose(end) - pose(start) is taken off in proportion
+    to the time point k has spent off the ground so far, so it moves only while it is in the air
+    and a foot held by its sticky contact keeps its place in the world when the root's motion is
+    added back; a point that never leaves the ground is ramped evenly over the loop (and slides:
+    see slide_mm)."""
+    frames_n = max(1, int(round(lag * rec.dt * fps)))
+    u = start + np.arange(-1, frames_n + 2) * (lag / frames_n)      # one frame beyond each end
+    u = np.clip(u, 0, len(rec.positions) - 1)
+    positions = _at(rec.positions, u[1:-1])
+    com_x = centre_of_mass(model, rec.positions)[:, 0]
+    origin_x, end_x = com_x[start], float(_at(com_x, u[-2]))
+    travel = end_x - origin_x
+    root = np.zeros((frames_n + 1, 2))
+    root[:, 0] = travel * np.arange(frames_n + 1) / frames_n
+    pose = positions - root[:, None, :]
+    pose[..., 0] -= origin_x
+    mismatch = pose[-1] - pose[0]                                   # (P, 2)
+
+    held = rec.touch[:-1] & rec.touch[1:]                           # each step interval
+    air = np.concatenate([np.zeros((1, model.n_points)), np.cumsum(~held, axis=0)])
+    flown = _at(air, u[1:-1]) - _at(air, u[1])                      # (F, P) steps in the air
+    total = flown[-1]
+    even = np.arange(frames_n + 1)[:, None] / frames_n
+    ramp = np.where(total > 0, flown / np.where(total > 0, total, 1.0), even)
+    closed = pose - ramp[..., None] * mismatch
+    closed[-1] = closed[0]
+    # Planted: held over every step between the frames before and after.
+    planted = (air[np.ceil(u[2:]).astype(int)] - air[np.floor(u[:-2]).astype(int)]) == 0
+    nearest = np.rint(u[1:-1]).astype(int)
+    cycle = Cycle(model_name=model.name, fps=float(fps), strides=int(strides),
+                  period_s=lag * rec.dt / strides, period_frames=lag * rec.dt * fps / strides,
+                  stride_m=travel / strides, speed_m_s=travel / (lag * rec.dt),
+                  closure_error_pct=100 * float(np.hypot(*mismatch.T).max()) / model.body_length,
+                  match_pct=math.nan, slide_mm=0.0,
+                  start_time=rec.start_time + start * rec.dt, body_length=model.body_length,
+                  frames=closed, root=root, touch=rec.touch[nearest], planted=planted)
+    cycle.slide_mm = 1000 * planted_slide(cycle.with_root(), planted)
+    return cycle
+
+
+def planted_slide(world: np.ndarray, planted: np.ndarray) -> float:
+    """Metres: the furthest any point moves from where it was at the start of a run of frames in
+    which it is planted; world (F, P, 2), planted (F, P) bool."""
+    worst = 0.0
+    for k in range(planted.shape[1]):
+        run_start = None
+        for f in range(len(planted)):
+            if not planted[f, k]:
+                run_start = None
+                continue
+            if run_start is None:
+                run_start = f
+            worst = max(worst, float(np.hypot(*(world[f, k] - world[run_start, k]))))
+    return worst
+
+
+def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
+    """The walk cycle of a recording, or CycleError if its gait has none (see the module)."""
+    if not (isinstance(strides, int) and strides >= 1):
+        raise CycleError(f"strides must be a whole number >= 1, not {strides!r}")
+    if not (math.isfinite(fps) and fps > 0):
+        raise CycleError(f"fps must be a number > 0, not {fps!r}")
+    name, scale, dt = model.name, model.body_length, rec.dt
+    if rec.fell:
+        raise CycleError(f"{name} falls over on flat ground, so its gait has no repeating stride")
+    pose = body_frame_pose(model, rec.positions)
+    motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / scale
+    if motion < MIN_MOTION_SHARE:
+        raise CycleError(f"{name} stands still on flat ground (its pose varies by "
+                         f"{100 * motion:.2g}% of its body length): no stride to loop")
+    min_lag = int(math.ceil(MIN_PERIOD_S / dt))
+    max_lag = (len(rec.positions) - 1) // 2
+    if max_lag < min_lag + 2:
+        raise CycleError(f"the recording of {rec.seconds:g} s is shorter than two strides of "
+                         f"at least {MIN_PERIOD_S:g} s: record longer")
+    distance = pose_distance(model, rec, max_lag)
+    period = find_period(distance, min_lag)
+    if period is None:
+        best = min_lag + int(np.argmin(distance[min_lag:]))
+        raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
+                         f"recording (best match {best * dt:.2f} s apart, "
+                         f"{100 * distance[best]:.1f}% of body length): the trajectory is "
+                         "shorter than two periods, or the gait has none")
+    match = float(np.interp(period, np.arange(len(distance)), distance))
+    lag = strides * period
+    window = int(round(WINDOW_S / dt))
+    if 2 * lag + 2 * window > len(rec.positions) - 1:
+        raise CycleError(f"{name}: the recording of {rec.seconds:g} s is shorter than two "
+                         f"cycles of {strides} x {period * dt:.2f} s: record longer")
+    start, _ = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
+    if start < 0:
+        com_x = centre_of_mass(model, rec.positions)[:, 0]
+        starts = np.arange(len(com_x) - int(math.ceil(lag)) - 1)
+        most = np.abs(_at(com_x, starts + lag) - com_x[starts]).max() / strides
+        raise CycleError(f"{name} twitches in place: at most {most:.3f} m per stride of "
+                         f"{period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.3f} m)")
+    cycle = cut_cycle(model, rec, start, lag, fps, strides)
+    cycle.match_pct = 100 * match
+    if cycle.closure_error_pct > MAX_CLOSURE_PCT:
+        raise CycleError(f"{name}: no repeating stride (best match: a period of "
+                         f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "
+                         f"would jump by {cycle.closure_error_pct:.1f}% of body length at its "
+                         f"seam; a loop needs at most {MAX_CLOSURE_PCT:g}%)")
+    if cycle.slide_mm > MAX_SLIDE_MM:
+        dragged = np.flatnonzero(cycle.planted.all(axis=0))
+        raise CycleError(f"{name}: point {', '.join(map(str, dragged))} stays on the ground "
+                         f"through the whole stride of {cycle.period_s:.2f} s, so the loop would "
+                         f"drag it {cycle.slide_mm:.1f} mm (a planted point may slide "
+                         f"{MAX_SLIDE_MM:g} mm)")
+    return cycle
+
+
+def walk_cycle(model: Model, genome, strides: int = 1, warmup_s: float = DEFAULT_WARMUP_S,
+               seconds: float = DEFAULT_SECONDS, fps: float = DEFAULT_FPS) -> Cycle:
+    """The walk cycle of a genome (genome.Genome) on flat ground, in its own physics and control
+    settings; CycleError if its gait has none."""
+    rec = record(model, genome.controller(1), genome.physics, genome.control, warmup_s, seconds,
+                 genome.fall_angle)
+    return make_cycle(model, rec, strides, fps)

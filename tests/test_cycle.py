@@ -1,0 +1,273 @@
+"""Walk cycles (issue 16): the period, the loop's start, the root motion and the closing, checked
+against gaits whose period is known (a hand-made walker, a creature driven by a sine controller)
+and against independent estimates on evolved champions; and the gaits that are refused."""
+
+import glob
+import math
+import os
+
+import numpy as np
+import pytest
+
+from creeper_addon import cycle as cy
+from creeper_addon.controller import network_for, random_genes, genome_length, n_inputs
+from creeper_addon.evolve import MUSCLE_MAX_DELTA, EvolveSettings, Run, evolve
+from creeper_addon.model import parse_model, read_model
+from creeper_addon.simulate import ControlParams
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FPS = 30.0
+DT = 1.0 / 180.0
+
+# A hand-animated biped for recordings made without physics: hip and chest move on at constant
+# speed with a bob, the two feet take turns standing still (touching) and swinging forward.
+WALKER = """name walker
+point 0.0 0.5 2.0
+point 0.2 0.45 1.0
+point -0.1 0.0 0.5
+point 0.1 0.0 0.5
+line 0 1
+line 0 2
+line 0 3
+line 1 2
+muscle 1 3
+"""
+
+
+@pytest.fixture(scope="module")
+def walker():
+    return parse_model(WALKER, "walker.txt")[0]
+
+
+def _swing(u):
+    """0 -> 1 with zero speed at both ends."""
+    return u - np.sin(2 * np.pi * u) / (2 * np.pi)
+
+
+def walker_recording(period, stride, seconds, drift=0.0, start=2.0):
+    """The walker's gait at every physics step from `start`, with the chest rising `drift` metres
+    per period (a gait that does not quite repeat)."""
+    t = start + np.arange(int(round(seconds / DT)) + 1) * DT
+    positions = np.zeros((len(t), 4, 2))
+    touch = np.zeros((len(t), 4), dtype=bool)
+    speed = stride / period
+    positions[:, 0, 0] = speed * t
+    positions[:, 0, 1] = 0.5 + 0.02 * np.sin(4 * np.pi * t / period)
+    positions[:, 1] = positions[:, 0] + [0.2, -0.05]
+    positions[:, 1, 1] += drift * t / period
+    for foot, (offset, shift) in enumerate(((-0.1, 0.0), (0.1, 0.5))):
+        phase = t / period + shift
+        steps, within = np.floor(phase), phase % 1.0
+        swinging = within >= 0.5
+        u = np.where(swinging, (within - 0.5) / 0.5, 0.0)
+        positions[:, 2 + foot, 0] = offset + stride * (steps - shift + _swing(u))
+        positions[:, 2 + foot, 1] = 0.05 * np.sin(np.pi * u)
+        touch[:, 2 + foot] = ~swinging
+    return cy.Recording(DT, start, positions, touch, False)
+
+
+def assert_loop(cycle, model):
+    """What every cycle must give an animator: a seamless loop, and planted feet that stay put
+    once the root's motion is added back (checked here, not read from the cycle's own slide)."""
+    scale = model.body_length
+    assert np.abs(cycle.frames[-1] - cycle.frames[0]).max() <= 1e-6 * scale
+    world = cycle.with_root()
+    for k in range(model.n_points):
+        for f in range(cycle.frame_count):
+            if cycle.planted[f, k] and cycle.planted[f + 1, k]:
+                assert np.hypot(*(world[f + 1, k] - world[f, k])) < 1e-3, (k, f)
+    # The loop repeats with the root's offset: point k at loop 2, frame 0 is where loop 1 ended.
+    offset = world[0] + [cycle.strides * cycle.stride_m, 0.0]
+    assert np.abs(offset - world[-1]).max() <= 1e-6 * scale
+    assert cycle.frame_count == round(cycle.strides * cycle.period_s * cycle.fps)
+    assert np.allclose(cycle.root[:, 1], 0.0)
+
+
+def test_a_hand_made_walk_gives_its_period_stride_and_speed(walker):
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)
+    cycle = cy.make_cycle(walker, rec, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert cycle.stride_m == pytest.approx(0.3, abs=1e-3)
+    assert cycle.speed_m_s == pytest.approx(0.3 / 0.9, rel=1e-2)
+    assert cycle.closure_error_pct < 0.1
+    assert cycle.frame_count == 27
+    assert_loop(cycle, walker)
+
+
+def test_a_period_between_two_physics_steps_is_found_to_a_fraction_of_a_step(walker):
+    period = 0.8 + DT / 2
+    rec = walker_recording(period=period, stride=0.25, seconds=8.0)
+    assert cy.make_cycle(walker, rec, fps=FPS).period_s == pytest.approx(period, abs=DT / 4)
+
+
+def test_two_strides_per_cycle_carry_the_root_two_strides(walker):
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)
+    cycle = cy.make_cycle(walker, rec, strides=2, fps=FPS)
+    assert cycle.strides == 2 and cycle.frame_count == 54
+    assert cycle.root[-1, 0] == pytest.approx(0.6, abs=2e-3)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert_loop(cycle, walker)
+
+
+def test_the_closure_error_is_the_seam_jump_before_closing_and_the_ramp_spares_planted_feet(
+        walker):
+    drift = 0.01        # the chest rises 1 cm per stride: 2% of the 0.5 m body
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0, drift=drift)
+    cycle = cy.make_cycle(walker, rec, fps=FPS)
+    assert cycle.closure_error_pct == pytest.approx(100 * drift / walker.body_length, rel=0.05)
+    assert_loop(cycle, walker)
+    # The feet repeat exactly, so the ramp leaves them as recorded, in the air and planted.
+    times = cycle.start_time + np.arange(cycle.frame_count + 1) * cycle.period_s / 27
+    recorded = rec.start_time + np.arange(len(rec.positions)) * DT
+    world = cycle.with_root()
+    for foot in (2, 3):
+        for axis in (0, 1):
+            expected = np.interp(times, recorded, rec.positions[:, foot, axis])
+            assert np.allclose(world[:, foot, axis] - world[0, foot, axis],
+                               expected - expected[0], atol=1e-4)
+
+
+def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
+    cycle = cy.make_cycle(walker, walker_recording(0.9, 0.3, 8.0), fps=FPS)
+    d = cycle.to_dict()
+    assert d["format"] == "creeper-cycle" and d["version"] == 1
+    assert len(d["frames"]) == len(d["root"]) == len(d["touch"]) == d["frame_count"] + 1
+    assert len(d["frames"][0]) == 2 * walker.n_points
+    assert np.allclose(np.array(d["frames"]).reshape(-1, 4, 2), cycle.frames)
+    for key in ("period_s", "period_frames", "stride_m", "speed_m_s", "closure_error_pct"):
+        assert d[key] == getattr(cycle, key)
+
+
+def test_a_recording_shorter_than_two_periods_is_refused(walker):
+    with pytest.raises(cy.CycleError, match="shorter than two") as e:
+        cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=1.5))
+    assert "\n" not in str(e.value)
+
+
+def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)
+    rng = np.random.default_rng(3)
+    wander = np.cumsum(rng.normal(0, 0.004, rec.positions.shape), axis=0)
+    noisy = rec._replace(positions=rec.positions + wander)
+    with pytest.raises(cy.CycleError, match=r"no (repeating )?stride.*best match") as e:
+        cy.make_cycle(walker, noisy)
+    assert "\n" not in str(e.value)
+
+
+# --- independent estimate: the autocorrelation of one point's height -------------------------
+
+def height_period(rec, min_period=cy.MIN_PERIOD_S):
+    """Seconds: the first autocorrelation peak, within 90% of the highest, of the height of the
+    busiest foot (the point whose touch sensor changes most often), refined by a parabola."""
+    foot = np.argmax((rec.touch[1:] != rec.touch[:-1]).sum(axis=0))
+    y = rec.positions[:, foot, 1]
+    y = y - y.mean()
+    n = len(y)
+    lags = np.arange(n // 2)
+    r = np.array([np.dot(y[:n - lag], y[lag:]) / (n - lag) for lag in lags]) / y.var()
+    low = int(math.ceil(min_period / rec.dt))
+    peaks = [k for k in range(low, len(r) - 1) if r[k] > r[k - 1] and r[k] >= r[k + 1]]
+    top = max(r[k] for k in peaks)
+    k = next(k for k in peaks if r[k] >= top - 0.1 * abs(top))
+    bend = r[k - 1] - 2 * r[k] + r[k + 1]
+    return (k + 0.5 * (r[k - 1] - r[k + 1]) / bend) * rec.dt
+
+
+def test_the_hand_made_walks_period_agrees_with_its_feet_heights(walker):
+    rec = walker_recording(period=0.85, stride=0.3, seconds=8.0)
+    assert height_period(rec) == pytest.approx(0.85, abs=DT)
+    assert cy.make_cycle(walker, rec).period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+
+
+class SineDrive:
+    """A hand-made controller: muscle m changes its length by amplitude·sin(2πt/period + phase m)
+    per control step, so the drive repeats exactly every `period` seconds."""
+
+    def __init__(self, period, phases, amplitude):
+        self.period, self.phases, self.amplitude = period, np.asarray(phases), amplitude
+
+    def forward(self, inputs, time_s):
+        return self.amplitude * np.sin(2 * np.pi * time_s / self.period + self.phases)[None, :]
+
+
+def quadruped():
+    return read_model(os.path.join(ROOT, "models", "quadruped.txt"))[0]
+
+
+def sine_quadruped_recording(seconds=8.0):
+    # Left legs against right, each knee a quarter period behind its hip (muscle order of the file).
+    phases = np.pi * np.array([0, 0.5, 1, 1.5, 1, 1.5, 0, 0.5])
+    return cy.record(quadruped(), SineDrive(0.8, phases, 0.2),
+                     control=ControlParams(max_delta=MUSCLE_MAX_DELTA), warmup_s=2.0,
+                     seconds=seconds)
+
+
+def test_a_quadruped_driven_by_a_sine_loops_at_the_drives_period():
+    model, rec = quadruped(), sine_quadruped_recording()
+    cycle = cy.make_cycle(model, rec, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.8, abs=1 / FPS)
+    assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+    assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
+    assert cycle.planted.any()
+    assert_loop(cycle, model)
+
+
+def test_a_real_recording_shorter_than_two_periods_is_refused():
+    with pytest.raises(cy.CycleError, match="shorter than two|no stride repeats") as e:
+        cy.make_cycle(quadruped(), sine_quadruped_recording(seconds=1.2))
+    assert "\n" not in str(e.value) and "best match" in str(e.value)
+
+
+# --- refusals on real physics --------------------------------------------------------------------
+
+POLE = """name pole
+point 0 0 1
+point 0.3 1.0 1
+point 0.35 1.0 1
+line 0 1
+line 1 2
+muscle 0 2
+"""
+
+
+def test_a_creature_that_falls_over_is_refused():
+    pole = parse_model(POLE, "pole.txt")[0]
+    with pytest.raises(cy.CycleError, match="pole falls over") as e:
+        cy.make_cycle(pole, cy.record(pole, None, warmup_s=1.0, seconds=4.0))
+    assert "\n" not in str(e.value)
+
+
+def test_a_random_network_that_only_twitches_is_refused():
+    model = quadruped()
+    length = genome_length(n_inputs(model), 8, model.n_muscles)
+    network = network_for(model, random_genes(np.random.default_rng(7), 1, length), 8)
+    rec = cy.record(model, network, control=ControlParams(max_delta=MUSCLE_MAX_DELTA),
+                    warmup_s=2.0, seconds=6.0)
+    with pytest.raises(cy.CycleError, match="twitches in place") as e:
+        cy.make_cycle(model, rec)
+    assert "\n" not in str(e.value)
+
+
+# --- evolved champions: the bundled creatures and some nobody tuned for -------------------------
+
+CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))
+                   + glob.glob(os.path.join(ROOT, "tests", "cycle_creatures", "*.txt")))
+
+
+@pytest.mark.parametrize("path", CREATURES, ids=lambda p: os.path.basename(p)[:-4])
+def test_a_short_champions_cycle_loops_or_is_refused_in_one_line(path):
+    """A short evolution's champion: a loop that meets every promise (period of a foot's height
+    within a frame, a seamless loop, planted feet that stay) or a one-line refusal."""
+    model = read_model(path)[0]
+    settings = EvolveSettings(population=10, generations=5, seconds=6.0, seed=1, workers=1)
+    genome = evolve(Run.start(model, settings), workers=1).best_genome()
+    try:
+        cycle = cy.walk_cycle(model, genome, warmup_s=1.0, seconds=6.0, fps=FPS)
+    except cy.CycleError as e:
+        assert "\n" not in str(e) and model.name in str(e)
+        return
+    rec = cy.record(model, genome.controller(1), genome.physics, genome.control, 1.0, 6.0,
+                    genome.fall_angle)
+    assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+    assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
+    assert_loop(cycle, model)
