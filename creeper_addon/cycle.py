@@ -1,7 +1,7 @@
 """Walk cycles (issue 16): one stride (or N) of an evolved gait that loops without a hitch, the body
 in place and the forward travel carried separately as root motion.
 
-The steps, each a function here:
+The steps (stride.py finds the stride, this module cuts and closes the loop):
 
 1. `record` re-runs the network on flat ground, drops a warm-up and keeps every physics step
    (frames are exact states, so a point held by its sticky contact does not move at all).
@@ -24,14 +24,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from .evolve import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
-from .simulate import ControlParams, rollout, tilt
+from .simulate import ControlParams, rollout
+from .stride import (MIN_PERIOD_S, Recording, at_steps, best_start, body_frame_pose,
+                     centre_of_mass, find_period, first_fall, held_steps, pose_distance)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -41,17 +42,8 @@ DEFAULT_WARMUP_S = 3.0
 DEFAULT_SECONDS = 20.0
 """seconds recorded after the warm-up: the longer, the more strides to pick the best from."""
 DEFAULT_FPS = 30.0
-MIN_PERIOD_S = 0.2
-"""No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
-DEEP_SHARE = 0.25
-"""A minimum of the pose distance is deep when it lies within this share of the way from the
-deepest minimum up to the median distance: the first such one is the period, not its multiples."""
-TOUCH_WEIGHT = 0.05
-"""A touch sensor that differs counts like a point this many body lengths away."""
 WINDOW_S = 0.1
 """seconds on either side of s (and of s + cycle) that the start's match cost compares."""
-VELOCITY_TIME_S = 0.1
-"""Velocities enter the match cost times this: a mismatch of 1 m/s weighs like 0.1 m."""
 MAX_CLOSURE_PCT = 5.0
 """A loop whose seam would jump a point further than this share (%) of the body length is no
 repeating stride; it is refused rather than ramped over."""
@@ -65,25 +57,6 @@ MIN_MOTION_SHARE = 0.002
 
 class CycleError(ValueError):
     """A gait that makes no walk cycle; str() is one line that says why and the best match."""
-
-
-class Recording(NamedTuple):
-    """A steady run on flat ground, one frame per physics step."""
-
-    dt: float
-    """seconds between frames."""
-    start_time: float
-    """simulated seconds at positions[0] (the warm-up's end)."""
-    positions: np.ndarray
-    """(F, P, 2) metres."""
-    touch: np.ndarray
-    """(F, P) bool: touch sensors."""
-    fell: bool
-    """the fall rule saw a fall, in the warm-up or after."""
-
-    @property
-    def seconds(self) -> float:
-        return (len(self.positions) - 1) * self.dt
 
 
 @dataclass(eq=False)
@@ -161,121 +134,23 @@ def record(model: Model, controller, physics: PhysicsParams = PhysicsParams(),
            seconds: float = DEFAULT_SECONDS,
            fall_angle: float = DEFAULT_FALL_ANGLE) -> Recording:
     """Run `controller` (anything with rollout's forward(inputs, t)) on flat ground for warm-up
-    plus `seconds` and keep the steps after the warm-up."""
-    if not (warmup_s >= 0 and seconds > 0):
-        raise CycleError(f"warm-up {warmup_s:g} s must be >= 0 and the recording {seconds:g} s "
-                         "longer than 0")
+    plus `seconds` and keep the steps after the warm-up. Falls are watched with `fall_angle` (the
+    evolution default if 0: a creature on its back makes no walk cycle either way)."""
+    if not (math.isfinite(warmup_s) and math.isfinite(seconds) and warmup_s >= 0
+            and seconds > 0):
+        raise CycleError(f"the warm-up ({warmup_s:g} s) must be >= 0 and the recording "
+                         f"({seconds:g} s) longer than 0")
     dt = physics.dt
+    fall_angle = fall_angle or DEFAULT_FALL_ANGLE
     result = rollout(model, controller, [flat_terrain(model)], warmup_s + seconds, physics,
-                     control, record_fps=1.0 / dt, fall_angle=fall_angle or DEFAULT_FALL_ANGLE)
+                     control, record_fps=1.0 / dt, fall_angle=fall_angle)
+    positions, touch = result.frames[:, 0], result.touch[:, 0]
+    fell_at = None
+    if result.fell is not None and result.fell[0]:
+        fell = first_fall(model, positions, touch, fall_angle)
+        fell_at = (warmup_s + seconds) if fell is None else fell * dt
     first = int(round(warmup_s / dt))
-    return Recording(dt, first * dt, result.frames[first:, 0], result.touch[first:, 0],
-                     bool(result.fell[0]) if result.fell is not None else False)
-
-
-def _body_mass(model: Model) -> np.ndarray:
-    """Masses that count for the centre of mass: fixed points (infinite mass) do not move."""
-    return np.where(model.fixed, 0.0, model.mass)
-
-
-def centre_of_mass(model: Model, positions) -> np.ndarray:
-    """(F, 2) metres: mass-weighted mean of the movable points of (F, P, 2) positions."""
-    mass = _body_mass(model)
-    return np.einsum("fpc,p->fc", positions, mass) / mass.sum()
-
-
-class _Positions(NamedTuple):
-    """Frames in the shape tilt reads a State's positions in: x and y, (F, P)."""
-    x: np.ndarray
-    y: np.ndarray
-
-
-def body_frame_pose(model: Model, positions) -> np.ndarray:
-    """(F, P, 2): each frame's points minus its centre of mass, turned back by the body's turn from
-    its drawn pose (simulate.tilt), so that a tilted body and an upright one compare by shape."""
-    mass = _body_mass(model)
-    drawn = model.points - (mass[:, None] * model.points).sum(axis=0) / mass.sum()
-    rel = positions - centre_of_mass(model, positions)[:, None, :]
-    angle = tilt(_Positions(rel[..., 0], rel[..., 1]), mass, drawn)
-    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    return np.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], -1)
-
-
-def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
-    """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
-    of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
-    lengths. Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
-    n_points = model.n_points
-    pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
-    d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
-    d = d / math.sqrt(n_points)
-    frames = len(d)
-    size = 1 << int(math.ceil(math.log2(2 * frames)))
-    spectrum = np.fft.rfft(d, size, axis=0)
-    correlation = np.fft.irfft((spectrum * spectrum.conj()).real, size, axis=0).sum(axis=1)
-    norm = (d * d).sum(axis=1)
-    head = np.concatenate([[0.0], np.cumsum(norm)])     # head[k] = Σ_{t<k} |d(t)|²
-    lags = np.arange(max_lag + 1)
-    total = head[frames - lags] + (head[frames] - head[lags]) - 2 * correlation[lags]
-    return np.sqrt(np.maximum(total, 0.0) / (frames - lags))
-
-
-def find_period(distance: np.ndarray, min_lag: int) -> float | None:
-    """The first deep local minimum (see DEEP_SHARE) of `distance` at a lag >= min_lag, refined by
-    the parabola through it and its neighbours; None if no local minimum lies inside."""
-    d = distance
-    inner = np.arange(max(min_lag, 1), len(d) - 1)
-    minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
-    if not len(minima):
-        return None
-    deepest = d[minima].min()
-    deep = minima[d[minima] <= deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)]
-    k = int(deep[0])
-    left, mid, right = d[k - 1], d[k], d[k + 1]
-    bend = left - 2 * mid + right
-    return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
-
-
-def _at(values: np.ndarray, u) -> np.ndarray:
-    """values (F, ...) linearly interpolated at fractional frame indices u."""
-    u = np.asarray(u, dtype=np.float64)
-    j = np.minimum(np.floor(u).astype(int), len(values) - 2)
-    f = (u - j).reshape(u.shape + (1,) * (values.ndim - 1))
-    return values[j] * (1 - f) + values[j + 1] * f
-
-
-def in_place_pose(model: Model, positions) -> np.ndarray:
-    """(F, P, 2): x relative to the centre of mass, y as it is: what the loop keeps of the pose
-    once the root has taken the horizontal travel."""
-    pose = positions.copy()
-    pose[..., 0] -= centre_of_mass(model, positions)[:, None, 0]
-    return pose
-
-
-def best_start(model: Model, rec: Recording, lag: float, window: int,
-               min_travel: float) -> tuple[int, np.ndarray]:
-    """(s, cost): the step s whose frames s-window..s+window best match those `lag` steps later
-    (mean over the window of the squared in-place pose difference, the velocity difference times
-    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
-    loop carries the creature at least MIN_STRIDE_SHARE body lengths; cost[s] for every s
-    (inf where not a candidate)."""
-    scale = model.body_length
-    pose = in_place_pose(model, rec.positions) / scale
-    velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
-    d = np.concatenate([pose.reshape(len(pose), -1), velocity.reshape(len(pose), -1),
-                        TOUCH_WEIGHT * rec.touch], axis=1)
-    n = len(d) - int(math.ceil(lag)) - 1       # frames t with t + lag inside the recording
-    later = _at(d, np.arange(n) + lag)
-    error = ((later - d[:n]) ** 2).sum(axis=1) / model.n_points
-    summed = np.concatenate([[0.0], np.cumsum(error)])
-    cost = np.full(len(d), np.inf)
-    starts = np.arange(window, n - window)
-    if len(starts):
-        cost[starts] = (summed[starts + window + 1] - summed[starts - window]) / (2 * window + 1)
-        com_x = centre_of_mass(model, rec.positions)[:, 0]
-        travel = _at(com_x, starts + lag) - com_x[starts]
-        cost[starts[np.abs(travel) < min_travel]] = np.inf
-    return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost
+    return Recording(dt, first * dt, positions[first:], touch[first:], fell_at)
 
 
 def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
@@ -291,9 +166,9 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
     frames_n = max(1, int(round(lag * rec.dt * fps)))
     u = start + np.arange(-1, frames_n + 2) * (lag / frames_n)      # one frame beyond each end
     u = np.clip(u, 0, len(rec.positions) - 1)
-    positions = _at(rec.positions, u[1:-1])
+    positions = at_steps(rec.positions, u[1:-1])
     com_x = centre_of_mass(model, rec.positions)[:, 0]
-    origin_x, end_x = com_x[start], float(_at(com_x, u[-2]))
+    origin_x, end_x = com_x[start], float(at_steps(com_x, u[-2]))
     travel = end_x - origin_x
     root = np.zeros((frames_n + 1, 2))
     root[:, 0] = travel * np.arange(frames_n + 1) / frames_n
@@ -301,9 +176,9 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
     pose[..., 0] -= origin_x
     mismatch = pose[-1] - pose[0]                                   # (P, 2)
 
-    held = rec.touch[:-1] & rec.touch[1:]                           # each step interval
+    held = held_steps(rec)
     air = np.concatenate([np.zeros((1, model.n_points)), np.cumsum(~held, axis=0)])
-    flown = _at(air, u[1:-1]) - _at(air, u[1])                      # (F, P) steps in the air
+    flown = at_steps(air, u[1:-1]) - at_steps(air, u[1])                      # (F, P) steps in the air
     total = flown[-1]
     even = np.arange(frames_n + 1)[:, None] / frames_n
     ramp = np.where(total > 0, flown / np.where(total > 0, total, 1.0), even)
@@ -346,8 +221,9 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     if not (math.isfinite(fps) and fps > 0):
         raise CycleError(f"fps must be a number > 0, not {fps!r}")
     name, scale, dt = model.name, model.body_length, rec.dt
-    if rec.fell:
-        raise CycleError(f"{name} falls over on flat ground, so its gait has no repeating stride")
+    if rec.fell_at is not None:
+        raise CycleError(f"{name} falls over on flat ground after {rec.fell_at:.1f} s, so its "
+                         "gait has no repeating stride")
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / scale
     if motion < MIN_MOTION_SHARE:
@@ -372,13 +248,10 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     if 2 * lag + 2 * window > len(rec.positions) - 1:
         raise CycleError(f"{name}: the recording of {rec.seconds:g} s is shorter than two "
                          f"cycles of {strides} x {period * dt:.2f} s: record longer")
-    start, _ = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
+    start, _, most = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
     if start < 0:
-        com_x = centre_of_mass(model, rec.positions)[:, 0]
-        starts = np.arange(len(com_x) - int(math.ceil(lag)) - 1)
-        most = np.abs(_at(com_x, starts + lag) - com_x[starts]).max() / strides
-        raise CycleError(f"{name} twitches in place: at most {most:.3f} m per stride of "
-                         f"{period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.3f} m)")
+        raise CycleError(f"{name} twitches in place: at most {most / strides:.4f} m per stride "
+                         f"of {period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.4f} m)")
     cycle = cut_cycle(model, rec, start, lag, fps, strides)
     cycle.match_pct = 100 * match
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
@@ -396,9 +269,20 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
 
 
 def walk_cycle(model: Model, genome, strides: int = 1, warmup_s: float = DEFAULT_WARMUP_S,
-               seconds: float = DEFAULT_SECONDS, fps: float = DEFAULT_FPS) -> Cycle:
+               seconds: float | None = None, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a genome (genome.Genome) on flat ground, in its own physics and control
-    settings; CycleError if its gait has none."""
+    settings; CycleError if its gait has none. `seconds` recorded after the warm-up default to
+    DEFAULT_SECONDS, or less if the genome was evolved in shorter trials: evolution never saw
+    what its gait does after that."""
+    if seconds is None:
+        seconds = DEFAULT_SECONDS
+        trial = genome.settings.get("seconds")
+        if isinstance(trial, (int, float)) and math.isfinite(trial):
+            if trial <= warmup_s:
+                raise CycleError(f"the genome was evolved in trials of {trial:g} s, no longer "
+                                 f"than the warm-up of {warmup_s:g} s: give the seconds to "
+                                 "record")
+            seconds = min(seconds, trial - warmup_s)
     rec = record(model, genome.controller(1), genome.physics, genome.control, warmup_s, seconds,
                  genome.fall_angle)
     return make_cycle(model, rec, strides, fps)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from creeper_addon import cycle as cy
+from creeper_addon import stride as st
 from creeper_addon.controller import network_for, random_genes, genome_length, n_inputs
 from creeper_addon.evolve import MUSCLE_MAX_DELTA, EvolveSettings, Run, evolve
 from creeper_addon.model import parse_model, read_model
@@ -63,7 +64,7 @@ def walker_recording(period, stride, seconds, drift=0.0, start=2.0):
         positions[:, 2 + foot, 0] = offset + stride * (steps - shift + _swing(u))
         positions[:, 2 + foot, 1] = 0.05 * np.sin(np.pi * u)
         touch[:, 2 + foot] = ~swinging
-    return cy.Recording(DT, start, positions, touch, False)
+    return st.Recording(DT, start, positions, touch, None)
 
 
 def assert_loop(cycle, model):
@@ -156,7 +157,7 @@ def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
 
 # --- independent estimate: the autocorrelation of one point's height -------------------------
 
-def height_period(rec, min_period=cy.MIN_PERIOD_S):
+def height_period(rec, min_period=st.MIN_PERIOD_S):
     """Seconds: the first autocorrelation peak, within 90% of the highest, of the height of the
     busiest foot (the point whose touch sensor changes most often), refined by a parabola."""
     foot = np.argmax((rec.touch[1:] != rec.touch[:-1]).sum(axis=0))
@@ -254,20 +255,39 @@ CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))
                    + glob.glob(os.path.join(ROOT, "tests", "cycle_creatures", "*.txt")))
 
 
+def short_champion(model):
+    """A short evolution's champion: a few seconds of CPU, trials of 6 s."""
+    settings = EvolveSettings(population=8, generations=4, seconds=6.0, seed=1, workers=1)
+    return evolve(Run.start(model, settings), workers=1).best_genome()
+
+
 @pytest.mark.parametrize("path", CREATURES, ids=lambda p: os.path.basename(p)[:-4])
-def test_a_short_champions_cycle_loops_or_is_refused_in_one_line(path):
-    """A short evolution's champion: a loop that meets every promise (period of a foot's height
-    within a frame, a seamless loop, planted feet that stay) or a one-line refusal."""
+def test_a_short_champion_loops_or_is_refused_in_one_line_and_its_best_loop_is_seamless(path):
+    """Short champions seldom walk steadily: each gives a loop that keeps every promise (its
+    period that of a foot's height within a frame) or a one-line refusal; either way, unless it
+    fell, the loop cut at its best start is seamless and spares the feet it plants (all but a
+    foot that never lifts, which the engine refuses)."""
     model = read_model(path)[0]
-    settings = EvolveSettings(population=10, generations=5, seconds=6.0, seed=1, workers=1)
-    genome = evolve(Run.start(model, settings), workers=1).best_genome()
+    genome = short_champion(model)
+    # walk_cycle records the 5 s after a 1 s warm-up: evolution saw 6 s of this gait.
+    rec = cy.record(model, genome.controller(1), genome.physics, genome.control, 1.0, 5.0,
+                    genome.fall_angle)
     try:
-        cycle = cy.walk_cycle(model, genome, warmup_s=1.0, seconds=6.0, fps=FPS)
+        cycle = cy.walk_cycle(model, genome, warmup_s=1.0, fps=FPS)
     except cy.CycleError as e:
         assert "\n" not in str(e) and model.name in str(e)
-        return
-    rec = cy.record(model, genome.controller(1), genome.physics, genome.control, 1.0, 6.0,
-                    genome.fall_angle)
-    assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
-    assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
+        if rec.fell_at is not None:
+            assert "falls over" in str(e)
+            return
+        distance = st.pose_distance(model, rec, (len(rec.positions) - 1) // 2)
+        lag = st.find_period(distance, int(math.ceil(st.MIN_PERIOD_S / DT)))
+        if lag is None or 2 * lag + 40 > len(rec.positions):
+            return
+        start = int(np.argmin(st.best_start(model, rec, lag, 18, 0.0)[1]))
+        cycle = cy.cut_cycle(model, rec, start, lag, FPS)
+        cycle.planted[:, cycle.planted.all(axis=0)] = False
+    else:
+        assert np.array_equal(cycle.frames, cy.make_cycle(model, rec, fps=FPS).frames)
+        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
     assert_loop(cycle, model)

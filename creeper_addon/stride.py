@@ -1,0 +1,174 @@
+"""Finding a gait's stride in a steady recording (issue 16): the pose relative to the body, the
+mean pose distance at every lag and its first deep minimum (the period), and the start whose
+window best matches the window one cycle later. cycle.py cuts and closes the loop."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .model import Model
+from .simulate import tilt, upper_points
+
+MIN_PERIOD_S = 0.2
+"""No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
+DEEP_SHARE = 0.25
+"""A minimum of the pose distance is deep when it lies within this share of the way from the
+deepest minimum up to the median distance: the first such one is the period, not its multiples."""
+TOUCH_WEIGHT = 0.05
+"""A touch sensor that differs counts like a point this many body lengths away."""
+VELOCITY_TIME_S = 0.1
+"""Velocities enter the match cost times this: a mismatch of 1 m/s weighs like 0.1 m."""
+
+class Recording(NamedTuple):
+    """A steady run on flat ground, one frame per physics step."""
+
+    dt: float
+    """seconds between frames."""
+    start_time: float
+    """simulated seconds at positions[0] (the warm-up's end)."""
+    positions: np.ndarray
+    """(F, P, 2) metres."""
+    touch: np.ndarray
+    """(F, P) bool: touch sensors."""
+    fell_at: float | None
+    """simulated seconds at which the fall rule saw the creature fall (in the warm-up or after),
+    None if it did not."""
+
+    @property
+    def seconds(self) -> float:
+        return (len(self.positions) - 1) * self.dt
+
+
+def _body_mass(model: Model) -> np.ndarray:
+    """Masses that count for the centre of mass: fixed points (infinite mass) do not move."""
+    return np.where(model.fixed, 0.0, model.mass)
+
+
+def _drawn_pose(model: Model) -> np.ndarray:
+    """(P, 2): the drawn points about their centre of mass, the pose tilt turns from."""
+    return model.points - centre_of_mass(model, model.points[None])[0]
+
+
+def centre_of_mass(model: Model, positions) -> np.ndarray:
+    """(F, 2) metres: mass-weighted mean of the movable points of (F, P, 2) positions."""
+    mass = _body_mass(model)
+    return np.einsum("fpc,p->fc", positions, mass) / mass.sum()
+
+
+class _Positions(NamedTuple):
+    """Frames in the shape tilt reads a State's positions in: x and y, (F, P)."""
+    x: np.ndarray
+    y: np.ndarray
+
+
+def body_frame_pose(model: Model, positions) -> np.ndarray:
+    """(F, P, 2): each frame's points minus its centre of mass, turned back by the body's turn from
+    its drawn pose (simulate.tilt), so that a tilted body and an upright one compare by shape."""
+    rel = positions - centre_of_mass(model, positions)[:, None, :]
+    angle = tilt(_Positions(rel[..., 0], rel[..., 1]), _body_mass(model), _drawn_pose(model))
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return np.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], -1)
+
+
+def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
+    """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
+    of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
+    lengths. Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
+    n_points = model.n_points
+    pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
+    d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
+    d = d / math.sqrt(n_points)
+    frames = len(d)
+    size = 1 << int(math.ceil(math.log2(2 * frames)))
+    spectrum = np.fft.rfft(d, size, axis=0)
+    correlation = np.fft.irfft((spectrum * spectrum.conj()).real, size, axis=0).sum(axis=1)
+    norm = (d * d).sum(axis=1)
+    head = np.concatenate([[0.0], np.cumsum(norm)])     # head[k] = Σ_{t<k} |d(t)|²
+    lags = np.arange(max_lag + 1)
+    total = head[frames - lags] + (head[frames] - head[lags]) - 2 * correlation[lags]
+    return np.sqrt(np.maximum(total, 0.0) / (frames - lags))
+
+
+def find_period(distance: np.ndarray, min_lag: int) -> float | None:
+    """The first deep local minimum (see DEEP_SHARE) of `distance` at a lag >= min_lag, refined by
+    the parabola through it and its neighbours; None if no local minimum lies inside."""
+    d = distance
+    inner = np.arange(max(min_lag, 1), len(d) - 1)
+    minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
+    if not len(minima):
+        return None
+    deepest = d[minima].min()
+    deep = minima[d[minima] <= deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)]
+    k = int(deep[0])
+    left, mid, right = d[k - 1], d[k], d[k + 1]
+    bend = left - 2 * mid + right
+    return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
+
+
+def at_steps(values: np.ndarray, u) -> np.ndarray:
+    """values (F, ...) linearly interpolated at fractional frame indices u."""
+    u = np.asarray(u, dtype=np.float64)
+    j = np.minimum(np.floor(u).astype(int), len(values) - 2)
+    f = (u - j).reshape(u.shape + (1,) * (values.ndim - 1))
+    return values[j] * (1 - f) + values[j + 1] * f
+
+
+def in_place_pose(model: Model, positions) -> np.ndarray:
+    """(F, P, 2): x relative to the centre of mass, y as it is: what the loop keeps of the pose
+    once the root has taken the horizontal travel."""
+    pose = positions.copy()
+    pose[..., 0] -= centre_of_mass(model, positions)[:, None, 0]
+    return pose
+
+
+def best_start(model: Model, rec: Recording, lag: float, window: int,
+               min_travel: float) -> tuple[int, np.ndarray, float]:
+    """(s, cost): the step s whose frames s-window..s+window best match those `lag` steps later
+    (mean over the window of the squared in-place pose difference, the velocity difference times
+    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
+    loop carries the creature at least MIN_STRIDE_SHARE body lengths; cost[s] for every s
+    (inf where not a candidate)."""
+    scale = model.body_length
+    pose = in_place_pose(model, rec.positions) / scale
+    velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
+    d = np.concatenate([pose.reshape(len(pose), -1), velocity.reshape(len(pose), -1),
+                        TOUCH_WEIGHT * rec.touch], axis=1)
+    n = len(d) - int(math.ceil(lag)) - 1       # frames t with t + lag inside the recording
+    later = at_steps(d, np.arange(n) + lag)
+    error = ((later - d[:n]) ** 2).sum(axis=1) / model.n_points
+    summed = np.concatenate([[0.0], np.cumsum(error)])
+    cost = np.full(len(d), np.inf)
+    starts = np.arange(window, n - window)
+    if not len(starts):
+        return -1, cost, 0.0
+    cost[starts] = (summed[starts + window + 1] - summed[starts - window]) / (2 * window + 1)
+    com_x = centre_of_mass(model, rec.positions)[:, 0]
+    travel = np.abs(at_steps(com_x, starts + lag) - com_x[starts])
+    cost[starts[travel < min_travel]] = np.inf
+    return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost, float(travel.max())
+
+
+HELD_TOLERANCE_M = 1e-9
+"""metres a touching point may move in one step and still count as held (rounding)."""
+
+
+def first_fall(model: Model, positions, touch, fall_angle: float) -> int | None:
+    """The first of (F, P, 2) frames in which the fall rule of simulate.rollout sees the creature
+    down: turned further than `fall_angle` degrees, or touching the ground with its body."""
+    turned = np.abs(tilt(_Positions(positions[..., 0], positions[..., 1]), _body_mass(model),
+                         _drawn_pose(model)))
+    down = (turned > math.radians(fall_angle)) | touch[:, upper_points(model)].any(axis=1)
+    return int(np.argmax(down)) if down.any() else None
+
+
+def held_steps(rec: Recording) -> np.ndarray:
+    """(F - 1, P) bool: the point is held on the ground through each step: touching before and
+    after and not moved (a foot that scuffs, letting go and sticking again within a step, is
+    not held)."""
+    moved = np.hypot(*np.moveaxis(rec.positions[1:] - rec.positions[:-1], -1, 0))
+    return rec.touch[:-1] & rec.touch[1:] & (moved <= HELD_TOLERANCE_M)
+
+
