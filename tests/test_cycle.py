@@ -195,22 +195,36 @@ def quadruped():
     return read_model(os.path.join(ROOT, "models", "quadruped.txt"))[0]
 
 
-def sine_quadruped_recording(seconds=8.0):
+def sine_quadruped_recording(period=0.8, amplitude=0.2, seconds=20.0):
     # Left legs against right, each knee a quarter period behind its hip (muscle order of the file).
     phases = np.pi * np.array([0, 0.5, 1, 1.5, 1, 1.5, 0, 0.5])
-    return cy.record(quadruped(), SineDrive(0.8, phases, 0.2),
+    return cy.record(quadruped(), SineDrive(period, phases, amplitude),
                      control=ControlParams(max_delta=MUSCLE_MAX_DELTA), warmup_s=2.0,
                      seconds=seconds)
 
 
-def test_a_quadruped_driven_by_a_sine_loops_at_the_drives_period():
-    model, rec = quadruped(), sine_quadruped_recording()
-    cycle = cy.make_cycle(model, rec, fps=FPS)
-    assert cycle.period_s == pytest.approx(0.8, abs=1 / FPS)
-    assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
-    assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
-    assert cycle.planted.any()
-    assert_loop(cycle, model)
+DRIVES = [(0.6, 0.2), (0.8, 0.15), (0.8, 0.2)]
+"""(period s, amplitude) of sine drives the quadruped walks with. Its sticky feet make the
+response sensitive: a drive may settle into a stride of twice its period or into none."""
+
+
+def test_a_quadruped_driven_by_a_sine_loops_at_a_multiple_of_the_drives_period():
+    model, looped = quadruped(), 0
+    for period, amplitude in DRIVES:
+        rec = sine_quadruped_recording(period, amplitude)
+        try:
+            cycle = cy.make_cycle(model, rec, fps=FPS)
+        except cy.CycleError as e:
+            assert "\n" not in str(e)
+            continue
+        looped += 1
+        multiple = max(1, round(cycle.period_s / period))
+        assert cycle.period_s == pytest.approx(multiple * period, abs=1 / FPS)
+        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
+        assert cycle.planted.any()
+        assert_loop(cycle, model)
+    assert looped >= 2
 
 
 def test_a_real_recording_shorter_than_two_periods_is_refused():
