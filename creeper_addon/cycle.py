@@ -44,9 +44,11 @@ DEFAULT_SECONDS = 20.0
 DEFAULT_FPS = 30.0
 WINDOW_S = 0.1
 """seconds on either side of s (and of s + cycle) that the start's match cost compares."""
-MAX_CLOSURE_PCT = 5.0
+MAX_CLOSURE_PCT = 10.0
 """A loop whose seam would jump a point further than this share (%) of the body length is no
-repeating stride; it is refused rather than ramped over."""
+repeating stride; it is refused rather than ramped over. Evolved gaits mix clocks of several
+frequencies and never repeat exactly: a quadruped champion walking 0.7 m/s closes one stride at
+6% (two at 5%), while random networks and falling gaits do not get below 15%."""
 MIN_STRIDE_SHARE = 0.02
 """body lengths a stride must carry the creature forward or back: less is twitching in place."""
 MAX_SLIDE_MM = 1.0
@@ -264,7 +266,8 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
         raise CycleError(f"{name}: point {', '.join(map(str, dragged))} stays on the ground "
                          f"through the whole stride of {cycle.period_s:.2f} s, so the loop would "
                          f"drag it {cycle.slide_mm:.1f} mm (a planted point may slide "
-                         f"{MAX_SLIDE_MM:g} mm)")
+                         f"{MAX_SLIDE_MM:g} mm): a foot that steps once in several strides "
+                         "needs as many strides per cycle")
     return cycle
 
 
