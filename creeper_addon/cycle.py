@@ -218,7 +218,8 @@ def planted_slide(world: np.ndarray, planted: np.ndarray) -> float:
 
 def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a recording, or CycleError if its gait has none (see the module)."""
-    if not (isinstance(strides, int) and strides >= 1):
+    if not (isinstance(strides, (int, np.integer)) and not isinstance(strides, bool)
+            and strides >= 1):
         raise CycleError(f"strides must be a whole number >= 1, not {strides!r}")
     if not (math.isfinite(fps) and fps > 0):
         raise CycleError(f"fps must be a number > 0, not {fps!r}")
