@@ -131,14 +131,17 @@ def files_to_ship(source_dir: str, manifest: dict) -> list[str]:
     return always + found
 
 
-def write_zip(source_dir: str, members: list[str], target: str) -> None:
-    """Write the .zip beside its final name and rename it into place."""
-    temporary = os.path.join(os.path.dirname(target), "." + os.path.basename(target) + ".part")
+def write_zip(source_dir: str, members: list[str], target: str, check=None) -> None:
+    """Write the .zip beside its final name, pass it to `check` (which may raise), and only then
+    rename it into place: a failed or refused build leaves no .zip behind."""
+    temporary = os.path.join(os.path.dirname(target), "." + os.path.basename(target))
     try:
         with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
             for member in members:
                 stored = zipfile.ZIP_STORED if member.endswith((".whl", ".zip")) else None
                 archive.write(os.path.join(source_dir, member), member, compress_type=stored)
+        if check is not None:
+            check(temporary)
         os.replace(temporary, target)
     finally:
         if os.path.exists(temporary):
@@ -183,18 +186,22 @@ def validate(command: list[str], path: str) -> None:
 
 def build(output_dir: str, source_dir: str = ROOT, blender: str | None = None) -> str:
     """Build the .zip into output_dir, validated by Blender's tool when one is found, and return
-    its path. Raises BuildError for a bad manifest or tree, SystemExit(1) when Blender refuses."""
+    its path. Raises BuildError for a bad manifest or tree or an unwritable output folder, and
+    SystemExit(1) when Blender's validator refuses the manifest or the .zip."""
     manifest = read_manifest(source_dir)
     members = files_to_ship(source_dir, manifest)
     command = validator_command(blender)
     if command:
         validate(command, source_dir)
-    os.makedirs(output_dir, exist_ok=True)
     target = os.path.join(output_dir, f"{manifest['id']}-{manifest['version']}.zip")
-    write_zip(source_dir, members, target)
-    if command:
-        validate(command, target)
-    else:
+    try:
+        os.makedirs(output_dir, exist_ok=True)
+        write_zip(source_dir, members, target,
+                  check=(lambda path: validate(command, path)) if command else None)
+    except OSError as error:
+        raise BuildError(f"{error.filename or output_dir}: cannot write the .zip: "
+                         f"{error.strerror or error}") from None
+    if not command:
         print(f"note: {target} was built but not validated. {NO_VALIDATOR}.", file=sys.stderr)
     return target
 
