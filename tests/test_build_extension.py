@@ -18,12 +18,12 @@ BLENDER_EXT = build_extension.blender_ext_of_bpy()
 needs_blender_ext = pytest.mark.skipif(BLENDER_EXT is None, reason="bpy (Blender's builder) not installed")
 
 
-def _tool(*args, source=ROOT):
-    """Run the tool with no site-packages (so no bpy) and no Blender on PATH: a plain Python."""
-    env = {"PATH": os.path.dirname(shutil.which("env") or "/usr/bin"), "HOME": os.environ.get("HOME", "/")}
-    script = os.path.join(source, "tools", "build_extension.py")
+def _tool(empty_folder, *args):
+    """Run the tool as a plain Python does: no site-packages (so no bpy), and a PATH of one empty
+    folder (so no Blender)."""
+    script = os.path.join(ROOT, "tools", "build_extension.py")
     return subprocess.run([sys.executable, "-S", script, *args], capture_output=True, text=True,
-                          env=env)
+                          env={"PATH": str(empty_folder)})
 
 
 def _members(path):
@@ -40,17 +40,18 @@ def _blenders_build(source, output):
 
 
 def test_a_plain_python_builds_the_zip_and_says_it_was_not_validated(tmp_path):
-    result = _tool("--output-dir", str(tmp_path))
+    (tmp_path / "bin").mkdir()
+    result = _tool(tmp_path / "bin", "--output-dir", str(tmp_path / "dist"))
     assert result.returncode == 0, result.stderr
-    target = tmp_path / "creeper-0.1.0.zip"
+    target = tmp_path / "dist" / "creeper-0.1.0.zip"
     assert result.stdout.strip() == str(target)
     assert "not validated" in result.stderr and "bpy" in result.stderr
     assert "blender_manifest.toml" in _members(target)
-    assert [p.name for p in tmp_path.iterdir()] == ["creeper-0.1.0.zip"], "no temporary left"
+    assert [p.name for p in target.parent.iterdir()] == [target.name], "no temporary left"
 
 
-def test_validate_only_without_a_validator_says_what_it_needs():
-    result = _tool("--validate-only")
+def test_validate_only_without_a_validator_says_what_it_needs(tmp_path):
+    result = _tool(tmp_path, "--validate-only")
     assert result.returncode == 2
     assert "pip install bpy" in result.stderr and "--blender" in result.stderr
 
