@@ -1,12 +1,13 @@
 """Creeper for Blender: draw a stick-figure creature as a mesh, evolve a neural gait for it in a
-background process, bake the result as an animation (DESIGN.md). This file only wires the Blender
-modules of operators/ and ui/ together; the engine lives in creeper_addon/ and never imports bpy."""
+background process, bake the result as an animation (docs/formats.md). This file only wires the
+Blender modules of properties/, operators/ and ui/ together; the engine lives in creeper_addon/ and
+never imports bpy."""
 
 import bpy
 
-from . import operators, ui
+from . import operators, properties, ui
 
-_MODULES = (*operators.MODULES, *ui.MODULES)
+_MODULES = (*properties.MODULES, *operators.MODULES, *ui.MODULES)
 
 
 def register():

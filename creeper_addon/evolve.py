@@ -762,7 +762,7 @@ class _Output:
         elif event["event"] == "generation":
             print(f"generation {event['generation']}/{event['generations']}  "
                   f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
-                  f"elapsed {_clock(event['elapsed'])}  eta {_clock(event['eta'])}", flush=True)
+                  f"elapsed {clock(event['elapsed'])}  eta {clock(event['eta'])}", flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, from generation "
                   f"{event['generation']} to {event['generations']}, into {event['out']}",
@@ -784,7 +784,7 @@ class _Output:
             print_error_event(message)
 
 
-def _clock(seconds: float) -> str:
+def clock(seconds: float) -> str:
     seconds = int(round(seconds))
     h, rest = divmod(seconds, 3600)
     return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"

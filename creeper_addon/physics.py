@@ -19,6 +19,10 @@ from .selfcontact import SelfContactPlan
 from .terrain import TerrainBatch
 
 
+MAX_GRAVITY = 1000.0
+"""m/s²: gravity must be less than this."""
+
+
 @dataclass(frozen=True)
 class PhysicsParams(Params):
     dt: float = 1.0 / 180.0
@@ -42,8 +46,9 @@ class PhysicsParams(Params):
     def check(self) -> None:
         if not (1e-5 <= self.dt <= 0.05):
             raise ValueError(f"time step {self.dt} s must be in [1e-05, 0.05]")
-        if not (0 <= self.gravity < 1000):
-            raise ValueError(f"gravity {self.gravity} must be a magnitude in [0, 1000) m/s²")
+        if not (0 <= self.gravity < MAX_GRAVITY):
+            raise ValueError(f"gravity {self.gravity} must be a magnitude in [0, {MAX_GRAVITY:g}) "
+                             "m/s²")
         if not (0 <= self.drag < 1 / self.dt):
             raise ValueError(f"drag {self.drag} must be in [0, 1/dt) 1/s")
         if not (0 < self.muscle_strength < 1e6):

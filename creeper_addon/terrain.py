@@ -32,6 +32,8 @@ MAX_COORDINATE = 1e6
 collision cells metres wide, and rounding at such x moves a creature by millimetres."""
 MAX_BUMP_HEIGHT = 100.0
 MAX_BUMP_LENGTH = 1e4
+MAX_SLOPE = 45.0
+"""degrees: a slope must be steeper than -MAX_SLOPE and less steep than MAX_SLOPE."""
 
 
 class TerrainError(ValueError):
@@ -61,8 +63,9 @@ class TerrainParams(Params):
                                f"{MAX_BUMP_LENGTH:g} m")
         if not (0 <= self.roughness <= 1):
             raise TerrainError(f"roughness {self.roughness} must be between 0 and 1")
-        if not (-45 < self.slope < 45):
-            raise TerrainError(f"slope {self.slope} must be between -45 and 45 degrees")
+        if not (-MAX_SLOPE < self.slope < MAX_SLOPE):
+            raise TerrainError(f"slope {self.slope} must be between -{MAX_SLOPE:g} and "
+                               f"{MAX_SLOPE:g} degrees")
 
 
 class Terrain:

@@ -1,5 +1,5 @@
 """Creatures in and out: the bundled ones (Add > Creeper), import and export of the model text
-format (DESIGN.md §3). Round trip exact through the engine's parse_model / format_model."""
+format (docs/formats.md). Round trip exact through the engine's parse_model / format_model."""
 
 import os
 
@@ -8,7 +8,7 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..creeper_addon import model as engine_model
 from . import mesh_model
-from .bake import creature_poll
+from .checks import creature_poll, value_or_report
 from .muscle_view import ensure_muscle_view
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
@@ -44,14 +44,7 @@ def add_creature(context, model, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
 
 
 def _read_or_report(operator, path):
-    try:
-        model, warnings = engine_model.read_model(path)
-    except engine_model.ModelError as e:
-        operator.report({'ERROR'}, str(e))
-        return None
-    for warning in warnings:
-        operator.report({'WARNING'}, warning)
-    return model
+    return value_or_report(operator, engine_model.ModelError, engine_model.read_model, path)
 
 
 # Blender keeps only the strings of a dynamic enum that Python keeps alive.

@@ -118,7 +118,7 @@ class EvolveProcess:
 
     def stop(self) -> None:
         """Ask the child to stop cleanly: closing its stdin makes it write its checkpoint and
-        exit 130 (on every OS, unlike signals)."""
+        exit as stopped (cli.EXIT_STOPPED; on every OS, unlike signals)."""
         if self.stop_requested_at is None:
             self.stop_requested_at = time.monotonic()
         try:

@@ -1,4 +1,5 @@
-"""A mesh object as a Creeper model and back (DESIGN.md §6). Shared by every operator.
+"""A mesh object as a Creeper model and back (docs/formats.md, "In Blender"). Shared by every
+operator.
 
 The mapping, which scripts may rely on:
 - vertex k is point k: object-local X and Z are the model's x and y (local Y is dropped; a mesh
@@ -30,6 +31,7 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
+from .checks import value_or_report
 
 MUSCLE = "creeper_muscle"
 MASS = "creeper_mass"
@@ -258,11 +260,4 @@ def select_elements(obj, vertices=(), edges=()) -> None:
 def model_or_report(operator, obj):
     """For operators: the object's model, or None after reporting why not as an ERROR (the
     operator then returns {'CANCELLED'}). Warnings are reported as WARNING."""
-    try:
-        model, warnings = model_from_object(obj)
-    except MeshModelError as e:
-        operator.report({'ERROR'}, e.message)
-        return None
-    for warning in warnings:
-        operator.report({'WARNING'}, warning)
-    return model
+    return value_or_report(operator, MeshModelError, model_from_object, obj)

@@ -4,12 +4,8 @@ import bpy
 import numpy as np
 
 from . import mesh_model
+from .checks import active_mesh, report_warnings
 from .muscle_view import ensure_muscle_view
-
-
-def _active_mesh(context):
-    obj = context.active_object
-    return obj if obj is not None and obj.type == 'MESH' else None
 
 
 class CREEPER_OT_check_model(bpy.types.Operator):
@@ -20,7 +16,7 @@ class CREEPER_OT_check_model(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if _active_mesh(context) is None:
+        if active_mesh(context) is None:
             cls.poll_message_set("Select the creature's mesh")
             return False
         return True
@@ -35,8 +31,7 @@ class CREEPER_OT_check_model(bpy.types.Operator):
             self.report({'ERROR'}, e.message)
             # The check did its job (the selection shows the problem), so this is an undo step.
             return {'FINISHED'}
-        for warning in warnings:
-            self.report({'WARNING'}, warning)
+        report_warnings(self, warnings)
         self.report({'INFO'}, f"OK, {mesh_model.mesh_terms(model.summary())}")
         return {'FINISHED'}
 

@@ -8,7 +8,8 @@ The modifier is off for renders; the drawn mesh itself is untouched.
 
 import bpy
 
-from .mesh_model import MUSCLE, MUSCLE_VIEW as MODIFIER
+from .mesh_model import MUSCLE_VIEW as MODIFIER
+from .node_tubes import geometry_tree, muscle_flag, tubes_along_edges
 
 NODE_GROUP = "Creeper Muscles"
 MATERIAL = "Creeper Muscle"
@@ -40,17 +41,9 @@ def _node_group() -> bpy.types.NodeTree:
     group = bpy.data.node_groups.get(NODE_GROUP)
     if group is not None and group.bl_idname == "GeometryNodeTree":
         return group
-    group = bpy.data.node_groups.new(NODE_GROUP, "GeometryNodeTree")
-    group.interface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
-    group.interface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
-
+    group, group_in, group_out = geometry_tree(NODE_GROUP)
     nodes, links = group.nodes, group.links
-    group_in = nodes.new("NodeGroupInput")
-    group_out = nodes.new("NodeGroupOutput")
-    muscle = nodes.new("GeometryNodeInputNamedAttribute")
-    muscle.data_type = 'BOOLEAN'
-    muscle.inputs["Name"].default_value = MUSCLE
-    to_curve = nodes.new("GeometryNodeMeshToCurve")
+    muscle = muscle_flag(group)
     # The tubes' radius follows the creature's size: a fraction of its bounding box diagonal.
     bounds = nodes.new("GeometryNodeBoundBox")
     diagonal = nodes.new("ShaderNodeVectorMath")
@@ -60,26 +53,20 @@ def _node_group() -> bpy.types.NodeTree:
     radius.inputs[1].default_value = RADIUS_FRACTION
     profile = nodes.new("GeometryNodeCurvePrimitiveCircle")
     profile.inputs["Resolution"].default_value = 6
-    to_mesh = nodes.new("GeometryNodeCurveToMesh")
-    set_material = nodes.new("GeometryNodeSetMaterial")
-    set_material.inputs["Material"].default_value = _material()
     join = nodes.new("GeometryNodeJoinGeometry")
 
-    links.new(group_in.outputs["Geometry"], to_curve.inputs["Mesh"])
-    links.new(muscle.outputs["Attribute"], to_curve.inputs["Selection"])
     links.new(group_in.outputs["Geometry"], bounds.inputs["Geometry"])
     links.new(bounds.outputs["Min"], diagonal.inputs[0])
     links.new(bounds.outputs["Max"], diagonal.inputs[1])
     links.new(diagonal.outputs["Value"], radius.inputs[0])
     links.new(radius.outputs["Value"], profile.inputs["Radius"])
-    links.new(to_curve.outputs["Curve"], to_mesh.inputs["Curve"])
-    links.new(profile.outputs["Curve"], to_mesh.inputs["Profile Curve"])
-    links.new(to_mesh.outputs["Mesh"], set_material.inputs["Geometry"])
+    tubes = tubes_along_edges(group, group_in.outputs["Geometry"], muscle.outputs["Attribute"],
+                              profile.outputs["Curve"], _material(), location=(400, 0))
     links.new(group_in.outputs["Geometry"], join.inputs["Geometry"])
-    links.new(set_material.outputs["Geometry"], join.inputs["Geometry"])
+    links.new(tubes, join.inputs["Geometry"])
     links.new(join.outputs["Geometry"], group_out.inputs["Geometry"])
-    for x, node in enumerate((group_in, muscle, to_curve, to_mesh, set_material, join, group_out)):
-        node.location = (x * 200, 0)
+    for x, node in ((0, group_in), (200, muscle), (1000, join), (1200, group_out)):
+        node.location = (x, 0)
     for x, node in enumerate((bounds, diagonal, radius, profile)):
         node.location = (x * 200, -250)
     return group

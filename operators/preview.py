@@ -1,4 +1,4 @@
-"""creeper.preview: the paper's simulation mode in the viewport (DESIGN.md §6).
+"""creeper.preview: the paper's simulation mode in the viewport (docs/formats.md, "In Blender").
 
 The creature's current network (its best genome, or a random one from a seed) walks on the ground
 chosen in its bake settings, moving the mesh's vertices directly: no learning, no keyframes. Esc
@@ -16,11 +16,15 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty, FloatProperty, IntProperty
 
-from ..creeper_addon.simulate import simulate_trajectory
 from bpy.app.handlers import persistent
 
-from .bake import (BakeError, build_ground, creature_poll, creature_size, forget_since,
-                   in_scene_units, previews, replay)
+from ..creeper_addon.bake_space import creature_size, in_scene_units
+from ..creeper_addon.simulate import simulate_trajectory
+from .bake import BakeError, replay
+from .bake_build import build_ground
+from .bake_record import forget_since
+from .checks import creature_poll, previews, report_warnings
+from .mesh_model import metres_per_unit
 
 
 class _Session:
@@ -168,19 +172,20 @@ class CREEPER_OT_preview(bpy.types.Operator):
             raise BakeError(f"{creature.name} has shape keys, so Preview cannot move its vertices: "
                             "Bake its gait instead, or remove the shape keys")
         settings = creature.creeper_bake
-        run = replay(creature, settings, context.evaluated_depsgraph_get(),
-                     random_seed=self.seed if self.network == 'RANDOM' else None)
+        inputs = replay(creature, settings, context.evaluated_depsgraph_get(),
+                        random_seed=self.seed if self.network == 'RANDOM' else None)
         self.fps = context.scene.render.fps / context.scene.render.fps_base
-        trajectory = simulate_trajectory(run["model"], run["controller"], run["terrain"],
-                                         self.seconds, self.fps, run["physics"], run["control"])
-        model, frames, terrain = in_scene_units(run["model"], trajectory["frames"],
-                                                trajectory["terrain"])
-        for warning in run["warnings"]:
-            self.report({'WARNING'}, warning)
+        trajectory = simulate_trajectory(inputs["model"], inputs["controller"],
+                                         inputs["terrain"], self.seconds, self.fps,
+                                         inputs["physics"], inputs["control"])
+        model, frames, terrain = in_scene_units(inputs["model"], trajectory["frames"],
+                                                trajectory["terrain"], metres_per_unit())
+        report_warnings(self, inputs["warnings"])
         self.distance = trajectory["distance"]
         ground = terrain if settings.ground != 'OBJECT' else None
         session = previews[creature.session_uid] = _Session(creature, frames, ground,
-                                                            creature_size(model))
+                                                            creature_size(model,
+                                                                          metres_per_unit()))
         return session
 
     def execute(self, context):

@@ -1,7 +1,6 @@
-"""Sidebar panels, menus, per-object properties and the fitness graph. MODULES lists every module
-that registers something, in registration order (preferences and properties first: the rest use
-them)."""
+"""Sidebar panels and menus. MODULES lists every module that registers something, in
+registration order."""
 
-from . import bake, menus, panels, preferences, properties
+from . import bake, menus, panels
 
-MODULES = (preferences, properties, panels, menus, bake)
+MODULES = (panels, menus, bake)

@@ -1,16 +1,13 @@
-"""The Creeper tab of the 3D viewport's sidebar: the creature, its evolution settings, the live run."""
+"""The Creeper tab of the 3D viewport's sidebar: the creature, its evolution settings, the live
+run."""
 
 import bpy
 
-from ..creeper_addon.evolve import _clock as clock
-from ..operators import evolve, mesh_model
+from ..creeper_addon.evolve import clock
+from ..operators import evolve_runs, mesh_model
+from ..operators.checks import active_mesh
 
 CATEGORY = "Creeper"
-
-
-def _active_mesh(context):
-    obj = context.active_object
-    return obj if obj is not None and obj.type == 'MESH' else None
 
 
 class _Panel:
@@ -24,7 +21,7 @@ class CREEPER_PT_creature(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        obj = _active_mesh(context)
+        obj = active_mesh(context)
         if obj is None:
             layout.label(text="Select a mesh creature, or add one:")
             layout.menu("CREEPER_MT_add", icon='ADD')
@@ -47,13 +44,13 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
 
     @classmethod
     def poll(cls, context):
-        return _active_mesh(context) is not None
+        return active_mesh(context) is not None
 
     def draw(self, context):
         layout = self.layout
         obj = context.active_object
         settings = obj.creeper
-        run = evolve.run_of(obj)
+        run = evolve_runs.run_of(obj)
 
         row = layout.row(align=True)
         row.operator_menu_enum("creeper.settings_preset", "preset", text="Presets",
@@ -114,7 +111,7 @@ class _SettingsPanel(_Panel):
 
     def draw(self, context):
         col = self.layout.column(align=True)
-        col.enabled = evolve.run_of(context.active_object) is None
+        col.enabled = evolve_runs.run_of(context.active_object) is None
         for name in self.settings:
             col.prop(context.active_object.creeper, name)
 
@@ -137,7 +134,7 @@ class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
 
 def _draw_status(self, context):
     """Status-bar text while runs go on, so the user sees them from any workspace."""
-    for run in evolve.active_runs():
+    for run in evolve_runs.active_runs():
         text = (f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
                 f"best {run.best:.2f}, ETA {clock(run.eta)}")
         self.layout.progress(factor=run.generation / max(run.generations, 1), type='RING',

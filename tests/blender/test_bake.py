@@ -540,7 +540,7 @@ def test_a_bake_that_fails_on_the_way_leaves_the_previous_bake(best_json, ext, m
 
     def broken(*args):
         raise RuntimeError("out of luck")
-    monkeypatch.setattr(ext("operators.bake"), "build_light", broken)
+    monkeypatch.setattr(ext("operators.bake_build"), "build_light", broken)
     with pytest.raises(RuntimeError, match="out of luck"):
         bpy.ops.creeper.bake()
     assert scene_state(creature) == before

@@ -35,7 +35,14 @@ def pixels(image):
 
 @pytest.fixture
 def evolve_module(ext):
-    return ext("operators.evolve")
+    """The live runs, as the evolve operator drives them."""
+    return ext("operators.evolve_runs")
+
+
+def drawn_model(obj):
+    """(model, warnings) of the creature as the operators read it, in the installed extension."""
+    package = type(obj.creeper).__module__.split(".properties.")[0]
+    return importlib.import_module(f"{package}.operators.mesh_model").model_from_object(obj)
 
 
 def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_module, capfd):
@@ -295,7 +302,7 @@ def test_a_broken_checkpoint_is_refused_before_anything_starts(walker, mesh_stat
 def test_a_failing_evolution_is_reported_with_the_engines_message(walker, evolve_module):
     """What the child says when it refuses to run reaches the creature's state."""
     obj = tiny(walker(), elites=7)
-    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    model, _ = drawn_model(obj)
     run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
     _pump_to_end(evolve_module, run)
     assert obj.creeper.status == 'ERROR'
@@ -306,7 +313,7 @@ def test_a_failing_evolution_is_reported_with_the_engines_message(walker, evolve
 def _long_run(evolve_module, obj, **settings):
     """A live run that goes on until stopped, started as the operator starts one."""
     tiny(obj, generations=100000, **settings)
-    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    model, _ = drawn_model(obj)
     return evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
 
 
@@ -423,14 +430,15 @@ def _fresh_blender(package, body, *args):
 def test_blender_leaves_no_evolution_process_behind(installed, how):
     body = f"""
     import importlib, signal
-    evolve = importlib.import_module({installed!r} + ".operators.evolve")
+    evolve = importlib.import_module({installed!r} + ".operators.evolve_runs")
+    mesh_model = importlib.import_module({installed!r} + ".operators.mesh_model")
     bpy.ops.creeper.add_model(model="biped")
     obj = bpy.context.active_object
     # A generation of a minute or more: the run writes nothing while Blender goes, so only its
     # watch of its stdin (or the stop on quitting) can end it in time.
     for k, v in dict(population=6, generations=100000, seconds=3600.0, workers=1).items():
         setattr(obj.creeper, k, v)
-    model = evolve.mesh_model.model_from_object(obj)[0]
+    model = mesh_model.model_from_object(obj)[0]
     run = evolve.start_run(obj, model, evolve.new_run_dir(obj))
     while not os.path.exists(os.path.join(run.run_dir, "checkpoint.json")):
         evolve.pump(run, timeout=0.2)
@@ -567,7 +575,7 @@ def test_a_file_saved_during_a_run_reopens_as_interrupted_and_resumes(walker, ev
 def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolve_module,
                                                                    tmp_path):
     obj = tiny(walker(), generations=10)
-    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    model, _ = drawn_model(obj)
     run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
     _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     assert obj.creeper.status == 'RUNNING'
@@ -587,7 +595,7 @@ def _resumed_for_more(evolve_module, obj, generations):
     """A run of `obj` evolved to its end, then resumed for `generations` in all."""
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     obj.creeper.generations = generations
-    model, _ = evolve_module.mesh_model.model_from_object(obj)
+    model, _ = drawn_model(obj)
     return evolve_module.start_run(obj, model, obj.creeper.run_dir, resume=True)
 
 

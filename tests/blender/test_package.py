@@ -25,12 +25,13 @@ def test_the_zip_ships_the_engine_the_blender_side_and_the_creatures_only(extens
     names = zipfile.ZipFile(extension_zip).namelist()
     for shipped in ("blender_manifest.toml", "__init__.py", "creeper_addon/model.py",
                     "creeper_addon/evolve.py", "operators/mesh_model.py", "ui/panels.py",
+                    "properties/creature.py",
                     "models/biped.txt"):
         assert shipped in names
     for name in names:
         top = name.split("/")[0]
         assert top in {"blender_manifest.toml", "__init__.py", "LICENSE", "README.md",
-                       "creeper_addon", "operators", "ui", "models"}, name
+                       "creeper_addon", "operators", "properties", "ui", "models"}, name
         assert "__pycache__" not in name and not name.endswith(".pyc")
 
 
@@ -85,7 +86,7 @@ def test_run_folders_fall_back_to_blenders_user_data_outside_an_extension(tmp_pa
         module = importlib.util.module_from_spec(spec)
         sys.modules["creeper_plain"] = module
         spec.loader.exec_module(module)
-        evolve = importlib.import_module("creeper_plain.operators.evolve")
+        evolve = importlib.import_module("creeper_plain.operators.evolve_runs")
     finally:
         sys.dont_write_bytecode = False
     root = evolve.runs_root()
@@ -95,7 +96,7 @@ def test_run_folders_fall_back_to_blenders_user_data_outside_an_extension(tmp_pa
 
 
 def test_the_extension_has_its_own_user_folder_for_runs(ext, installed):
-    root = ext("operators.evolve").runs_root()
+    root = ext("operators.evolve_runs").runs_root()
     assert os.path.samefile(root, bpy.utils.extension_path_user(installed, path="runs"))
     extension_dir = os.path.dirname(importlib.import_module(installed).__file__)
     assert not os.path.realpath(root).startswith(os.path.realpath(extension_dir) + os.sep)
@@ -103,20 +104,20 @@ def test_the_extension_has_its_own_user_folder_for_runs(ext, installed):
 
 def test_disabling_during_a_preview_puts_the_creature_back(installed, walker):
     """Blender frees a running modal operator of a class it unregisters without cancelling it."""
-    bake = importlib.import_module(f"{installed}.operators.bake")
+    checks = importlib.import_module(f"{installed}.operators.checks")
     preview = importlib.import_module(f"{installed}.operators.preview")
     obj = walker()
     drawn = [tuple(v.co) for v in obj.data.vertices]
     frames = np.array([[[x + 0.3, z + 0.1] for x, _, z in drawn]])
-    bake.previews[obj.session_uid] = preview._Session(obj, frames, np.array([[-5.0, 0.0],
+    checks.previews[obj.session_uid] = preview._Session(obj, frames, np.array([[-5.0, 0.0],
                                                                               [5.0, 0.0]]), 1.0)
-    bake.previews[obj.session_uid].show(0)
+    checks.previews[obj.session_uid].show(0)
     assert [tuple(v.co) for v in obj.data.vertices] != drawn
     objects = sorted(bpy.data.objects.keys())
     bpy.ops.preferences.addon_disable(module=installed)
     try:
         assert [tuple(v.co) for v in obj.data.vertices] == drawn
         assert len(bpy.data.objects) == len(objects) - 1, "the preview's ground is gone"
-        assert not bake.previews
+        assert not checks.previews
     finally:
         bpy.ops.preferences.addon_enable(module=installed)

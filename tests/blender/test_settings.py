@@ -21,7 +21,7 @@ def test_defaults_are_the_papers_and_the_engines(walker, ext):
         assert getattr(s, name) == pytest.approx(getattr(engine, field)), name
     for name in ("bump_height", "bump_length", "roughness", "slope"):
         assert getattr(s, name) == pytest.approx(getattr(engine.terrain, name)), name
-    assert s.workers == 0 and "--workers" not in ext("operators.evolve").settings_flags(s)
+    assert s.workers == 0 and "--workers" not in ext("properties.presets").settings_flags(s)
 
 
 def test_every_setting_has_a_tooltip():
@@ -49,7 +49,7 @@ def test_each_object_has_its_own_settings(walker):
 
 
 def test_settings_become_the_engines_flags(walker, ext):
-    flags_of = ext("operators.evolve").settings_flags
+    flags_of = ext("properties.presets").settings_flags
     s = walker().creeper
     s.population, s.slope, s.workers = 12, 3.5, 2
     flags = flags_of(s)
@@ -61,7 +61,7 @@ def test_settings_become_the_engines_flags(walker, ext):
 
 
 def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
-    flags = ext("operators.evolve").settings_flags(walker().creeper)
+    flags = ext("properties.presets").settings_flags(walker().creeper)
     engine = ext("creeper_addon.evolve").EvolveSettings()
     given = {flag: flags[k + 1] for k, flag in enumerate(flags) if flag.startswith("--")}
     assert given["--mutation"] == "0.1" and float(given["--mutation"]) == engine.mu_mut

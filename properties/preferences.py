@@ -3,7 +3,8 @@
 import bpy
 from bpy.props import StringProperty
 
-from ..operators.evolve import ADDON_PACKAGE
+ADDON_PACKAGE = __package__.rpartition(".")[0]
+"""The add-on's package: its preferences' bl_idname."""
 
 
 class CREEPER_AP_preferences(bpy.types.AddonPreferences):

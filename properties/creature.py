@@ -6,12 +6,18 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
 from ..creeper_addon.evolve import MAX_ENERGY_WEIGHT, EvolveSettings
-from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH
-from ..operators.evolve import PRESETS, SETTINGS_FLAGS
+from ..creeper_addon.genome import MAX_HIDDEN
+from ..creeper_addon.physics import MAX_GRAVITY
+from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH, MAX_SLOPE
 
 _DEFAULT = EvolveSettings()
 _TERRAIN = _DEFAULT.terrain
 _PHYSICS = _DEFAULT.physics
+
+
+def _inside(limit: float) -> float:
+    """A property's bound a whole unit inside a limit the engine itself excludes."""
+    return limit - 1.0
 
 STATUS_ITEMS = [
     ('NONE', "Not Evolved", "No evolution has run for this creature"),
@@ -23,7 +29,10 @@ STATUS_ITEMS = [
     ('ERROR', "Failed", "The evolution process failed; see the message"),
 ]
 
-_RUN = set()  # run state: saved, shown read-only, not animatable
+
+def _run_state(kind, name: str, description: str = "", **settings):
+    """A property of the last run's state: saved, shown read-only, not animatable."""
+    return kind(name=name, description=description, options=set(), **settings)
 
 
 class CREEPER_PG_settings(bpy.types.PropertyGroup):
@@ -38,7 +47,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Generations", default=_DEFAULT.generations, min=1, soft_max=1000,
         description="Generations to evolve; Resume continues up to this number")
     seconds: FloatProperty(
-        name="Seconds per Trial", default=_DEFAULT.seconds, min=0.5, soft_max=120.0, unit='TIME_ABSOLUTE',
+        name="Seconds per Trial", default=_DEFAULT.seconds, min=0.5, soft_max=120.0,
+        unit='TIME_ABSOLUTE',
         description="Simulated seconds each individual walks to earn its fitness (paper: 30 s)")
     energy_weight: FloatProperty(
         name="Energy Weight", default=_DEFAULT.energy_weight, min=0.0, max=MAX_ENERGY_WEIGHT,
@@ -62,14 +72,15 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Roughness", default=_TERRAIN.roughness, min=0.0, max=1.0, subtype='FACTOR',
         description="Share of small-scale detail in the terrain's height")
     slope: FloatProperty(
-        name="Slope", default=_TERRAIN.slope, min=-44.0, max=44.0,
+        name="Slope", default=_TERRAIN.slope, min=-_inside(MAX_SLOPE), max=_inside(MAX_SLOPE),
         description="Overall incline of the terrain in degrees, uphill positive")
     gravity: FloatProperty(
-        name="Gravity", default=_PHYSICS.gravity, min=0.0, max=999.0, soft_max=30.0,
+        name="Gravity", default=_PHYSICS.gravity, min=0.0, max=_inside(MAX_GRAVITY), soft_max=30.0,
         description="Magnitude of gravity in m/s², pulling down the creature's local Z "
                     "(Earth 9.81, Moon 1.62)")
     drag: FloatProperty(
-        name="Drag", default=_PHYSICS.drag, min=0.0, max=179.0, soft_max=10.0,
+        # The engine takes drag below 1/dt, the step's own rate.
+        name="Drag", default=_PHYSICS.drag, min=0.0, max=_inside(1.0 / _PHYSICS.dt), soft_max=10.0,
         description="Air drag in 1/s: each point is slowed by drag x its velocity (0: none)")
     self_collision: BoolProperty(
         name="Self-Collision", default=_PHYSICS.self_collision,
@@ -85,7 +96,7 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Elites", default=_DEFAULT.elites, min=0, soft_max=20,
         description="Best individuals copied unchanged into the next generation (paper: 3)")
     hidden: IntProperty(
-        name="Hidden Neurons", default=_DEFAULT.hidden, min=1, max=4096,
+        name="Hidden Neurons", default=_DEFAULT.hidden, min=1, max=MAX_HIDDEN,
         soft_max=64, description="Neurons in the network's one hidden layer")
     seed: IntProperty(
         name="Seed", default=_DEFAULT.seed, min=0,
@@ -95,31 +106,24 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         description="Processes evaluating the population (0: one per CPU core); the result "
                     "does not depend on it")
 
-    status: EnumProperty(name="Status", items=STATUS_ITEMS, default='NONE', options=_RUN)
-    message: StringProperty(name="Message", options=_RUN,
-                            description="What the last run reported when it ended")
-    run_dir: StringProperty(name="Run Folder", subtype='DIR_PATH', options=_RUN,
-                            description="Where the run's checkpoint, history and best genome "
-                                        "are kept; Resume continues from here")
-    best_genome: StringProperty(name="Best Genome", options=_RUN,
-                                description="The best genome so far (genome JSON)")
-    history: StringProperty(name="Fitness History", options=_RUN,
-                            description="Every individual's fitness in every generation (JSON)")
-    generation: IntProperty(name="Generation", options=_RUN,
-                            description="Generations completed")
-    generations_total: IntProperty(name="Of", options=_RUN,
-                                   description="Generations the run was asked for")
+    status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
+    message: _run_state(StringProperty, "Message", "What the last run reported when it ended")
+    run_dir: _run_state(StringProperty, "Run Folder", "Where the run's checkpoint, history and "
+                        "best genome are kept; Resume continues from here", subtype='DIR_PATH')
+    best_genome: _run_state(StringProperty, "Best Genome", "The best genome so far (genome JSON)")
+    history: _run_state(StringProperty, "Fitness History",
+                        "Every individual's fitness in every generation (JSON)")
+    generation: _run_state(IntProperty, "Generation", "Generations completed")
+    generations_total: _run_state(IntProperty, "Of", "Generations the run was asked for")
     # Engine values, in metres whatever the scene's unit scale: not LENGTH properties, which
     # Blender shows in scene units.
-    best: FloatProperty(name="Best", options=_RUN,
-                        description="Best fitness in the latest generation (metres)")
-    mean: FloatProperty(name="Mean", options=_RUN,
-                        description="Mean fitness of the last generation (metres)")
-    elapsed: FloatProperty(name="Elapsed", options=_RUN, unit='TIME_ABSOLUTE')
-    eta: FloatProperty(name="ETA", options=_RUN, unit='TIME_ABSOLUTE',
-                       description="Estimated time until the run's last generation")
-    graph: PointerProperty(name="Fitness Graph", type=bpy.types.Image, options=_RUN,
-                           description="The run's fitness graph (the paper's Figure 7)")
+    best: _run_state(FloatProperty, "Best", "Best fitness in the latest generation (metres)")
+    mean: _run_state(FloatProperty, "Mean", "Mean fitness of the last generation (metres)")
+    elapsed: _run_state(FloatProperty, "Elapsed", unit='TIME_ABSOLUTE')
+    eta: _run_state(FloatProperty, "ETA", "Estimated time until the run's last generation",
+                    unit='TIME_ABSOLUTE')
+    graph: _run_state(PointerProperty, "Fitness Graph",
+                      "The run's fitness graph (the paper's Figure 7)", type=bpy.types.Image)
 
 
 CLASSES = (CREEPER_PG_settings,)

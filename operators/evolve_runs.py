@@ -1,0 +1,333 @@
+"""The live evolutions: each runs the engine's own command line (`evolve --json --watch-stdin`)
+in a child process started with Blender's Python (evolve_process), and its events are applied to
+its creature: after every generation the creature's properties get the best genome and the
+history, so they are saved with the .blend; the checkpoint stays in the run folder for Resume.
+Runs go on outside Blender's undo steps and file loads: the handlers here keep what they wrote.
+"""
+
+from __future__ import annotations
+
+import atexit
+import datetime
+import errno
+import os
+import re
+import secrets
+
+import bpy
+
+from ..creeper_addon import model as engine_model
+from ..creeper_addon.cli import EXIT_STOPPED
+from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, load_checkpoint
+from ..creeper_addon.fileio import json_text
+from ..properties.preferences import ADDON_PACKAGE
+from ..properties.presets import settings_flags
+from . import graph
+from .evolve_process import EvolveProcess
+
+ENGINE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MODEL_FILE = "model.txt"
+
+
+def runs_root() -> str:
+    """Where run folders go: the Runs Folder of the add-on's preferences, else the extension's
+    user folder, or (when loaded as a plain add-on or module, which has no such folder)
+    Blender's user data folder. OSError if the chosen folder cannot be had."""
+    addon = bpy.context.preferences.addons.get(ADDON_PACKAGE)
+    chosen = addon.preferences.runs_folder if addon and addon.preferences else ""
+    if chosen:
+        if chosen.startswith("//"):
+            raise OSError(errno.EINVAL, "a Runs Folder serves every .blend, so it cannot be "
+                                        "relative to one", chosen)
+        path = os.path.abspath(os.path.expanduser(chosen))
+        os.makedirs(path, exist_ok=True)
+        return path
+    try:
+        return bpy.utils.extension_path_user(ADDON_PACKAGE, path="runs", create=True)
+    except ValueError:
+        return bpy.utils.user_resource('DATAFILES', path=os.path.join("creeper", "runs"),
+                                       create=True)
+
+
+class Run:
+    """A live evolution of one object, with the latest numbers for the status bar."""
+
+    def __init__(self, obj, process: EvolveProcess, run_dir: str):
+        self.object_uid = obj.session_uid
+        self.object_name = obj.name
+        self.process = process
+        self.run_dir = run_dir
+        self.generation = obj.creeper.generation
+        self.generations = obj.creeper.generations_total
+        self.best = obj.creeper.best
+        self.eta = 0.0
+        self.error = ""
+
+    def find_object(self):
+        for obj in bpy.data.objects:
+            if obj.session_uid == self.object_uid:
+                return obj
+        return None
+
+
+_runs: dict[int, Run] = {}
+
+RUN_STATE = ("run_dir", "status", "message", "generation", "generations_total", "best", "mean",
+             "elapsed", "eta", "best_genome", "history")
+"""The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
+undo steps, so an undo would put back older ones: see _on_undo_redo."""
+
+_written: dict[int, dict] = {}
+"""Object session_uid -> its run state as a run last wrote it (undo keeps session_uid)."""
+
+
+def _remember(obj) -> None:
+    _written[obj.session_uid] = {name: getattr(obj.creeper, name) for name in RUN_STATE}
+
+
+def active_runs() -> list[Run]:
+    return list(_runs.values())
+
+
+def run_of(obj) -> Run | None:
+    return _runs.get(obj.session_uid)
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:40] or "creature"
+
+
+def new_run_dir(obj) -> str:
+    """A new, empty run folder named after the object and the time (OSError if impossible)."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = os.path.join(runs_root(), f"{_slug(obj.name)}-{stamp}-{secrets.token_hex(3)}")
+    os.makedirs(path)
+    return path
+
+
+def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -> list[str]:
+    """The engine command line for a run of `settings` (an Object.creeper)."""
+    return ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
+            *settings_flags(settings, resume), *(["--resume"] if resume else [])]
+
+
+def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
+    """Write the model into a new run's folder (a resumed run goes on with the one its folder
+    has) and start the engine on it; the object's state says RUNNING from here on. Raises OSError
+    if the file or the process cannot be made. The settings are the caller's to check."""
+    settings = obj.creeper
+    model_path = os.path.join(run_dir, MODEL_FILE)
+    if not resume:
+        engine_model.write_model(model, model_path)
+    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
+    settings.run_dir = run_dir
+    settings.status = 'RUNNING'
+    settings.message = ""
+    if not resume:
+        # The best genome, history and graph of the creature's previous run stay until this
+        # run's first generation replaces them: Bake works meanwhile, and a run that fails at
+        # its start takes nothing away.
+        settings.generation = 0
+        settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
+    settings.generations_total = settings.generations
+    run = _runs[obj.session_uid] = Run(obj, process, run_dir)
+    _remember(obj)
+    return run
+
+
+def pump(run: Run, timeout: float = 0.0) -> bool:
+    """Apply the run's events that have arrived (waiting up to `timeout` for the first one);
+    True while the run goes on. timeout 0 never blocks: the modal operator's poll."""
+    if run.process.stop_requested_at is None and run.find_object() is None:
+        run.process.stop()  # the creature was deleted: nothing to evolve for
+    run.process.kill_if_overdue()
+    events = run.process.events(timeout)
+    for event in events:
+        _apply(run, event)
+    if events:
+        obj = run.find_object()
+        if obj is not None:
+            if run.generation and _runs.get(run.object_uid) is run:
+                _load_results(obj, run.run_dir)   # once for all the events that came
+                run.generation, run.best = obj.creeper.generation, obj.creeper.best
+            _remember(obj)
+        redraw_all()
+    return _runs.get(run.object_uid) is run
+
+
+def _apply(run: Run, event: dict) -> None:
+    """One event from the child into the object's saved state (shared by both modes)."""
+    kind = event.get("event")
+    if kind == "error":
+        run.error = str(event.get("message", ""))
+    obj = run.find_object()
+    if kind == "exit":
+        _runs.pop(run.object_uid, None)
+        if obj is not None:
+            _load_results(obj, run.run_dir)   # killed after a checkpoint, before its event
+            _finish(run, obj.creeper, event)
+        return
+    if obj is None:
+        return
+    settings = obj.creeper
+    if kind in ("start", "generation"):
+        # A resumed run starts where its checkpoint is, which may be ahead of the saved file.
+        if kind == "start":
+            settings.status = 'RUNNING'
+        run.generation = settings.generation = int(event.get("generation", run.generation))
+        run.generations = settings.generations_total = int(event.get("generations",
+                                                                     run.generations))
+        settings.elapsed = float(event.get("elapsed", 0.0))
+        run.eta = settings.eta = float(event.get("eta", 0.0))
+        run.best = float(event.get("best", run.best))
+        if kind == "generation" and bpy.app.background:
+            # blender -b: a line per generation, as `evolve` prints in a terminal.
+            print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
+                  f"best fitness {run.best:.3f}", flush=True)
+    elif kind == "done":
+        settings.status = 'DONE'
+    elif kind == "stopped":
+        settings.status = 'STOPPED'
+
+
+def _load_results(obj, run_dir: str):
+    """The results of the run folder's checkpoint into the object, once it has some: best
+    genome, history, and the generation, best and mean from that history. The folder can be ahead
+    of the object (a resumed run, a run killed before its last event, a file saved mid-run), and
+    its checkpoint is where Resume goes on from: not history.json and best.json, which are written
+    before it and so can be a generation ahead of it. Returns the checkpoint's run, None if there
+    were no results to load."""
+    if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
+        return None
+    try:
+        model, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
+        checkpoint = load_checkpoint(os.path.join(run_dir, CHECKPOINT_FILE), model)
+    except (engine_model.ModelError, CheckpointError):
+        return None     # Resume says what is wrong with the folder
+    genome = checkpoint.best_genome()
+    if genome is None:
+        return None     # a new run keeps the previous gait until its first generation
+    settings = obj.creeper
+    settings.best_genome = json_text(genome.to_dict())
+    settings.history = json_text(checkpoint.history_dict())
+    fitness = checkpoint.history
+    if fitness:
+        settings.generation = len(fitness)
+        settings.best = float(fitness[-1].max())
+        settings.mean = float(fitness[-1].mean())
+    graph.update_graph(obj, fitness)
+    return checkpoint
+
+
+def _done_message(settings) -> str:
+    return f"Done: {settings.generation} generations, best fitness {settings.best:.3f}"
+
+
+def _finish(run: Run, settings, event: dict) -> None:
+    code = event["returncode"]
+    if code == 0:
+        settings.status = 'DONE'
+        settings.message = _done_message(settings)
+    elif code == EXIT_STOPPED or run.process.stop_requested_at is not None and not run.error:
+        settings.status = 'STOPPED'
+        settings.message = f"Stopped after generation {settings.generation}"
+    else:
+        tail = event.get("stderr", "").strip().splitlines()
+        reason = run.error or (tail[-1] if tail else "no message")
+        settings.status = 'ERROR'
+        settings.message = f"Evolution failed (exit code {code}): {reason}"
+
+
+def redraw_all() -> None:
+    wm = bpy.context.window_manager
+    for window in wm.windows if wm else ():
+        for area in window.screen.areas:
+            if area.type in {'VIEW_3D', 'STATUSBAR', 'IMAGE_EDITOR', 'PROPERTIES'}:
+                area.tag_redraw()
+
+
+def end_run(run: Run) -> None:
+    """Stop `run` and wait for its checkpoint, if it is still its creature's run (Blender ends
+    the modal operator itself when a file is loaded or it quits)."""
+    if _runs.get(run.object_uid) is run:
+        run.process.stop_and_wait()
+        _runs.pop(run.object_uid, None)
+
+
+def stop_all() -> None:
+    """End every run and wait for the checkpoints (quitting, loading a file, disabling)."""
+    for run in active_runs():
+        run.process.stop_and_wait()
+    _runs.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_load_pre(*_args):
+    stop_all()
+    _written.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_undo_redo(*_args):
+    """Undo and redo put the scene back as it was at a step, runs and their results included;
+    but the runs went on outside it. Put back what they wrote last, so that Ctrl+Z takes back
+    the user's edit and never a run's progress or its results."""
+    for obj in bpy.data.objects:
+        written = _written.get(obj.session_uid)
+        settings = getattr(obj, "creeper", None)
+        if written is None or settings is None:
+            continue
+        changed = [name for name, value in written.items() if getattr(settings, name) != value]
+        for name in changed:
+            setattr(settings, name, written[name])
+        if changed:
+            graph.update_graph(obj, graph.history_fitness(settings))
+        _mark_interrupted(obj)      # a creature deleted during its run and brought back
+
+
+def _mark_interrupted(obj) -> None:
+    """A creature that says RUNNING with no run of ours: that process is gone, finished if its
+    checkpoint says so (a file saved mid-run, reopened after the run ended), else interrupted."""
+    settings = obj.creeper
+    if settings.status == 'RUNNING' and run_of(obj) is None:
+        asked = settings.generations_total
+        checkpoint = _load_results(obj, settings.run_dir)
+        # The folder may know of more generations (resumed further elsewhere) or of fewer (a
+        # resume for more, cut off before its first write: not done).
+        total = asked if checkpoint is None else checkpoint.settings.generations
+        settings.generations_total = max(asked, total)
+        if checkpoint is not None and checkpoint.finished() and asked <= total:
+            settings.status = 'DONE'
+            settings.message = _done_message(settings)
+        else:
+            settings.status = 'INTERRUPTED'
+            settings.message = f"Interrupted after generation {settings.generation}"
+
+
+@bpy.app.handlers.persistent
+def _on_load_post(*_args):
+    # A file saved during a run says RUNNING; that process is gone.
+    for obj in bpy.data.objects:
+        _mark_interrupted(obj)
+
+
+CLASSES = ()
+
+_HANDLERS = (("load_pre", _on_load_pre), ("load_post", _on_load_post),
+             ("undo_post", _on_undo_redo), ("redo_post", _on_undo_redo))
+
+
+def register_properties():
+    for kind, handler in _HANDLERS:
+        getattr(bpy.app.handlers, kind).append(handler)
+    atexit.register(stop_all)
+
+
+def unregister_properties():
+    stop_all()
+    _written.clear()
+    atexit.unregister(stop_all)
+    for kind, handler in reversed(_HANDLERS):
+        handlers = getattr(bpy.app.handlers, kind)
+        if handler in handlers:
+            handlers.remove(handler)
