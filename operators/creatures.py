@@ -1,5 +1,6 @@
 """Creatures in and out: the bundled ones (Add > Creeper), import and export of the model text
-format (docs/formats.md). Round trip exact through the engine's parse_model / format_model."""
+format (docs/formats.md, "The model text format"). Round trip exact through the engine's
+parse_model / format_model."""
 
 import os
 

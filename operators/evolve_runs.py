@@ -49,7 +49,7 @@ def runs_root() -> str:
                                        create=True)
 
 
-class Run:
+class LiveRun:
     """A live evolution of one object, with the latest numbers for the status bar."""
 
     def __init__(self, obj, process: EvolveProcess, run_dir: str):
@@ -70,7 +70,7 @@ class Run:
         return None
 
 
-_runs: dict[int, Run] = {}
+_runs: dict[int, LiveRun] = {}
 
 RUN_STATE = ("run_dir", "status", "message", "generation", "generations_total", "best", "mean",
              "elapsed", "eta", "best_genome", "history")
@@ -85,11 +85,11 @@ def _remember(obj) -> None:
     _written[obj.session_uid] = {name: getattr(obj.creeper, name) for name in RUN_STATE}
 
 
-def active_runs() -> list[Run]:
+def active_runs() -> list[LiveRun]:
     return list(_runs.values())
 
 
-def run_of(obj) -> Run | None:
+def run_of(obj) -> LiveRun | None:
     return _runs.get(obj.session_uid)
 
 
@@ -111,7 +111,7 @@ def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -
             *settings_flags(settings, resume), *(["--resume"] if resume else [])]
 
 
-def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
+def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
     """Write the model into a new run's folder (a resumed run goes on with the one its folder
     has) and start the engine on it; the object's state says RUNNING from here on. Raises OSError
     if the file or the process cannot be made. The settings are the caller's to check."""
@@ -130,12 +130,12 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> Run:
         settings.generation = 0
         settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
     settings.generations_total = settings.generations
-    run = _runs[obj.session_uid] = Run(obj, process, run_dir)
+    run = _runs[obj.session_uid] = LiveRun(obj, process, run_dir)
     _remember(obj)
     return run
 
 
-def pump(run: Run, timeout: float = 0.0) -> bool:
+def pump(run: LiveRun, timeout: float = 0.0) -> bool:
     """Apply the run's events that have arrived (waiting up to `timeout` for the first one);
     True while the run goes on. timeout 0 never blocks: the modal operator's poll."""
     if run.process.stop_requested_at is None and run.find_object() is None:
@@ -155,7 +155,7 @@ def pump(run: Run, timeout: float = 0.0) -> bool:
     return _runs.get(run.object_uid) is run
 
 
-def _apply(run: Run, event: dict) -> None:
+def _apply(run: LiveRun, event: dict) -> None:
     """One event from the child into the object's saved state (shared by both modes)."""
     kind = event.get("event")
     if kind == "error":
@@ -223,7 +223,7 @@ def _done_message(settings) -> str:
     return f"Done: {settings.generation} generations, best fitness {settings.best:.3f}"
 
 
-def _finish(run: Run, settings, event: dict) -> None:
+def _finish(run: LiveRun, settings, event: dict) -> None:
     code = event["returncode"]
     if code == 0:
         settings.status = 'DONE'
@@ -246,7 +246,7 @@ def redraw_all() -> None:
                 area.tag_redraw()
 
 
-def end_run(run: Run) -> None:
+def end_run(run: LiveRun) -> None:
     """Stop `run` and wait for its checkpoint, if it is still its creature's run (Blender ends
     the modal operator itself when a file is loaded or it quits)."""
     if _runs.get(run.object_uid) is run:
