@@ -1,10 +1,13 @@
 import signal
 import sys
 
+EXIT_BAD_INPUT, EXIT_STOPPED = 2, 130
+"""As cli_common names them: this module cannot import it before it knows numpy is there."""
+
 
 def _stopped(*_args):
     print("stopped", file=sys.stderr)
-    sys.exit(130)
+    sys.exit(EXIT_STOPPED)
 
 
 # Guarded: worker processes started with "spawn" (macOS, Windows) import this module again.
@@ -15,5 +18,10 @@ if __name__ == "__main__":
         signal.signal(stop, _stopped)
     # A name or message the terminal's encoding cannot show is escaped, not a UnicodeEncodeError.
     sys.stdout.reconfigure(errors="backslashreplace")
+    try:
+        import numpy  # noqa: F401  (the engine's one dependency: a line, not a traceback)
+    except ImportError:
+        print("error: numpy is not installed (pip install numpy)", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
     from .cli import main
     sys.exit(main())

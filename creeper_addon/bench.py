@@ -10,28 +10,22 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
-import numpy as np
+from .bundled import bundled_model_path
+from .model import read_model
+from .physics import PhysicsParams
+from .replay import random_network
+from .simulate import ControlParams, rollout
+from .terrain import TerrainParams, random_terrain
 
-MODELS = Path(__file__).resolve().parent.parent / "models"
 POPULATION = 100
 SECONDS = 10.0
 REPEATS = 3
 
 
 def _rollout_timing(seed: int) -> dict:
-    from .controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for, random_genes
-    from .model import read_model
-    from .physics import PhysicsParams
-    from .simulate import ControlParams, rollout
-    from .terrain import TerrainParams, random_terrain
-
-    model, _ = read_model(MODELS / "biped.txt")
-    rng = np.random.default_rng(seed)
-    genes = random_genes(rng, POPULATION, genome_length(n_inputs(model), DEFAULT_HIDDEN,
-                                                        model.n_muscles))
-    net = network_for(model, genes, DEFAULT_HIDDEN)
+    model, _ = read_model(bundled_model_path("biped"))
+    net = random_network(model, seed, n=POPULATION)
     terrains = [random_terrain(TerrainParams(), seed * POPULATION + k) for k in range(POPULATION)]
     physics = PhysicsParams()
     start = time.perf_counter()

@@ -8,7 +8,7 @@ five parameters: the choice of transfer function, θ, a, s and the clock frequen
 2. applies the transfer function its genes choose among eqs. 9-13,
 3. clips the result to [-1, 1] (eq. 6).
 
-Genes are 16-bit codes (see genome.py); the layout of one genome is
+Genes are 16-bit codes (see codes.py); the layout of one genome is
 
     hidden weights (H, I) | hidden parameters (H, 5) | output weights (M, H) | output parameters (M, 5)
 
@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from .genome import decode
+from .codes import decode
 
 N_FUNCTIONS = 5
 """Transfer functions, in gene order: eqs. 9, 10, 11, 12, 13."""

@@ -13,156 +13,40 @@ generation), best.json (the champion of the latest generation, a genome file), f
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import json
-import math
 import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from . import ga
-from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_outputs, random_genes
+from .controller import genome_length, network_for, n_inputs, n_outputs, random_genes
 from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
                      write_json_atomic)
-from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
-                     model_info, save_genome)
-from .model import Model, ModelError, read_model
+from .genome import (GenomeError, check_made_for, genes_from_list, make_genome, model_info,
+                     save_genome)
+from .model import Model
 from .params import finite_number, finite_numbers, whole_number
 from .png import encode_png, render_fitness_graph
-from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
-from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_terrain
+from .settings import EvolveSettings, SettingsError
+from .simulate import fitness, rollout, trial_score
+from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
 VERSION = 2
 """Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
-DEFAULT_ENERGY_WEIGHT = 0.001
-"""w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; random networks
-on the biped spend 0.2-54 units before they fall or the 30 s end (the default fall rule), so this
-costs a wasteful one at most ~0.05 m: a tie-breaker between gaits, never a rival to distance."""
 
-
-DEFAULT_FALL_ANGLE = 60.0
-"""Eq. 14 rewards distance however it is made: without a fall rule the biped learned to fall and
-crawl, and the quadruped and crawler to roll over and squirm on their backs. Counting the whole
-distance up to a fall, the biped learned to dash 3 m and fall after 4-7 s, hence the share. With
-the tilt test alone the biped's champions sat on their tails and shuffled, hence the body test."""
-MUSCLE_MAX_DELTA = 0.1
-"""The control setting evolution uses by default: a muscle may change by up to 10% of its drawn
-length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s whatever the
-generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
-
-
-MAX_SECONDS = 3600.0
-"""Longest trial (simulated seconds) evolve runs, and simulate records."""
-MAX_ENERGY_WEIGHT = 1000.0
-"""Past this w_e the energy term alone decides (a gait's energy is at least about 1) and a
-fitness could overflow."""
-
-
-class SettingsError(ValueError):
-    """Settings that cannot run; str() names the setting."""
-
-
-@dataclass
-class EvolveSettings:
-    population: int = 50
-    generations: int = 100
-    seconds: float = 30.0
-    seed: int = 0
-    hidden: int = DEFAULT_HIDDEN
-    energy_weight: float = DEFAULT_ENERGY_WEIGHT
-    fall_angle: float = DEFAULT_FALL_ANGLE
-    """degrees: a creature whose body turns further than this from its drawn pose, or whose
-    upper half touches the ground, has fallen; its trial counts the energy up to then and the
-    distance made by then times the share of the trial it stayed up (0: no fall rule)."""
-    mu_cross: float = ga.MU_CROSS
-    mu_mut: float = ga.MU_MUT
-    elites: int = ga.ELITES
-    target_fitness: float | None = None
-    workers: int | None = None
-    """worker processes; None = every core. Never changes the result."""
-    terrain: TerrainParams = field(default_factory=TerrainParams)
-    physics: PhysicsParams = field(default_factory=PhysicsParams)
-    control: ControlParams = field(
-        default_factory=lambda: ControlParams(max_delta=MUSCLE_MAX_DELTA))
-
-    # Settings a resumed run may change: they do not alter what any generation computes.
-    RESUMABLE = ("generations", "target_fitness", "workers")
-
-    def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        for k in ("terrain", "physics", "control"):
-            d[k] = d[k].to_dict()
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "EvolveSettings":
-        if not isinstance(d, dict):
-            raise SettingsError("settings must be an object")
-        nested = {"terrain": TerrainParams, "physics": PhysicsParams, "control": ControlParams}
-        values = {}
-        for f in fields(cls):
-            if f.name not in d:
-                continue
-            v = d[f.name]
-            try:
-                values[f.name] = nested[f.name].from_dict(v) if f.name in nested else v
-            except (TypeError, ValueError, AttributeError) as e:
-                raise SettingsError(f"settings.{f.name}: {e}") from None
-        settings = cls(**values)
-        try:
-            settings.check()
-        except SettingsError as e:
-            raise SettingsError(f"settings: {e}") from None
-        return settings
-
-    def check(self) -> None:
-        def need(ok, message):
-            if not ok:
-                raise SettingsError(message)
-
-        def whole(name, low, high=None):
-            v = getattr(self, name)
-            need(whole_number(v) and v >= low
-                 and (high is None or v <= high),
-                 f"{name} must be a whole number >= {low}" + (f" and <= {high}" if high else "")
-                 + f", not {v!r}")
-
-        def number(name, low, high=math.inf):
-            v = getattr(self, name)
-            need(finite_number(v)
-                 and low <= v <= high, f"{name} must be a number from {low:g} to {high:g}, "
-                                       f"not {v!r}")
-
-        whole("population", 1, 100_000)
-        whole("generations", 0)
-        whole("seed", 0)
-        whole("hidden", 1, MAX_HIDDEN)
-        whole("elites", 0)
-        need(self.elites <= self.population,
-             f"elites ({self.elites}) cannot exceed the population ({self.population})")
-        number("seconds", self.physics.dt, MAX_SECONDS)      # at least one step
-        number("energy_weight", 0.0, MAX_ENERGY_WEIGHT)
-        number("fall_angle", 0.0, 180.0)
-        number("mu_cross", 0.0, 1.0)
-        number("mu_mut", 0.0, 1.0)
-        if self.target_fitness is not None:
-            number("target_fitness", -math.inf)
-        if self.workers is not None:
-            whole("workers", 1, 1024)
-        for params in (self.terrain, self.physics, self.control):
-            try:
-                params.check()
-            except (TypeError, ValueError) as e:
-                raise SettingsError(str(e)) from None
+def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
+    """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
+    reaches under the whole creature as drawn; `near` says where to draw it instead."""
+    ground = random_terrain(settings.terrain, 0)
+    check_under(Terrain(ground.points, source="the random terrain"), model,
+                f"draw it near {near}, where every trial's terrain starts level")
 
 
 def default_workers() -> int:
@@ -385,7 +269,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be resumed; str() says why."""
 
 
-class Run:
+class Evolution:
     """An evolution between generations: `genes` is the population of generation `generation`
     (0-based, not yet evaluated), `history` the fitness of every generation before it."""
 
@@ -399,7 +283,7 @@ class Run:
         self.best = best
 
     @classmethod
-    def start(cls, model, settings: EvolveSettings) -> "Run":
+    def start(cls, model, settings: EvolveSettings) -> "Evolution":
         settings.check()
         if model.n_muscles == 0:
             raise SettingsError(f"model '{model.name}' has no muscles, so there is nothing to evolve")
@@ -447,7 +331,7 @@ class Run:
                 "mean": [float(h.mean()) for h in self.history]}
 
     @classmethod
-    def from_checkpoint(cls, d, model, where: str = "checkpoint") -> "Run":
+    def from_checkpoint(cls, d, model, where: str = "checkpoint") -> "Evolution":
         def need(ok, message):
             if not ok:
                 raise CheckpointError(f"{where}: {message}")
@@ -461,7 +345,7 @@ class Run:
                                             ("name", "points", "lines", "muscles", "hash")),
              "\"model\" must describe the model")
         try:
-            check_model(info, model, what="checkpoint", strict=True)
+            check_made_for(info, model, what="checkpoint", strict=True)
             settings = EvolveSettings.from_dict(d.get("settings"))
         except (GenomeError, SettingsError) as e:
             raise CheckpointError(f"{where}: {e}") from None
@@ -505,12 +389,12 @@ class Run:
         return cls(model, settings, generation, genes, rng, fitness, best)
 
 
-def load_checkpoint(path, model) -> Run:
+def load_checkpoint(path, model) -> Evolution:
     try:
         d = read_json(path, "checkpoint")
     except JsonFileError as e:
         raise CheckpointError(str(e)) from None
-    return Run.from_checkpoint(d, model, where=os.fspath(path))
+    return Evolution.from_checkpoint(d, model, where=os.fspath(path))
 
 
 CHECKPOINT_FILE = "checkpoint.json"
@@ -519,7 +403,7 @@ OUTPUTS = ("history.json", "best.json", "fitness.png", CHECKPOINT_FILE)
 """The files write_outputs writes into a run folder, in that order."""
 
 
-def write_outputs(run: Run, out: str) -> None:
+def write_outputs(run: Evolution, out: str) -> None:
     """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
     history, best, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
     write_json_atomic(history, run.history_dict())
@@ -565,8 +449,8 @@ class StopSignal:
             raise Stopped()
 
 
-def evolve(run: Run, out: str | None = None, workers: int | None = None, report=None,
-           stop: StopSignal | None = None) -> Run:
+def evolve(run: Evolution, out: str | None = None, workers: int | None = None, report=None,
+           stop: StopSignal | None = None) -> Evolution:
     """Run generations until settings.generations or target_fitness; `report(event)` receives
     the start and a dict per generation (as the --json lines). Raises Stopped when `stop`
     fires."""
@@ -601,255 +485,3 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
                     "fitness": fitness.tolist()})
             stop.check()
     return run
-
-
-# --- the command line ------------------------------------------------------------------------
-
-_OPTIONS = (
-    # flag, settings field, type, help
-    ("--population", "population", int, "individuals per generation (default 50)"),
-    ("--generations", "generations", int, "generations to run (default 100)"),
-    ("--seconds", "seconds", float, "simulated seconds per individual (default 30)"),
-    ("--seed", "seed", int, "seed of the run (default 0)"),
-    ("--hidden", "hidden", int, f"hidden neurons (default {DEFAULT_HIDDEN})"),
-    ("--energy-weight", "energy_weight", float,
-     f"w_e of eq. 14 (default {DEFAULT_ENERGY_WEIGHT})"),
-    ("--fall-angle", "fall_angle", float,
-     f"degrees a body may turn from its drawn pose before it has fallen and its trial stops "
-     f"counting; so has one whose upper half touches the ground (default "
-     f"{DEFAULT_FALL_ANGLE:g}; 0 = no fall rule)"),
-    ("--mutation", "mu_mut", float, "per-weight mutation probability (default 0.1)"),
-    ("--crossover", "mu_cross", float, "per-weight crossover switch probability (default 0.001)"),
-    ("--elites", "elites", int, "best individuals kept unchanged (default 3)"),
-    ("--target-fitness", "target_fitness", float, "stop once the best reaches this fitness"),
-)
-_GROUP_OPTIONS = (
-    # flag, settings group, field, type, help
-    ("--bump-height", "terrain", "bump_height", float, "metres, typical height of terrain bumps"),
-    ("--bump-length", "terrain", "bump_length", float, "metres between terrain bumps"),
-    ("--roughness", "terrain", "roughness", float, "0-1, share of small-scale terrain detail"),
-    ("--slope", "terrain", "slope", float, "degrees, overall incline (uphill positive)"),
-    ("--gravity", "physics", "gravity", float, "m/s², magnitude (default 9.81)"),
-    ("--drag", "physics", "drag", float, "1/s (0 = off; default 0.1)"),
-    ("--self-collision", "physics", "self_collision", bool,
-     "also collide points with the body's own lines (default off)"),
-)
-
-
-def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of `evolve` (DESIGN.md §4); defaults are None so that --resume can tell
-    which settings were given."""
-    parser.add_argument("model", metavar="MODEL", help="model text file")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    for flag, dest, kind, text in _OPTIONS:
-        parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
-    parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes (default: every core); never changes the result")
-    for flag, _, dest, kind, text in _GROUP_OPTIONS:
-        if kind is bool:
-            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
-                                default=None, help=text)
-        else:
-            parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
-    parser.add_argument("--resume", action="store_true",
-                        help="continue the run in DIR from its checkpoint")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="start afresh even if DIR holds a run")
-    parser.add_argument("--json", action="store_true",
-                        help="print one JSON object per line on stdout")
-    parser.add_argument("--watch-stdin", action="store_true",
-                        help="stop (as on SIGTERM) when stdin closes: the parent has gone")
-
-
-def _given(args) -> tuple[dict, dict]:
-    """Settings named on the command line: EvolveSettings fields, and per group of settings
-    ("terrain", "physics") the fields of that group."""
-    given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
-             if getattr(args, dest, None) is not None}
-    if getattr(args, "workers", None) is not None:
-        given["workers"] = args.workers
-    groups = {}
-    for _, group, dest, _, _ in _GROUP_OPTIONS:
-        if getattr(args, dest, None) is not None:
-            groups.setdefault(group, {})[dest] = getattr(args, dest)
-    return given, groups
-
-
-def _settings_from_args(args) -> EvolveSettings:
-    given, groups = _given(args)
-    settings = EvolveSettings(**given)
-    for group, values in groups.items():
-        params = getattr(settings, group)
-        try:
-            setattr(settings, group, type(params).from_dict({**params.to_dict(), **values}))
-        except ValueError as e:
-            raise SettingsError(str(e)) from None
-    settings.check()
-    return settings
-
-
-class _FlagParser(argparse.ArgumentParser):
-    def error(self, message):
-        raise SettingsError(message)
-
-
-def _parse_flags(flags: list[str]):
-    parser = _FlagParser(add_help=False)
-    add_evolve_arguments(parser)
-    return parser.parse_args(["MODEL", "--out", "DIR", *flags])
-
-
-def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
-    """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
-    reaches under the whole creature as drawn; `near` says where to draw it instead."""
-    ground = random_terrain(settings.terrain, 0)
-    check_under(Terrain(ground.points, source="the random terrain"), model,
-                f"draw it near {near}, where every trial's terrain starts level")
-
-
-def settings_from_flags(flags: list[str]) -> EvolveSettings:
-    """The settings a new run of `evolve` with these options would have, checked as the command
-    checks them: a program that starts the command can refuse bad ones before it starts it.
-    SettingsError names the first bad one."""
-    return _settings_from_args(_parse_flags(flags))
-
-
-def check_resume(path, model: Model, flags: list[str]) -> Run:
-    """The run in the checkpoint at `path` as `evolve --resume` with these options would go on
-    with it; or, as it would, CheckpointError for the checkpoint and SettingsError naming a
-    setting the run was not made with."""
-    run = load_checkpoint(path, model)
-    _resume_settings(run, _parse_flags(flags), path)
-    return run
-
-
-class ResumeMismatch(SettingsError):
-    """An option a resume cannot change, given another value than the run's: `option` is its
-    flag, `made` the run's value, `given` the other."""
-
-    def __init__(self, message, option, made, given):
-        super().__init__(message)
-        self.option, self.made, self.given = option, made, given
-
-
-def _resume_settings(run: Run, args, path) -> None:
-    """Apply the options a resume may change; refuse the ones that would make another run."""
-    given, groups = _given(args)
-    current = run.settings.to_dict()
-    flags = {dest: flag for flag, dest, *_ in _OPTIONS}
-    flags.update((dest, flag) for flag, _, dest, *_ in _GROUP_OPTIONS)
-    for name, value, made, what in (
-            *((n, v, current[n], n) for n, v in given.items() if n not in EvolveSettings.RESUMABLE),
-            *((n, v, current[group][n], f"{group} {n}") for group, values in groups.items()
-              for n, v in values.items())):
-        if value != made:
-            raise ResumeMismatch(f"{path} was made with {what} {made!r}; cannot resume with "
-                                 f"{value!r}: resume with the run's own, or start a new run",
-                                 flags[name], made, value)
-    for name in EvolveSettings.RESUMABLE:
-        if name in given:
-            setattr(run.settings, name, given[name])
-    run.settings.check()
-
-
-class _Output:
-    def __init__(self, as_json: bool):
-        self.as_json = as_json
-
-    def event(self, event: dict) -> None:
-        if self.as_json:
-            print(json.dumps(event), flush=True)
-        elif event["event"] == "generation":
-            print(f"generation {event['generation']}/{event['generations']}  "
-                  f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
-                  f"elapsed {_clock(event['elapsed'])}  eta {_clock(event['eta'])}", flush=True)
-        elif event["event"] == "start":
-            print(f"evolving {event['model']}: population {event['population']}, from generation "
-                  f"{event['generation']} to {event['generations']}, into {event['out']}",
-                  flush=True)
-        elif event["event"] == "done" and event["best"] is None:
-            print(f"done after {event['generation']} generations: nothing evolved yet",
-                  flush=True)
-        elif event["event"] == "done":
-            print(f"done after {event['generation']} generations, best fitness "
-                  f"{event['best']:.3f}: {os.path.join(event['out'], 'best.json')}", flush=True)
-        elif event["event"] == "stopped":
-            print(f"stopped after {event['generation']} generations; resume with --resume",
-                  file=sys.stderr, flush=True)
-
-    def error(self, message: str) -> None:
-        print(f"error: {message}", file=sys.stderr, flush=True)
-        if self.as_json:
-            from .cli import print_error_event
-            print_error_event(message)
-
-
-def _clock(seconds: float) -> str:
-    seconds = int(round(seconds))
-    h, rest = divmod(seconds, 3600)
-    return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"
-
-
-def _watch_stdin() -> None:
-    """A daemon thread: when stdin reaches EOF the parent is gone, so stop as on SIGTERM."""
-    def watch():
-        # os.read, not sys.stdin: a thread blocked inside a buffered reader holds its lock, and a
-        # worker forked meanwhile would deadlock closing its copy of stdin.
-        try:
-            fd = sys.stdin.fileno()
-            while os.read(fd, 4096):
-                pass
-        except (OSError, ValueError, AttributeError):
-            pass
-        os.kill(os.getpid(), signal.SIGTERM)
-
-    threading.Thread(target=watch, name="creeper-watch-stdin", daemon=True).start()
-
-
-def run_evolve_command(args) -> int:
-    """`python -m creeper_addon evolve …`: 0 done, 2 bad input, 130 stopped."""
-    output = _Output(bool(getattr(args, "json", False)))
-    stop = StopSignal()
-    stop.install()
-    out = args.out
-    path = os.path.join(out, CHECKPOINT_FILE)
-    run = None
-    try:
-        model, warnings = read_model(args.model)
-        for w in warnings:
-            print(w, file=sys.stderr)
-        if args.resume:
-            if not os.path.exists(path):
-                raise SettingsError(f"{path} does not exist: nothing to resume")
-            run = load_checkpoint(path, model)
-            _resume_settings(run, args, path)
-        else:
-            if os.path.exists(path) and not args.overwrite:
-                raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
-                                    "or --overwrite to start afresh")
-            run = Run.start(model, _settings_from_args(args))
-        check_ground(model, run.settings)
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise SettingsError(f"--out {out} is a file, not a folder")
-        if args.watch_stdin:
-            _watch_stdin()
-        evolve(run, out, report=output.event, stop=stop)
-    except Stopped:
-        output.event({"event": "stopped", "generation": run.generation if run else 0})
-        return 130
-    except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError) as e:
-        output.error(str(e))
-        return 2
-    except BrokenPipeError:
-        raise               # stdout's reader went away: the command line stops quietly
-    except OSError as e:
-        output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
-        return 2
-    except WorkerError as e:
-        output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
-        return 1
-    best = run.best
-    output.event({"event": "done", "generation": run.generation,
-                  "best": None if best is None else best["fitness"], "out": out})
-    return 0
-

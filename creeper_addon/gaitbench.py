@@ -10,7 +10,6 @@ generations per minute.
 
 from __future__ import annotations
 
-import glob
 import json
 import os
 import sys
@@ -19,19 +18,18 @@ from dataclasses import replace
 
 import numpy as np
 
-from .cli import BadInput, Parser
-from .evolve import (CHECKPOINT_FILE, EvolveSettings, Evaluator, Run, WorkerError,
-                     default_workers, evolve)
+from .bundled import bundled_model_path, bundled_model_paths
+from .cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, Parser
+from .evolve import CHECKPOINT_FILE, Evaluator, Evolution, WorkerError, default_workers, evolve
 from .model import ModelError, read_model
-
-MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
+from .settings import EvolveSettings
 FRESH_GENERATION = 1 << 40
 """Terrains for the test walk come from this generation index, which no run reaches."""
 FRESH_TERRAINS = 5
 TARGET_BODY_LENGTHS = 5.0
 
 
-def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
+def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS) -> np.ndarray:
     """Distance (m) the run's champion walks on `n` fresh terrains, in the run's settings (and
     credited by its fall rule)."""
     genes = np.tile(run.best["genes"], (n, 1))
@@ -43,15 +41,22 @@ def fresh_walk(run: Run, n: int = FRESH_TERRAINS) -> np.ndarray:
 def _parser():
     p = Parser(prog="python -m creeper_addon bench --gait", description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="*", metavar="MODEL",
-                   help="model files (default: every models/*.txt)")
-    p.add_argument("--seeds", type=int, default=5, help="seeds 1..N per creature (default 5)")
-    p.add_argument("--generations", type=int, default=EvolveSettings.generations)
-    p.add_argument("--population", type=int, default=EvolveSettings.population)
-    p.add_argument("--seconds", type=float, default=EvolveSettings.seconds)
-    p.add_argument("--workers", type=int, default=None, help="default: every core")
-    p.add_argument("--out", metavar="DIR", help="keep every run's files in DIR/CREATURE-seedN")
+                   help="model files (default: every bundled models/*.txt)")
+    p.add_argument("--seeds", type=int, default=5,
+                   help="evolve with seeds 1..N per creature (default %(default)s)")
+    p.add_argument("--generations", type=int, default=EvolveSettings.generations,
+                   help="generations of each run (default %(default)s)")
+    p.add_argument("--population", type=int, default=EvolveSettings.population,
+                   help="individuals per generation (default %(default)s)")
+    p.add_argument("--seconds", type=float, default=EvolveSettings.seconds,
+                   help="simulated seconds per trial and per test walk (default %(default)g)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: every core); never changes the result")
+    p.add_argument("--out", metavar="DIR",
+                   help="keep every run's files in DIR/CREATURE-seedN (default: keep none)")
     p.add_argument("--no-timing", action="store_true", help="skip the paper-scale timing")
-    p.add_argument("--timing-generations", type=int, default=150)
+    p.add_argument("--timing-generations", type=int, default=150,
+                   help="generations of the paper-scale timing (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     return p
 
@@ -63,8 +68,8 @@ def main(argv=None) -> int:
         return e.code
     except BadInput as e:
         print(e, file=sys.stderr)
-        return 2
-    paths = args.models or sorted(glob.glob(os.path.join(MODELS_DIR, "*.txt")))
+        return EXIT_BAD_INPUT
+    paths = args.models or bundled_model_paths()
     workers = args.workers or default_workers()
     try:
         models = [read_model(p)[0] for p in paths]
@@ -73,12 +78,12 @@ def main(argv=None) -> int:
         _check_runs(args, models, base)
     except (ModelError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     try:
         rows, timing = _measure(args, models, base, workers)
     except WorkerError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     if args.json:
         print(json.dumps({"runs": rows, "timing": timing}))
     else:
@@ -88,7 +93,7 @@ def main(argv=None) -> int:
                   f"{timing['generations']} generations, {workers} workers): "
                   f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
                   "generations/minute")
-    return 0
+    return EXIT_OK
 
 
 def _measure(args, models, base: EvolveSettings, workers: int):
@@ -100,7 +105,7 @@ def _measure(args, models, base: EvolveSettings, workers: int):
             settings = replace(base, seed=seed)
             out = os.path.join(args.out, f"{model.name}-seed{seed}") if args.out else None
             started = time.monotonic()
-            run = evolve(Run.start(model, settings), out, workers=workers)
+            run = evolve(Evolution.start(model, settings), out, workers=workers)
             walked = fresh_walk(run)
             history = np.array(run.history)
             row = {"model": model.name, "seed": seed, "body_length": model.body_length,
@@ -115,11 +120,11 @@ def _measure(args, models, base: EvolveSettings, workers: int):
     timing = None
     if not args.no_timing:
         biped = next((m for m in models if m.name == "biped"), None) or \
-            read_model(os.path.join(MODELS_DIR, "biped.txt"))[0]
+            read_model(bundled_model_path("biped"))[0]
         settings = EvolveSettings(population=100, seconds=30.0,
                                   generations=args.timing_generations, seed=1, workers=workers)
         started = time.monotonic()
-        evolve(Run.start(biped, settings), workers=workers)
+        evolve(Evolution.start(biped, settings), workers=workers)
         minutes = (time.monotonic() - started) / 60
         timing = {"model": biped.name, "population": 100, "seconds": 30.0,
                   "generations": args.timing_generations, "workers": workers,
@@ -133,7 +138,7 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
         raise ValueError("--generations, --seeds and --timing-generations must be at least 1: "
                          "a champion needs a generation")
     for model in models:
-        Run.start(model, settings)      # refuses what evolve would: a model without muscles
+        Evolution.start(model, settings)      # refuses what evolve would: a model without muscles
     if args.out is None:
         return
     if os.path.exists(args.out) and not os.path.isdir(args.out):

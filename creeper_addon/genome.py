@@ -1,4 +1,4 @@
-"""Genomes: the 16-bit code of a value in [-1, 1] (paper §5.2, K = 16) and the genome file.
+"""Genomes: an evolved network and the genome file (its gene codes are in codes.py).
 
 A genome file is JSON (never pickle):
 
@@ -19,27 +19,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .codes import CODE_MAX
+from .controller import Network, genome_length, input_count, n_inputs, n_outputs
 from .fileio import JsonFileError, read_json, write_json_atomic
 from .model import format_model
 from .params import finite_number, whole_number, whole_numbers
+from .settings import MAX_HIDDEN, EvolveSettings
+from .simulate import ControlParams, PhysicsParams
+from .terrain import TerrainParams
 
-CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
 VERSION = 2
 """Version 1 genomes clocked eq. 13 three times slower (see controller.CLOCK_SCALE): they would
 drive their creature differently now, so they are refused, not misread."""
-MAX_HIDDEN = 4096
-
-
-def decode(codes) -> np.ndarray:
-    """16-bit codes -> values in [-1, 1]: 0 -> -1, 65535 -> 1, evenly spaced."""
-    return np.asarray(codes, dtype=np.float64) * (2.0 / CODE_MAX) - 1.0
-
-
-def encode(values) -> np.ndarray:
-    """Values in [-1, 1] -> the nearest 16-bit codes (values outside are clipped)."""
-    v = np.clip(np.asarray(values, dtype=np.float64), -1.0, 1.0)
-    return np.rint((v + 1.0) * (CODE_MAX / 2.0)).astype(np.uint16)
 
 
 class GenomeError(ValueError):
@@ -62,8 +54,9 @@ def _describe(info: dict) -> str:
             f"{info['muscles']} muscles)")
 
 
-def check_model(info: dict, model, what: str = "genome", strict: bool = False) -> list[str]:
-    """Compare the model a genome/checkpoint was made for with `model`.
+def check_made_for(info: dict, model, what: str = "genome", strict: bool = False) -> list[str]:
+    """Check that `model` is the one a genome or checkpoint was made for (`info`): its warnings,
+    or GenomeError.
 
     Different counts mean a network of another shape: always an error. Same counts but different
     geometry: an error when `strict` (a resumed run must be the same run), else a warning; a new
@@ -100,7 +93,6 @@ class Genome:
 
     @property
     def n_inputs(self) -> int:
-        from .controller import input_count
         return input_count(self.model["points"], self.model["muscles"])
 
     @property
@@ -109,22 +101,18 @@ class Genome:
 
     def controller(self, n: int = 1):
         """A Network running this genome for a batch of `n` identical individuals."""
-        from .controller import Network
         return Network(np.tile(self.genes, (n, 1)), self.n_inputs, self.hidden, self.n_outputs)
 
     @property
     def physics(self):
-        from .simulate import PhysicsParams
         return PhysicsParams.from_dict(self.settings.get("physics", {}))
 
     @property
     def control(self):
-        from .simulate import ControlParams
         return ControlParams.from_dict(self.settings.get("control", {}))
 
     @property
     def terrain_params(self):
-        from .terrain import TerrainParams
         return TerrainParams.from_dict(self.settings.get("terrain", {}))
 
     @property
@@ -145,7 +133,6 @@ class Genome:
 
 def make_genome(model, genes, hidden: int, fitness=None, generation: int = 0,
                 settings: dict | None = None) -> Genome:
-    from .controller import genome_length, n_inputs, n_outputs
     genes = np.asarray(genes, dtype=np.uint16).reshape(-1)
     expected = genome_length(n_inputs(model), hidden, n_outputs(model))
     if len(genes) != expected:
@@ -177,7 +164,6 @@ def genes_from_list(values, where: str, expected: int | None = None,
 
 def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     """Validate a genome object (as read from JSON); with `model`, check that it fits."""
-    from .controller import genome_length, input_count
     _need(isinstance(d, dict) and d.get("format") == FORMAT, where,
           f"not a Creeper genome (expected \"format\": \"{FORMAT}\")")
     _need(d.get("version") == VERSION, where,
@@ -210,7 +196,7 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
                     generation=generation, settings=settings)
     if model is not None:
         try:
-            genome.warnings = check_model(genome.model, model)
+            genome.warnings = check_made_for(genome.model, model)
         except GenomeError as e:
             raise GenomeError(f"{where}: {e}") from None
     return genome
@@ -218,7 +204,6 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
 
 def _check_settings(settings: dict, where: str) -> None:
     """The settings a replay uses, checked as `evolve` checks a checkpoint's."""
-    from .evolve import EvolveSettings
     try:
         EvolveSettings.from_dict(settings)
     except ValueError as e:

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .fileio import write_text_atomic
+
 DEFAULT_MASS = 1.0
 DEFAULT_RIGIDITY = 0.5
 """Rigidity r of eq. 3 when a line gives none; eq. 3 is stable for one line up to r < 4 and for a
@@ -214,7 +216,6 @@ def format_model(model: Model) -> str:
 
 
 def write_model(model: Model, path) -> None:
-    from .fileio import write_text_atomic
     write_text_atomic(path, format_model(model))
 
 

@@ -19,8 +19,8 @@ from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
 from .terrain import Terrain, TerrainBatch
 
-__all__ = ["ControlParams", "PhysicsParams", "Rollout", "broken_free", "fitness", "rollout",
-           "simulate_trajectory", "trial_score"]
+__all__ = ["ControlParams", "PhysicsParams", "Rollout", "fitness", "rollout",
+           "simulate_trajectory", "stayed_physical", "trial_score"]
 
 
 @dataclass(frozen=True)
@@ -163,7 +163,7 @@ length (muscles stop at 1.4), has left the range where the physics means anythin
 MAX_STRETCH = 2.0
 
 
-def broken_free(model, result, seconds: float) -> np.ndarray:
+def stayed_physical(model, result, seconds: float) -> np.ndarray:
     """(N,) bool: individuals whose rollout stayed physical. The others get distance and energy 0
     (so fitness 0: no offspring by eq. 15, ranked below every creature that walked forward), so
     evolution cannot breed a numerical blow-up into a "gait"."""
@@ -180,7 +180,7 @@ def broken_free(model, result, seconds: float) -> np.ndarray:
 def trial_score(model: Model, result: Rollout, seconds: float) -> tuple[np.ndarray, np.ndarray]:
     """(distance, energy), each (N,), as evolution scores a trial of `seconds`: the rollout's
     (fall-credited) distance and energy, both 0 where it broke free of the physics."""
-    ok = broken_free(model, result, seconds)
+    ok = stayed_physical(model, result, seconds)
     return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
 
 

@@ -7,6 +7,7 @@ shape of the terrain is parameterized and is randomly generated for each individ
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,6 +185,11 @@ def load_terrain(path) -> Terrain:
     return Terrain(points, source=path)
 
 
+TERRAIN_KINDS = ("flat (level under the creature), rough (random, from the seed) or a FILE of "
+                 "terrain points")
+"""What the command line's --terrain may be."""
+
+
 def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParams(),
                       model=None) -> Terrain:
     """The command line's --terrain: "flat" (under `model` wherever it is drawn), "rough"
@@ -192,6 +198,9 @@ def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParam
         return flat_terrain(model)
     if spec == "rough":
         return random_terrain(params, seed)
+    if not os.path.exists(spec):
+        raise TerrainError(f"{spec}: cannot read terrain: there is no such file (a terrain is "
+                           f"{TERRAIN_KINDS})")
     return load_terrain(spec)
 
 

@@ -28,10 +28,9 @@ import bpy
 import numpy as np
 from mathutils import Euler, Vector
 
-from ..creeper_addon.controller import (DEFAULT_HIDDEN, genome_length, n_inputs, n_outputs,
-                                        network_for, random_genes)
 from ..creeper_addon.genome import GenomeError, genome_from_dict
-from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
+from ..creeper_addon.replay import replay_for
+from ..creeper_addon.simulate import PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
 from .mesh_model import (BAKE_MODIFIER as MODIFIER, MUSCLE, MeshModelError, decimal, mesh_terms,
@@ -271,15 +270,10 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
         model, warnings = model_from_object(creature)
     except MeshModelError as e:
         raise BakeError(str(e)) from None
-    if random_seed is None:
-        genome = stored_genome(creature, model)
-        controller, warnings = genome.controller(1), genome.warnings + warnings
-        physics, control, terrain_params = genome.physics, genome.control, genome.terrain_params
-    else:
-        rng = np.random.default_rng(random_seed)
-        length = genome_length(n_inputs(model), DEFAULT_HIDDEN, n_outputs(model))
-        controller = network_for(model, random_genes(rng, 1, length), DEFAULT_HIDDEN)
-        physics, control, terrain_params = PhysicsParams(), ControlParams(), TerrainParams()
+    genome = stored_genome(creature, model) if random_seed is None else None
+    engine = replay_for(model, genome, random_seed or 0)
+    controller, warnings = engine.controller, engine.warnings + warnings
+    physics, control, terrain_params = engine.physics, engine.control, engine.terrain_params
     try:
         physics.check()
         control.check()

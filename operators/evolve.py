@@ -21,9 +21,9 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.evolve import (CHECKPOINT_FILE, CheckpointError, EvolveSettings,
-                                    ResumeMismatch, SettingsError, check_ground, check_resume,
-                                    load_checkpoint, settings_from_flags)
+from ..creeper_addon.cmd_evolve import ResumeMismatch, check_resume, settings_from_flags
+from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, check_ground, load_checkpoint
+from ..creeper_addon.settings import EvolveSettings, SettingsError
 from ..creeper_addon.fileio import json_text
 from ..creeper_addon.genome import model_hash
 from ..creeper_addon.terrain import TerrainError

@@ -1,4 +1,4 @@
-"""The engine's command line (DESIGN.md §4), run as a user runs it."""
+"""The engine's command line (docs/formats.md, Command line), run as a user runs it."""
 
 import json
 import os
@@ -127,6 +127,8 @@ def test_a_ground_that_does_not_reach_under_the_creature_is_refused(tmp_path):
     (["simulate", "nope.txt"], "nope.txt: cannot read model"),
     (["simulate", BIPED, "--seconds", "-3"], "seconds must be a number > 0"),
     (["simulate", BIPED, "--terrain", "nowhere.json"], "nowhere.json: cannot read terrain"),
+    (["simulate", BIPED, "--terrain", "bumpy"], "a terrain is flat (level under the creature), "
+     "rough (random, from the seed) or a FILE"),
     (["simulate", BIPED, "--genome", "nowhere.json"], "nowhere.json: cannot read genome"),
     (["simulate", BIPED, "--gravity", "nan"], "gravity must be a number"),
     (["simulate", BIPED, "--seed", "-1"], "seed must be a whole number from 0"),
@@ -153,6 +155,29 @@ def test_bad_arguments_exit_2_with_a_message_and_no_traceback(args, message):
     assert r.returncode == 2
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_without_numpy_the_command_line_says_so_in_one_line():
+    """-S leaves site-packages, and numpy with them, off the path."""
+    r = subprocess.run([sys.executable, "-S", "-m", "creeper_addon", "--help"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr == "error: numpy is not installed (pip install numpy)\n"
+
+
+def test_every_option_says_what_it_does_and_its_default():
+    from creeper_addon import cli, gaitbench
+    parsers = dict(cli.build_parser()._subparsers._group_actions[0].choices)
+    parsers["bench --gait"] = gaitbench._parser()
+    for name, parser in parsers.items():
+        for action in parser._actions:
+            if action.dest == "help":
+                continue
+            text = (action.help or "") % {"default": action.default}
+            assert text, f"{name} {action.option_strings or action.dest} has no help"
+            if action.option_strings and action.default not in (None, False):
+                assert "default" in text, f"{name} {action.option_strings} hides its default"
+    assert "(default 10)" in run("simulate", "--help").stdout
 
 
 def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):
@@ -250,7 +275,7 @@ def test_simulate_scores_a_genome_as_its_evolution_would(tmp_path):
     import numpy as np
     from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for
     from creeper_addon.controller import random_genes
-    from creeper_addon.evolve import EvolveSettings
+    from creeper_addon.settings import EvolveSettings
     from creeper_addon.genome import make_genome, save_genome
     from creeper_addon.model import read_model
     from creeper_addon.simulate import fitness, rollout, trial_score

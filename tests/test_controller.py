@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from creeper_addon import controller
+from creeper_addon.codes import CODE_MAX, decode, encode
 from creeper_addon.controller import CLOCK_SCALE, Network, genome_length, random_genes
-from creeper_addon.genome import (CODE_MAX, GenomeError, decode, encode, genome_from_dict,
-                                  load_genome, make_genome, save_genome)
+from creeper_addon.genome import GenomeError, genome_from_dict, load_genome, make_genome, save_genome
 from creeper_addon.model import parse_model
 from creeper_addon.physics import PhysicsParams
 

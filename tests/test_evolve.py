@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from creeper_addon import evolve as ev
+from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
 from creeper_addon.genome import load_genome
 from creeper_addon.model import parse_model
 from creeper_addon.png import BEST, DOT, MEAN, encode_png, render_fitness_graph
@@ -48,8 +49,8 @@ def worm_file(tmp_path):
 
 
 def small(**kw):
-    return ev.EvolveSettings(**{"population": 6, "generations": 3, "seconds": 1.0, "seed": 5,
-                                "hidden": 4, **kw})
+    return EvolveSettings(**{"population": 6, "generations": 3, "seconds": 1.0, "seed": 5,
+                             "hidden": 4, **kw})
 
 
 def cli(*args, **kw):
@@ -81,11 +82,11 @@ def read_png(data: bytes) -> np.ndarray:
 
 def test_settings_round_trip_through_json():
     s = small(energy_weight=0.02, target_fitness=3.5)
-    back = ev.EvolveSettings.from_dict(json.loads(json.dumps(s.to_dict())))
+    back = EvolveSettings.from_dict(json.loads(json.dumps(s.to_dict())))
     assert back == s
-    assert ev.EvolveSettings().population == 50 and ev.EvolveSettings().mu_cross == 0.001
-    assert ev.EvolveSettings().mu_mut == 0.1 and ev.EvolveSettings().elites == 3
-    assert ev.EvolveSettings().control.max_delta == ev.MUSCLE_MAX_DELTA == 0.1
+    assert EvolveSettings().population == 50 and EvolveSettings().mu_cross == 0.001
+    assert EvolveSettings().mu_mut == 0.1 and EvolveSettings().elites == 3
+    assert EvolveSettings().control.max_delta == MUSCLE_MAX_DELTA == 0.1
 
 
 @pytest.mark.parametrize("change, message", [
@@ -96,7 +97,7 @@ def test_settings_round_trip_through_json():
     ({"hidden": 2.5}, "hidden must be a whole number"),
 ])
 def test_bad_settings_are_named(change, message):
-    with pytest.raises(ev.SettingsError, match=message):
+    with pytest.raises(SettingsError, match=message):
         small(**change).check()
 
 
@@ -145,7 +146,7 @@ def test_fitness_is_distance_less_weighted_energy_spent_on_changing_outputs(worm
 def test_one_worker_and_several_give_bit_identical_runs(worm):
     runs = []
     for workers in (1, 2, 4):
-        run = ev.evolve(ev.Run.start(worm, small(population=7)), workers=workers)
+        run = ev.evolve(ev.Evolution.start(worm, small(population=7)), workers=workers)
         runs.append(run.checkpoint())
     assert runs[0] == runs[1] == runs[2]
     history = runs[0]["history"]
@@ -153,8 +154,8 @@ def test_one_worker_and_several_give_bit_identical_runs(worm):
 
 
 def test_resumed_run_equals_uninterrupted_run(worm, tmp_path):
-    whole = ev.evolve(ev.Run.start(worm, small(generations=4)), workers=1).checkpoint()
-    part = ev.Run.start(worm, small(generations=2))
+    whole = ev.evolve(ev.Evolution.start(worm, small(generations=4)), workers=1).checkpoint()
+    part = ev.Evolution.start(worm, small(generations=2))
     ev.evolve(part, str(tmp_path), workers=1)
     resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
     assert resumed.generation == 2
@@ -164,7 +165,7 @@ def test_resumed_run_equals_uninterrupted_run(worm, tmp_path):
 
 
 def test_evolution_selects_better_walkers_than_chance(worm):
-    run = ev.evolve(ev.Run.start(worm, small(population=16, generations=6, seconds=2.0)),
+    run = ev.evolve(ev.Evolution.start(worm, small(population=16, generations=6, seconds=2.0)),
                     workers=1)
     first, last = run.history[0], run.history[-1]
     # The elites (best 3 of the previous generation) are re-tested on new ground: the mean of
@@ -174,21 +175,21 @@ def test_evolution_selects_better_walkers_than_chance(worm):
 
 def test_a_numerical_blow_up_scores_nothing(worm):
     from creeper_addon.controller import genome_length, network_for, random_genes
-    from creeper_addon.simulate import broken_free, rollout, trial_score
+    from creeper_addon.simulate import rollout, stayed_physical, trial_score
     from creeper_addon.terrain import flat_terrain
     genes = random_genes(np.random.default_rng(0), 3, genome_length(8, 4, 2))
     result = rollout(worm, network_for(worm, genes, 4), [flat_terrain()] * 3, 1.0)
-    assert broken_free(worm, result, 1.0).tolist() == [True] * 3
+    assert stayed_physical(worm, result, 1.0).tolist() == [True] * 3
     result.final.x[1] *= 1e6                  # torn apart: lines 10^6 times their length
     result.distance[2] = 11.0                 # 11 m in 1 s: flung, not walked
-    assert broken_free(worm, result, 1.0).tolist() == [True, False, False]
+    assert stayed_physical(worm, result, 1.0).tolist() == [True, False, False]
     distance, energy = trial_score(worm, result, 1.0)
     assert distance.tolist() == [result.distance[0], 0.0, 0.0]
     assert energy.tolist() == [result.energy[0], 0.0, 0.0] and result.energy[0] > 0
 
 
 def test_target_fitness_stops_early(worm):
-    run = ev.evolve(ev.Run.start(worm, small(generations=50, target_fitness=-1e9)), workers=1)
+    run = ev.evolve(ev.Evolution.start(worm, small(generations=50, target_fitness=-1e9)), workers=1)
     assert run.generation == 1
 
 
@@ -203,7 +204,7 @@ def test_output_files_describe_the_run(worm, tmp_path):
         else:
             events.append(event)
 
-    run = ev.evolve(ev.Run.start(worm, small()), str(tmp_path), workers=1, report=report)
+    run = ev.evolve(ev.Evolution.start(worm, small()), str(tmp_path), workers=1, report=report)
     # A reader told of the start (the add-on) finds the run as it starts in its folder.
     assert [(c["generation"], c["settings"]["generations"]) for c in folder_at_start] == [(0, 3)]
     assert [e["generation"] for e in events] == [1, 2, 3]
@@ -281,10 +282,10 @@ def test_physics_options_reach_the_evolution_and_bind_its_resume(worm_file, worm
             "--workers", 1)
     assert p.returncode == 0, p.stderr
     moon = PhysicsParams(gravity=1.62, drag=0.0, self_collision=True)
-    expected = ev.evolve(ev.Run.start(worm, small(generations=2, physics=moon)), workers=1)
+    expected = ev.evolve(ev.Evolution.start(worm, small(generations=2, physics=moon)), workers=1)
     history = json.loads((out / "history.json").read_text())["fitness"]
     assert history == [h.tolist() for h in expected.history]
-    earth = ev.evolve(ev.Run.start(worm, small(generations=2)), workers=1)
+    earth = ev.evolve(ev.Evolution.start(worm, small(generations=2)), workers=1)
     assert history != [h.tolist() for h in earth.history]
     assert load_genome(out / "best.json").physics == moon
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from creeper_addon import ga
-from creeper_addon.genome import CODE_MAX, decode, encode
+from creeper_addon.codes import CODE_MAX, decode, encode
 
 # Chi-square critical values at p = 0.001, by degrees of freedom: a correct sampler fails a test
 # once in a thousand seeds; these tests use fixed seeds, so they are deterministic.

@@ -2,7 +2,7 @@
 
 import bpy
 
-from ..creeper_addon.evolve import _clock as clock
+from ..creeper_addon.cli_common import format_clock as clock
 from ..operators import evolve, mesh_model
 
 CATEGORY = "Creeper"

@@ -5,7 +5,7 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..creeper_addon.evolve import MAX_ENERGY_WEIGHT, EvolveSettings
+from ..creeper_addon.settings import MAX_ENERGY_WEIGHT, EvolveSettings
 from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH
 from ..operators.evolve import PRESETS, SETTINGS_FLAGS
 

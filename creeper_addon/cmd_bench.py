@@ -1,0 +1,25 @@
+"""`python -m creeper_addon bench`: the simulation's throughput (bench.py); with --gait, whether
+the bundled creatures learn to walk (gaitbench.py, which has options of its own)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from . import bench
+from .cli_common import EXIT_OK
+
+HELP = "throughput figures"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--gait", action="store_true",
+                        help="evolve every bundled creature and tabulate how far it walks "
+                        "(further options: bench --gait --help)")
+
+
+def run(args) -> int:
+    result = bench.run()
+    print(json.dumps(result) if args.json else bench.format_result(result))
+    return EXIT_OK

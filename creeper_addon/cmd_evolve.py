@@ -1,0 +1,268 @@
+"""`python -m creeper_addon evolve`: the paper's training mode from the command line
+(docs/formats.md, Command line), and the checks a program that starts it can make first
+(settings_from_flags, check_resume)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+
+from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
+                         print_error_event)
+from .evolve import (CHECKPOINT_FILE, CheckpointError, Evolution, Stopped, StopSignal,
+                     WorkerError, check_ground, evolve, load_checkpoint)
+from .genome import GenomeError
+from .model import Model, ModelError, read_model
+from .settings import EvolveSettings, SettingsError
+from .terrain import TerrainError
+
+HELP = "the paper's training mode: evolve a gait"
+
+_NEW = EvolveSettings()
+"""A new run's settings, whose values the options' help gives as defaults."""
+_OPTIONS = (
+    # flag, settings field, type, help
+    ("--population", "population", int, f"individuals per generation (default {_NEW.population})"),
+    ("--generations", "generations", int, f"generations to run (default {_NEW.generations})"),
+    ("--seconds", "seconds", float,
+     f"simulated seconds per individual (default {_NEW.seconds:g})"),
+    ("--seed", "seed", int, f"seed of the run (default {_NEW.seed})"),
+    ("--hidden", "hidden", int, f"hidden neurons (default {_NEW.hidden})"),
+    ("--energy-weight", "energy_weight", float,
+     f"w_e of eq. 14 (default {_NEW.energy_weight:g})"),
+    ("--fall-angle", "fall_angle", float,
+     f"degrees a body may turn from its drawn pose before it has fallen and its trial stops "
+     f"counting; so has one whose upper half touches the ground (default "
+     f"{_NEW.fall_angle:g}; 0 = no fall rule)"),
+    ("--mutation", "mu_mut", float, f"per-weight mutation probability (default {_NEW.mu_mut:g})"),
+    ("--crossover", "mu_cross", float,
+     f"per-weight crossover switch probability (default {_NEW.mu_cross:g})"),
+    ("--elites", "elites", int, f"best individuals kept unchanged (default {_NEW.elites})"),
+    ("--target-fitness", "target_fitness", float,
+     "stop once the best reaches this fitness (default: run every generation)"),
+)
+_GROUP_OPTIONS = (
+    # flag, settings group, field, type, help
+    ("--bump-height", "terrain", "bump_height", float,
+     f"metres, typical height of terrain bumps (default {_NEW.terrain.bump_height:g})"),
+    ("--bump-length", "terrain", "bump_length", float,
+     f"metres between terrain bumps (default {_NEW.terrain.bump_length:g})"),
+    ("--roughness", "terrain", "roughness", float,
+     f"0-1, share of small-scale terrain detail (default {_NEW.terrain.roughness:g})"),
+    ("--slope", "terrain", "slope", float,
+     f"degrees, overall incline, uphill positive (default {_NEW.terrain.slope:g})"),
+    ("--gravity", "physics", "gravity", float,
+     f"m/s², magnitude (default {_NEW.physics.gravity:g})"),
+    ("--drag", "physics", "drag", float, f"1/s, 0 = off (default {_NEW.physics.drag:g})"),
+    ("--self-collision", "physics", "self_collision", bool,
+     "also collide points with the body's own lines (default off)"),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of `evolve` (docs/formats.md, Command line); defaults are None so that
+    --resume can tell which settings were given (the help says the default of a new run)."""
+    parser.add_argument("model", metavar="MODEL", help="model text file")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    for flag, dest, kind, text in _OPTIONS:
+        parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes (default: every core); never changes the result")
+    for flag, _, dest, kind, text in _GROUP_OPTIONS:
+        if kind is bool:
+            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
+                                default=None, help=text)
+        else:
+            parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in DIR from its checkpoint")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="start afresh even if DIR holds a run")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object per line on stdout")
+    parser.add_argument("--watch-stdin", action="store_true",
+                        help="stop (as on SIGTERM) when stdin closes: the parent has gone")
+
+
+def _given(args) -> tuple[dict, dict]:
+    """Settings named on the command line: EvolveSettings fields, and per group of settings
+    ("terrain", "physics") the fields of that group."""
+    given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
+             if getattr(args, dest, None) is not None}
+    if getattr(args, "workers", None) is not None:
+        given["workers"] = args.workers
+    groups = {}
+    for _, group, dest, _, _ in _GROUP_OPTIONS:
+        if getattr(args, dest, None) is not None:
+            groups.setdefault(group, {})[dest] = getattr(args, dest)
+    return given, groups
+
+
+def _settings_from_args(args) -> EvolveSettings:
+    given, groups = _given(args)
+    settings = EvolveSettings(**given)
+    for group, values in groups.items():
+        params = getattr(settings, group)
+        try:
+            setattr(settings, group, type(params).from_dict({**params.to_dict(), **values}))
+        except ValueError as e:
+            raise SettingsError(str(e)) from None
+    settings.check()
+    return settings
+
+
+class _FlagParser(argparse.ArgumentParser):
+    def error(self, message):
+        raise SettingsError(message)
+
+
+def _parse_flags(flags: list[str]):
+    parser = _FlagParser(add_help=False)
+    add_arguments(parser)
+    return parser.parse_args(["MODEL", "--out", "DIR", *flags])
+
+
+def settings_from_flags(flags: list[str]) -> EvolveSettings:
+    """The settings a new run of `evolve` with these options would have, checked as the command
+    checks them: a program that starts the command can refuse bad ones before it starts it.
+    SettingsError names the first bad one."""
+    return _settings_from_args(_parse_flags(flags))
+
+
+def check_resume(path, model: Model, flags: list[str]) -> Evolution:
+    """The run in the checkpoint at `path` as `evolve --resume` with these options would go on
+    with it; or, as it would, CheckpointError for the checkpoint and SettingsError naming a
+    setting the run was not made with."""
+    run = load_checkpoint(path, model)
+    _resume_settings(run, _parse_flags(flags), path)
+    return run
+
+
+class ResumeMismatch(SettingsError):
+    """An option a resume cannot change, given another value than the run's: `option` is its
+    flag, `made` the run's value, `given` the other."""
+
+    def __init__(self, message, option, made, given):
+        super().__init__(message)
+        self.option, self.made, self.given = option, made, given
+
+
+def _resume_settings(run: Evolution, args, path) -> None:
+    """Apply the options a resume may change; refuse the ones that would make another run."""
+    given, groups = _given(args)
+    current = run.settings.to_dict()
+    flags = {dest: flag for flag, dest, *_ in _OPTIONS}
+    flags.update((dest, flag) for flag, _, dest, *_ in _GROUP_OPTIONS)
+    for name, value, made, what in (
+            *((n, v, current[n], n) for n, v in given.items() if n not in EvolveSettings.RESUMABLE),
+            *((n, v, current[group][n], f"{group} {n}") for group, values in groups.items()
+              for n, v in values.items())):
+        if value != made:
+            raise ResumeMismatch(f"{path} was made with {what} {made!r}; cannot resume with "
+                                 f"{value!r}: resume with the run's own, or start a new run",
+                                 flags[name], made, value)
+    for name in EvolveSettings.RESUMABLE:
+        if name in given:
+            setattr(run.settings, name, given[name])
+    run.settings.check()
+
+
+class _Output:
+    def __init__(self, as_json: bool):
+        self.as_json = as_json
+
+    def event(self, event: dict) -> None:
+        if self.as_json:
+            print(json.dumps(event), flush=True)
+        elif event["event"] == "generation":
+            print(f"generation {event['generation']}/{event['generations']}  "
+                  f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
+                  f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}", flush=True)
+        elif event["event"] == "start":
+            print(f"evolving {event['model']}: population {event['population']}, from generation "
+                  f"{event['generation']} to {event['generations']}, into {event['out']}",
+                  flush=True)
+        elif event["event"] == "done" and event["best"] is None:
+            print(f"done after {event['generation']} generations: nothing evolved yet",
+                  flush=True)
+        elif event["event"] == "done":
+            print(f"done after {event['generation']} generations, best fitness "
+                  f"{event['best']:.3f}: {os.path.join(event['out'], 'best.json')}", flush=True)
+        elif event["event"] == "stopped":
+            print(f"stopped after {event['generation']} generations; resume with --resume",
+                  file=sys.stderr, flush=True)
+
+    def error(self, message: str) -> None:
+        print(f"error: {message}", file=sys.stderr, flush=True)
+        if self.as_json:
+            print_error_event(message)
+
+
+def _watch_stdin() -> None:
+    """A daemon thread: when stdin reaches EOF the parent is gone, so stop as on SIGTERM."""
+    def watch():
+        # os.read, not sys.stdin: a thread blocked inside a buffered reader holds its lock, and a
+        # worker forked meanwhile would deadlock closing its copy of stdin.
+        try:
+            fd = sys.stdin.fileno()
+            while os.read(fd, 4096):
+                pass
+        except (OSError, ValueError, AttributeError):
+            pass
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="creeper-watch-stdin", daemon=True).start()
+
+
+def run(args) -> int:
+    """`python -m creeper_addon evolve …`: EXIT_OK done, EXIT_BAD_INPUT bad input, EXIT_FAILED
+    a worker failed, EXIT_STOPPED stopped."""
+    output = _Output(bool(getattr(args, "json", False)))
+    stop = StopSignal()
+    stop.install()
+    out = args.out
+    path = os.path.join(out, CHECKPOINT_FILE)
+    run = None
+    try:
+        model, warnings = read_model(args.model)
+        for w in warnings:
+            print(w, file=sys.stderr)
+        if args.resume:
+            if not os.path.exists(path):
+                raise SettingsError(f"{path} does not exist: nothing to resume")
+            run = load_checkpoint(path, model)
+            _resume_settings(run, args, path)
+        else:
+            if os.path.exists(path) and not args.overwrite:
+                raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
+                                    "or --overwrite to start afresh")
+            run = Evolution.start(model, _settings_from_args(args))
+        check_ground(model, run.settings)
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise SettingsError(f"--out {out} is a file, not a folder")
+        if args.watch_stdin:
+            _watch_stdin()
+        evolve(run, out, report=output.event, stop=stop)
+    except Stopped:
+        output.event({"event": "stopped", "generation": run.generation if run else 0})
+        return EXIT_STOPPED
+    except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError) as e:
+        output.error(str(e))
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        raise               # stdout's reader went away: the command line stops quietly
+    except OSError as e:
+        output.error(f"{getattr(e, 'filename', None) or out}: {e.strerror or e}")
+        return EXIT_BAD_INPUT
+    except WorkerError as e:
+        output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
+        return EXIT_FAILED
+    best = run.best
+    output.event({"event": "done", "generation": run.generation,
+                  "best": None if best is None else best["fitness"], "out": out})
+    return EXIT_OK
+

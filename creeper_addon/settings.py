@@ -1,0 +1,138 @@
+"""The settings of an evolution (paper §5.2): EvolveSettings, their defaults and limits, and
+SettingsError. A run's settings are parsed and checked once, by EvolveSettings.from_dict (from a
+checkpoint or genome file) or by the evolve command's options (cmd_evolve)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from . import ga
+from .controller import DEFAULT_HIDDEN
+from .params import finite_number, whole_number
+from .physics import PhysicsParams
+from .simulate import ControlParams
+from .terrain import TerrainParams
+
+MAX_HIDDEN = 4096
+"""Most hidden neurons a network may have."""
+DEFAULT_ENERGY_WEIGHT = 0.001
+"""w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; random networks
+on the biped spend 0.2-54 units before they fall or the 30 s end (the default fall rule), so this
+costs a wasteful one at most ~0.05 m: a tie-breaker between gaits, never a rival to distance."""
+
+
+DEFAULT_FALL_ANGLE = 60.0
+"""Eq. 14 rewards distance however it is made: without a fall rule the biped learned to fall and
+crawl, and the quadruped and crawler to roll over and squirm on their backs. Counting the whole
+distance up to a fall, the biped learned to dash 3 m and fall after 4-7 s, hence the share. With
+the tilt test alone the biped's champions sat on their tails and shuffled, hence the body test."""
+MUSCLE_MAX_DELTA = 0.1
+"""The control setting evolution uses by default: a muscle may change by up to 10% of its drawn
+length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s whatever the
+generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
+
+
+MAX_SECONDS = 3600.0
+"""Longest trial (simulated seconds) evolve runs, and simulate records."""
+MAX_ENERGY_WEIGHT = 1000.0
+"""Past this w_e the energy term alone decides (a gait's energy is at least about 1) and a
+fitness could overflow."""
+
+
+class SettingsError(ValueError):
+    """Settings that cannot run; str() names the setting."""
+
+
+@dataclass
+class EvolveSettings:
+    population: int = 50
+    generations: int = 100
+    seconds: float = 30.0
+    seed: int = 0
+    hidden: int = DEFAULT_HIDDEN
+    energy_weight: float = DEFAULT_ENERGY_WEIGHT
+    fall_angle: float = DEFAULT_FALL_ANGLE
+    """degrees: a creature whose body turns further than this from its drawn pose, or whose
+    upper half touches the ground, has fallen; its trial counts the energy up to then and the
+    distance made by then times the share of the trial it stayed up (0: no fall rule)."""
+    mu_cross: float = ga.MU_CROSS
+    mu_mut: float = ga.MU_MUT
+    elites: int = ga.ELITES
+    target_fitness: float | None = None
+    workers: int | None = None
+    """worker processes; None = every core. Never changes the result."""
+    terrain: TerrainParams = field(default_factory=TerrainParams)
+    physics: PhysicsParams = field(default_factory=PhysicsParams)
+    control: ControlParams = field(
+        default_factory=lambda: ControlParams(max_delta=MUSCLE_MAX_DELTA))
+
+    # Settings a resumed run may change: they do not alter what any generation computes.
+    RESUMABLE = ("generations", "target_fitness", "workers")
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        for k in ("terrain", "physics", "control"):
+            d[k] = d[k].to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EvolveSettings":
+        if not isinstance(d, dict):
+            raise SettingsError("settings must be an object")
+        nested = {"terrain": TerrainParams, "physics": PhysicsParams, "control": ControlParams}
+        values = {}
+        for f in fields(cls):
+            if f.name not in d:
+                continue
+            v = d[f.name]
+            try:
+                values[f.name] = nested[f.name].from_dict(v) if f.name in nested else v
+            except (TypeError, ValueError, AttributeError) as e:
+                raise SettingsError(f"settings.{f.name}: {e}") from None
+        settings = cls(**values)
+        try:
+            settings.check()
+        except SettingsError as e:
+            raise SettingsError(f"settings: {e}") from None
+        return settings
+
+    def check(self) -> None:
+        def need(ok, message):
+            if not ok:
+                raise SettingsError(message)
+
+        def whole(name, low, high=None):
+            v = getattr(self, name)
+            need(whole_number(v) and v >= low
+                 and (high is None or v <= high),
+                 f"{name} must be a whole number >= {low}" + (f" and <= {high}" if high else "")
+                 + f", not {v!r}")
+
+        def number(name, low, high=math.inf):
+            v = getattr(self, name)
+            need(finite_number(v)
+                 and low <= v <= high, f"{name} must be a number from {low:g} to {high:g}, "
+                                       f"not {v!r}")
+
+        whole("population", 1, 100_000)
+        whole("generations", 0)
+        whole("seed", 0)
+        whole("hidden", 1, MAX_HIDDEN)
+        whole("elites", 0)
+        need(self.elites <= self.population,
+             f"elites ({self.elites}) cannot exceed the population ({self.population})")
+        number("seconds", self.physics.dt, MAX_SECONDS)      # at least one step
+        number("energy_weight", 0.0, MAX_ENERGY_WEIGHT)
+        number("fall_angle", 0.0, 180.0)
+        number("mu_cross", 0.0, 1.0)
+        number("mu_mut", 0.0, 1.0)
+        if self.target_fitness is not None:
+            number("target_fitness", -math.inf)
+        if self.workers is not None:
+            whole("workers", 1, 1024)
+        for params in (self.terrain, self.physics, self.control):
+            try:
+                params.check()
+            except (TypeError, ValueError) as e:
+                raise SettingsError(str(e)) from None
