@@ -214,17 +214,45 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     """Advance every individual by params.dt: eqs. 1–3, then collisions and contacts (§3).
 
     The new state shares the arrays that did not change with `state`; neither is written later."""
-    dt = params.dt
     n, p = state.contact.shape
     motion = state.motion.reshape(4, -1)
     pos, vel = motion[:2], motion[2:]
     held = state.contact.ravel()
     free = np.greater(plan.movable, held)
     inv_mass = plan.inv_mass * free
+    impulse = point_impulses(line_impulses(state, plan, inv_mass), plan)
+    contact_line, contact_u, normal = state.contact_line, state.contact_u, state.contact_normal
+    released = released_from = None
+    if plan.self_contact is not None:
+        contact_line, contact_u, normal = contact_line.copy(), contact_u.copy(), normal.copy()
+        released, released_from = hold_self_contacts(state, pos, vel, inv_mass, impulse,
+                                                     contact_line, contact_u, plan, params.dt)
+    contact = ground_contacts_kept(held, impulse, state.contact_normal)
+    new_motion = integrate(motion, impulse, inv_mass, plan)
+    if plan.self_contact is not None:
+        collide_self(state, pos, new_motion, inv_mass, free, released, released_from,
+                     contact_line, contact_u, normal, plan)
+    hits = _collide_terrain(motion, new_motion, free, plan, ground)
+    if hits is not None:
+        idx, at, ground_normal = hits
+        new_motion[:, idx] = at
+        contact[idx] = True
+        if normal is state.contact_normal:
+            normal = normal.copy()
+        normal.reshape(2, -1)[:, idx] = ground_normal
+        if plan.self_contact is not None:
+            contact_line.ravel()[idx] = -1       # on the ground now, not on a line
+    return State(motion=new_motion.reshape(4, n, p), target_length=state.target_length,
+                 contact=contact.reshape(n, p), contact_normal=normal, contact_line=contact_line,
+                 contact_u=contact_u)
 
-    # Eq. 3: per line, the relative acceleration r(d - v t)/t² along it, d the length error and
-    # v the rate of change of length; shared between the two ends by inverse mass. As impulses
-    # per step (N s), f = force × t.
+
+def line_impulses(state: State, plan: StepPlan, inv_mass) -> np.ndarray:
+    """Eq. 3, per line: the relative acceleration r(d - v t)/t² along it, d the length error and
+    v the rate of change of length, shared between the two ends by inverse mass (`inv_mass`,
+    flat (N·P,), 0 for points that do not move this step); then the brake (brake_fast_spins).
+    As impulses per step (N s), f = force × t: (2, N·L), pulling each line's second end."""
+    n, p = state.contact.shape
     rel = (state.motion.reshape(4 * n, p) @ plan.incidence).reshape(4, -1)  # dx, dy, dvx, dvy
     sq = rel * rel
     length_spin2 = sq[0::2] + sq[1::2]
@@ -240,9 +268,17 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     error = np.minimum(np.maximum(state.target_length.ravel() - length, plan.error_low), plan.error_high)
     force = plan.gain * (error - rate * plan.dt) * share
     f = force * u
-    # The explicit step cannot follow a line turning by more than about a radian per step: brake
-    # any line spinning faster than MAX_TURN_PER_STEP back to that rate (equal and opposite, so
-    # momentum is kept). Gaits never come near it; random drives that pump energy in would.
+    brake_fast_spins(f, dv, length2, spin2, share, plan)
+    return f
+
+
+def brake_fast_spins(f, dv, length2, spin2, share, plan: StepPlan) -> None:
+    """The brake (not in the paper): take out of the line impulses `f` (in place) the spin of any
+    line turning faster than MAX_TURN_PER_STEP, back to that rate (equal and opposite, so
+    momentum is kept). The explicit step cannot follow a line turning by more than about a
+    radian per step; gaits never come near it, random drives that pump energy in would.
+    `dv` is (2, N·L) the lines' relative velocities, `length2` and `spin2` their squared lengths
+    and relative speeds, `share` eq. 3's inverse-mass share."""
     # The fastest spin against the shortest line's limit first: when even that is within it,
     # so is every line (rounding is monotonic), and the full test is skipped (most steps).
     if not np.maximum.reduce(spin2) <= plan.turn_limit2 * np.minimum.reduce(length2):
@@ -250,54 +286,62 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         if np.logical_or.reduce(spin2 > limit2):
             brake = np.maximum(_ONE - np.sqrt(limit2 / np.maximum(spin2, _NONZERO)), _ZERO)
             f -= dv * (brake * plan.brake_gain * share)
-    # A line pulls its first end towards the second (-f) and the second towards the first (+f).
+
+
+def point_impulses(f, plan: StepPlan) -> np.ndarray:
+    """(2, N·P) N s: gravity's impulse on every point plus the line impulses `f` at their ends:
+    a line pulls its first end towards the second (-f) and the second towards the first (+f)."""
     impulse = plan.gravity_impulse.copy()
     np.subtract.at(impulse.reshape(-1), plan.first_ends, f.reshape(-1))
     np.add.at(impulse.reshape(-1), plan.second_ends, f.reshape(-1))
-    contact_line, contact_u = state.contact_line, state.contact_u
-    normal = state.contact_normal
-    released = None
-    if plan.self_contact is not None:
-        released_from = state.contact_line.ravel()
-        contact_line, contact_u, normal = contact_line.copy(), contact_u.copy(), normal.copy()
-        held_force, stuck, pressing = selfcontact.contact_forces(
-            pos, vel, inv_mass, contact_line.ravel(), contact_u.ravel(),
-            state.contact_normal.reshape(2, -1), plan.self_contact, dt)
-        impulse += held_force * dt
-        released = stuck[~pressing]
-        contact_line.ravel()[released] = -1
+    return impulse
 
-    # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
-    # A new array (flat, N·P), which the hits below may mark.
-    pull = impulse * state.contact_normal.reshape(2, -1)
-    contact = held & (pull[0] + pull[1] <= _ZERO)
 
-    # Eqs. 1–2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
+def hold_self_contacts(state: State, pos, vel, inv_mass, impulse, contact_line, contact_u,
+                       plan: StepPlan, dt):
+    """§3.3 on the body: add to `impulse` (in place) the forces that hold every point stuck on a
+    body line there, and let go (in `contact_line`) those whose contact no longer presses.
+    Returns the flat indices of the let-go points and the lines they were on."""
+    released_from = state.contact_line.ravel()
+    held_force, stuck, pressing = selfcontact.contact_forces(
+        pos, vel, inv_mass, contact_line.ravel(), contact_u.ravel(),
+        state.contact_normal.reshape(2, -1), plan.self_contact, dt)
+    impulse += held_force * dt
+    released = stuck[~pressing]
+    contact_line.ravel()[released] = -1
+    return released, released_from
+
+
+def ground_contacts_kept(held, impulse, contact_normal) -> np.ndarray:
+    """§3.3 on the ground: a held point lets go once the impulse on it (lines and gravity) pulls
+    it off the ground. A new flat (N·P,) bool array, which the hits of the step may mark."""
+    pull = impulse * contact_normal.reshape(2, -1)
+    return held & (pull[0] + pull[1] <= _ZERO)
+
+
+def integrate(motion, impulse, inv_mass, plan: StepPlan) -> np.ndarray:
+    """Eqs. 1–2 with drag, of the flat (4, N·P) `motion`: v' = v + a t, and x + v t + a t²/2 is
+    x + (v + v') t/2, a t being `impulse` times the inverse mass. A new (4, N·P) array."""
+    pos, vel = motion[:2], motion[2:]
     new_motion = np.empty_like(motion)
     new_vel = np.add(vel * plan.velocity_kept, impulse * inv_mass, out=new_motion[2:])
-    new_pos = np.add(pos, (vel + new_vel) * plan.half_dt, out=new_motion[:2])
-    if released is not None and released.size:
+    np.add(pos, (vel + new_vel) * plan.half_dt, out=new_motion[:2])
+    return new_motion
+
+
+def collide_self(state: State, pos, new_motion, inv_mass, free, released, released_from,
+                 contact_line, contact_u, normal, plan: StepPlan) -> None:
+    """Eq. 4 with the line moving: put let-go points back beside their lines, then stick every
+    free point that hits a body line during the step to it (all in place)."""
+    new_pos, new_vel = new_motion[:2], new_motion[2:]
+    if released.size:
         selfcontact.release(new_pos, released, released_from[released],
                             contact_u.ravel()[released], state.contact_normal.reshape(2, -1),
                             plan.self_contact)
-    if plan.self_contact is not None:
-        eligible = free & (contact_line.ravel() < 0)
-        eligible[released] = False
-        selfcontact.collide(pos, new_pos, new_vel, inv_mass, eligible, contact_line.ravel(),
-                            contact_u.ravel(), normal.reshape(2, -1), plan.self_contact)
-    hits = _collide_terrain(motion, new_motion, free, plan, ground)
-    if hits is not None:
-        idx, at, ground_normal = hits
-        new_motion[:, idx] = at
-        contact[idx] = True
-        if normal is state.contact_normal:
-            normal = normal.copy()
-        normal.reshape(2, -1)[:, idx] = ground_normal
-        if plan.self_contact is not None:
-            contact_line.ravel()[idx] = -1       # on the ground now, not on a line
-    return State(motion=new_motion.reshape(4, n, p), target_length=state.target_length,
-                 contact=contact.reshape(n, p), contact_normal=normal, contact_line=contact_line,
-                 contact_u=contact_u)
+    eligible = free & (contact_line.ravel() < 0)
+    eligible[released] = False
+    selfcontact.collide(pos, new_pos, new_vel, inv_mass, eligible, contact_line.ravel(),
+                        contact_u.ravel(), normal.reshape(2, -1), plan.self_contact)
 
 
 _EPS = 1e-9

@@ -91,69 +91,112 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     dt = physics.dt
     n_steps = int(round(seconds / dt))
     steps_per_control = max(1, int(round(1.0 / (control.rate_hz * dt))))
-    muscles = body.muscle_lines
-    rest = body.rest_length[muscles]
-    low, high = control.min_ratio * rest, control.max_ratio * rest
-    length_scale = (control.max_ratio - 1.0) * rest
-    delta_scale = control.max_delta * rest
-    # Flat indices (N, M) of every muscle's two ends, and of its target among the (N, L) lines.
-    per_point = (np.arange(n) * body.n_points)[:, None]
-    muscle_ends = per_point + body.line_i[muscles], per_point + body.line_j[muscles]
-    muscle_targets = ((np.arange(n) * body.n_lines)[:, None] + muscles).ravel()
-    filtered = _line_lengths(state, *muscle_ends)
+    muscles = MuscleIO(body, n, control, state)
     previous_out = None
     energy = np.zeros(n)
     spent = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
-    standing = np.ones(n, dtype=bool)
-    fall_distance = np.zeros(n)
-    watch_fall = bool(fall_angle) and body.mass.sum() > 0
-    if watch_fall:
-        max_tilt = math.radians(fall_angle)
-        centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
-        drawn = body.model.points - centre
-        upper = upper_points(body.model)
+    falls = FallWatch(body, n, fall_angle, start_x)
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
     for s in range(n_steps):
         control_step = s % steps_per_control == 0
-        if watch_fall and control_step:
-            fell = standing & ((np.abs(tilt(state, body.mass, drawn)) > max_tilt)
-                               | state.contact[:, upper].any(axis=1))
-            if fell.any():
-                stood = s / n_steps
-                fall_distance[fell] = (body.centre_of_mass_x(state.x) - start_x)[fell] * stood
-                standing &= ~fell
-        if controller is not None and len(muscles) and control_step:
-            measured = _line_lengths(state, *muscle_ends)
-            new_filtered = filtered + control.length_filter * (measured - filtered)
-            inputs = np.concatenate([(new_filtered - rest) / length_scale,
-                                     (new_filtered - filtered) / delta_scale,
-                                     state.touch.astype(np.float64)], axis=1)
-            filtered = new_filtered
-            out = controller.forward(inputs, s * dt)
+        if falls.on and control_step:
+            falls.look(state, s / n_steps)
+        if controller is not None and muscles.count and control_step:
+            out = controller.forward(muscles.inputs(state), s * dt)
             if previous_out is not None:
-                # Summed over the muscles in their order: `out` is a transposed view, and
-                # numpy's sum over its rows adds in another order for a batch of one.
-                step_energy = sum_in_order(np.abs(out - previous_out).T)
+                step_energy = output_change(out, previous_out)
                 spent += step_energy
-                energy += step_energy * standing
+                energy += step_energy * falls.standing
             previous_out = out
-            target = state.target_length.copy()
-            moved = target.take(muscle_targets).reshape(out.shape) + out * delta_scale
-            target.reshape(-1)[muscle_targets] = np.minimum(np.maximum(moved, low), high).ravel()
-            state.target_length = target
+            muscles.apply(state, out)
         previous = state
         state = step(state, plan, ground, physics)
         if recorder:
             recorder.add(s, previous, state)
     travel = body.centre_of_mass_x(state.x) - start_x
-    distance = np.where(standing, travel, fall_distance)
-    fell = ~standing if watch_fall else None
+    distance = np.where(falls.standing, travel, falls.fall_distance)
+    fell = ~falls.standing if falls.on else None
     if recorder:
         frames, touch = recorder.result()
         return Rollout(distance, travel, energy, spent, state, frames, touch, fell)
     return Rollout(distance, travel, energy, spent, state, fell=fell)
+
+
+class MuscleIO:
+    """The network's side of the muscles (§4.2) for a batch of `n`: the inputs it reads, and
+    its outputs applied to the muscles' target lengths."""
+
+    def __init__(self, body: Body, n: int, control: ControlParams, start: State):
+        lines = body.muscle_lines
+        self.count = len(lines)
+        self.rest = body.rest_length[lines]
+        self.low, self.high = control.min_ratio * self.rest, control.max_ratio * self.rest
+        self.length_scale = (control.max_ratio - 1.0) * self.rest
+        self.delta_scale = control.max_delta * self.rest
+        self.length_filter = control.length_filter
+        # Flat indices (N, M) of every muscle's two ends, and of its target among the (N, L) lines.
+        per_point = (np.arange(n) * body.n_points)[:, None]
+        self.ends = per_point + body.line_i[lines], per_point + body.line_j[lines]
+        self.targets = ((np.arange(n) * body.n_lines)[:, None] + lines).ravel()
+        self.filtered = _line_lengths(start, *self.ends)
+
+    def inputs(self, state: State) -> np.ndarray:
+        """(N, 2M + P): per muscle its filtered length (as a share of its room to grow) and its
+        change since the last control step (as a share of the largest change an output makes),
+        then the touch sensor of every point (§4.2's inputs)."""
+        measured = _line_lengths(state, *self.ends)
+        filtered = self.filtered + self.length_filter * (measured - self.filtered)
+        inputs = np.concatenate([(filtered - self.rest) / self.length_scale,
+                                 (filtered - self.filtered) / self.delta_scale,
+                                 state.touch.astype(np.float64)], axis=1)
+        self.filtered = filtered
+        return inputs
+
+    def apply(self, state: State, out) -> None:
+        """Outputs (N, M) in [-1, 1] change the muscles' target lengths by up to max_delta of
+        their drawn lengths, kept within [min_ratio, max_ratio] of them (a new array in
+        `state`)."""
+        target = state.target_length.copy()
+        moved = target.take(self.targets).reshape(out.shape) + out * self.delta_scale
+        target.reshape(-1)[self.targets] = np.minimum(np.maximum(moved, self.low),
+                                                      self.high).ravel()
+        state.target_length = target
+
+
+def output_change(out, previous_out) -> np.ndarray:
+    """(N,): Σ over the outputs of |x_n^(h) - x_n^(h+1)| between two control steps, the energy
+    of eq. 14."""
+    # Summed over the muscles in their order: `out` is a transposed view, and numpy's sum over
+    # its rows adds in another order for a batch of one.
+    return sum_in_order(np.abs(out - previous_out).T)
+
+
+class FallWatch:
+    """The fall rule (not in the paper; see settings.DEFAULT_FALL_ANGLE) for a batch of `n`:
+    `standing` says who has not fallen, `fall_distance` what the fallen are credited."""
+
+    def __init__(self, body: Body, n: int, fall_angle: float | None, start_x):
+        self.body, self.start_x = body, start_x
+        self.on = bool(fall_angle) and body.mass.sum() > 0
+        self.standing = np.ones(n, dtype=bool)
+        self.fall_distance = np.zeros(n)
+        if self.on:
+            self.max_tilt = math.radians(fall_angle)
+            centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
+            self.drawn = body.model.points - centre
+            self.upper = upper_points(body.model)
+
+    def look(self, state: State, stood: float) -> None:
+        """Mark who fell by now (turned past the angle, or an upper point on the ground), and
+        credit them their distance so far times `stood`, the share of the trial gone by."""
+        body = self.body
+        fell = self.standing & ((np.abs(tilt(state, body.mass, self.drawn)) > self.max_tilt)
+                                | state.contact[:, self.upper].any(axis=1))
+        if fell.any():
+            self.fall_distance[fell] = (body.centre_of_mass_x(state.x) - self.start_x)[fell] * stood
+            self.standing &= ~fell
 
 
 MAX_SPEED = 10.0
