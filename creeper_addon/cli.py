@@ -1,4 +1,5 @@
-"""`python -m creeper_addon validate|simulate|evolve|bench` (docs/formats.md, Command line).
+"""`python -m creeper_addon validate|simulate|evolve|bench` (docs/formats.md, The command
+line).
 
 Each command is a module cmd_<name> with HELP, add_arguments(parser) and run(args) -> exit code
 (see cli_common for the codes); COMMANDS lists them in the order --help shows them.

@@ -1,5 +1,5 @@
-"""The parts every command of `python -m creeper_addon` shares (docs/formats.md, Command line):
-the exit codes, the parser, the argument types and the one-line error messages.
+"""The parts every command of `python -m creeper_addon` shares (docs/formats.md, The command
+line): the exit codes, the parser, the argument types and the one-line error messages.
 
 Exit codes: EXIT_OK done, EXIT_FAILED failed (out of memory, say), EXIT_BAD_INPUT bad input (a
 one-line message on stderr, never a traceback), EXIT_STOPPED stopped.

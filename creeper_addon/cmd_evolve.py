@@ -1,5 +1,5 @@
 """`python -m creeper_addon evolve`: the paper's training mode from the command line
-(docs/formats.md, Command line), and the checks a program that starts it can make first
+(docs/formats.md, The command line), and the checks a program that starts it can make first
 (settings_from_flags, check_resume)."""
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ _GROUP_OPTIONS = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of `evolve` (docs/formats.md, Command line); defaults are None so that
+    """The options of `evolve` (docs/formats.md, The command line); defaults are None so that
     --resume can tell which settings were given (the help says the default of a new run)."""
     parser.add_argument("model", metavar="MODEL", help="model text file")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")

@@ -1,6 +1,6 @@
 """`python -m creeper_addon simulate MODEL`: the paper's simulation mode (§5.1), one network
 (random from --seed, or evolved: --genome) run with no learning, its trajectory written as
-TRAJ.json (docs/formats.md, Trajectory)."""
+TRAJ.json (docs/formats.md, TRAJ.json)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,8 @@ _DEFAULT_PHYSICS = PhysicsParams()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model text file (docs/formats.md, Model)")
+    parser.add_argument("model", metavar="MODEL",
+                        help="model text file (docs/formats.md, The model text format)")
     parser.add_argument("--genome", metavar="FILE", help="best.json from evolve, run in the "
                         "settings it was evolved with (default: a random network from --seed)")
     parser.add_argument("--seconds", type=finite("seconds", 0, True, MAX_SECONDS), default=10.0,

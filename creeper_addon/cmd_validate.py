@@ -10,7 +10,8 @@ HELP = "check a model file and summarise it"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model text file (docs/formats.md, Model)")
+    parser.add_argument("model", metavar="MODEL",
+                        help="model text file (docs/formats.md, The model text format)")
 
 
 def run(args) -> int:

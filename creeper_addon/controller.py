@@ -111,22 +111,61 @@ class _Layer:
         self.shape = self.weights.shape[1:]
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
-        """(J, N) inputs -> (K, N) outputs."""
-        u = sum_in_order(self.weights * x[:, None, :]).ravel()
+        """(J, N) inputs -> (K, N) outputs: eq. 5, each neuron's transfer function f applied to
+        its weighted input, then Ω."""
+        u = weighted_input(self.weights, x)
         out = np.empty_like(u)
-        chosen, twice_a, s = self.eq9
-        out[chosen] = u.take(chosen) * twice_a + s
-        chosen, gain = self.eq10
-        out[chosen] = 1.0 - np.exp(np.minimum(np.maximum(u.take(chosen) * gain, -_MAX_LOG),
-                                              _MAX_LOG))
-        chosen, high, low = self.eq11
-        v = u.take(chosen)
-        out[chosen] = np.where(v > high, 1.0, (v < low) * -1.0)
-        chosen, a, gain, shift = self.eq12
-        out[chosen] = a * np.tanh(u.take(chosen) * gain + shift)
-        chosen, a, omega, phase, theta = self.eq13
-        out[chosen] = a * np.cos(omega * time_s + phase) + theta
-        return np.minimum(np.maximum(out, -1.0), 1.0, out=out).reshape(self.shape)
+        chosen, *constants = self.eq9
+        out[chosen] = linear(u.take(chosen), *constants)
+        chosen, *constants = self.eq10
+        out[chosen] = power(u.take(chosen), *constants)
+        chosen, *constants = self.eq11
+        out[chosen] = dead_band_step(u.take(chosen), *constants)
+        chosen, *constants = self.eq12
+        out[chosen] = sigmoid(u.take(chosen), *constants)
+        chosen, *constants = self.eq13
+        out[chosen] = clock(time_s, *constants)
+        return clip_output(out).reshape(self.shape)
+
+
+def weighted_input(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Eq. 5's Σ w_i x_i of every neuron (flat, K·N), the weights (J, K, N) already divided by
+    the sum of their magnitudes (§4.2); x is (J, N)."""
+    return sum_in_order(weights * x[:, None, :]).ravel()
+
+
+def linear(u, twice_a, s):
+    """Eq. 9, f(x) = 2xa + s."""
+    return u * twice_a + s
+
+
+def power(u, gain):
+    """Eq. 10, f(x) = 1 - (θ+1)^(2x(a+1)), as 1 - exp(x · gain) with gain = 2(a+1) ln(θ+1)
+    (the base floored, the exponent clipped: see the module's docstring)."""
+    return 1.0 - np.exp(np.minimum(np.maximum(u * gain, -_MAX_LOG), _MAX_LOG))
+
+
+def dead_band_step(u, high, low):
+    """Eq. 11: 1 above s+θ (`high`), -1 below s-θ (`low`), 0 between; the first case wins
+    where they overlap."""
+    return np.where(u > high, 1.0, (u < low) * -1.0)
+
+
+def sigmoid(u, a, gain, shift):
+    """Eq. 12, f(x) = 2a / (1 + 2^-((6+3θ)(x+s))) - a, as a·tanh(gain·x + shift) with
+    gain = (6+3θ) ln2 / 2 and shift = gain·s."""
+    return a * np.tanh(u * gain + shift)
+
+
+def clock(time_s, a, omega, phase, theta):
+    """Eq. 13, f = a cos(0.63 t f + sπ) + θ at simulated time t (`time_s`), omega = 0.63 f
+    CLOCK_SCALE and phase = sπ: the neuron ignores its inputs."""
+    return a * np.cos(omega * time_s + phase) + theta
+
+
+def clip_output(out: np.ndarray) -> np.ndarray:
+    """Eq. 6, Ω: clip to [-1, 1], in place."""
+    return np.minimum(np.maximum(out, -1.0), 1.0, out=out)
 
 
 class Network:

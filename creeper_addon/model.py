@@ -1,4 +1,5 @@
-"""Creeper models: points and lines, the model text format (DESIGN.md §3) and its validation.
+"""Creeper models: points and lines, the model text format (docs/formats.md, The model text
+format) and its validation.
 
 A model is plain data. Points are indexed from 0 in the order they are given; a fixed point has an
 infinite mass. Lines whose length a controller drives are muscles.

@@ -232,7 +232,7 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     if plan.self_contact is not None:
         collide_self(state, pos, new_motion, inv_mass, free, released, released_from,
                      contact_line, contact_u, normal, plan)
-    hits = _collide_terrain(motion, new_motion, free, plan, ground)
+    hits = collide_terrain(motion, new_motion, free, plan, ground)
     if hits is not None:
         idx, at, ground_normal = hits
         new_motion[:, idx] = at
@@ -354,7 +354,7 @@ _LOW, _U_HIGH = np.array(-_EPS), np.array(1.0 + _EPS)
 _NAN, _INF = np.array(np.nan), np.array(np.inf)
 
 
-def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
+def collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
     from `old` to `new`: the flat indices of the points that hit, their new motion (4, H): where
     they hit, at rest, and the ground's unit normals there (2, H); None if none did."""

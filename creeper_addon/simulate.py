@@ -300,7 +300,8 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                         control: ControlParams = ControlParams(),
                         fall_angle: float | None = None,
                         energy_weight: float | None = None) -> dict:
-    """The paper's simulation mode for one individual, as a TRAJ.json dict (DESIGN.md §4).
+    """The paper's simulation mode for one individual, as a TRAJ.json dict (docs/formats.md,
+    TRAJ.json).
 
     "distance" is how far the centre of mass went and "energy" what the network spent, both over
     the whole trial; "fitness" is what evolution would score it with this fall angle and energy

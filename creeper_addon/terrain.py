@@ -1,4 +1,5 @@
-"""Ground for the creatures: a polyline with increasing x (DESIGN.md §4), flat, loaded, or random.
+"""Ground for the creatures: a polyline with increasing x (docs/formats.md, A terrain file),
+flat, loaded, or random.
 
 Random terrain is smooth value noise drawn from a few named parameters and a seed (paper §5.2: "the
 shape of the terrain is parameterized and is randomly generated for each individual").

@@ -1,4 +1,4 @@
-"""The engine's command line (docs/formats.md, Command line), run as a user runs it."""
+"""The engine's command line (docs/formats.md, The command line), run as a user runs it."""
 
 import json
 import os
