@@ -13,8 +13,9 @@ import threading
 
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
+from .evaluation import WorkerError
 from .evolve import (CHECKPOINT_FILE, CheckpointError, Evolution, Stopped, StopSignal,
-                     WorkerError, check_ground, evolve, load_checkpoint)
+                     check_ground, evolve, load_checkpoint)
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .settings import EvolveSettings, SettingsError

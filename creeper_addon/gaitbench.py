@@ -20,7 +20,8 @@ import numpy as np
 
 from .bundled import bundled_model_path, bundled_model_paths
 from .cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, Parser
-from .evolve import CHECKPOINT_FILE, Evaluator, Evolution, WorkerError, default_workers, evolve
+from .evaluation import Evaluator, WorkerError, default_workers
+from .evolve import CHECKPOINT_FILE, Evolution, evolve
 from .model import ModelError, read_model
 from .settings import EvolveSettings
 FRESH_GENERATION = 1 << 40

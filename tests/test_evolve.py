@@ -12,6 +12,7 @@ import zlib
 import numpy as np
 import pytest
 
+from creeper_addon import evaluation
 from creeper_addon import evolve as ev
 from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
 from creeper_addon.genome import load_genome
@@ -102,7 +103,7 @@ def test_bad_settings_are_named(change, message):
 
 
 def test_terrain_seeds_depend_on_seed_generation_and_index_only():
-    seeds = {ev.terrain_seed(s, g, i) for s in (0, 1) for g in (0, 1) for i in (0, 1)}
+    seeds = {evaluation.terrain_seed(s, g, i) for s in (0, 1) for g in (0, 1) for i in (0, 1)}
     assert len(seeds) == 8
 
 
@@ -114,7 +115,7 @@ def test_every_individual_of_every_generation_walks_its_own_ground(worm):
     genes = np.tile(random_genes(np.random.default_rng(1), 1, genome_length(8, 4, 2)), (3, 1))
     # Drawn past the level start of random ground, so that a one-second trial meets bumps.
     ahead = dataclasses.replace(worm, points=worm.points + [5.0, 0.0])
-    evaluator = ev.Evaluator(ahead, small(), 1)
+    evaluator = evaluation.Evaluator(ahead, small(), 1)
     first, second = evaluator.evaluate(genes, 1)[0], evaluator.evaluate(genes, 2)[0]
     assert len(set(first.tolist())) == 3 and not np.array_equal(first, second)
     assert np.array_equal(evaluator.evaluate(genes, 1)[0], first)
@@ -137,7 +138,8 @@ def test_fitness_is_distance_less_weighted_energy_spent_on_changing_outputs(worm
     result = rollout(worm, Recording(), [flat_terrain()] * 2, 2.0)
     expected = np.abs(np.diff(np.array(said), axis=0)).sum(axis=(0, 2))
     assert (expected > 0).all() and result.energy == pytest.approx(expected, rel=1e-12)
-    fitness, distance, energy = ev.Evaluator(worm, small(energy_weight=0.5), 1).evaluate(genes, 0)
+    evaluator = evaluation.Evaluator(worm, small(energy_weight=0.5), 1)
+    fitness, distance, energy = evaluator.evaluate(genes, 0)
     assert (energy > 0).all() and np.array_equal(fitness, distance - 0.5 * energy)
 
 
@@ -219,7 +221,7 @@ def test_output_files_describe_the_run(worm, tmp_path):
     assert best.terrain_params == run.settings.terrain
     assert best.energy_weight == run.settings.energy_weight
     # The champion replays: the same genome on the same terrain walks the same distance.
-    f, _, _ = ev.Evaluator(worm, run.settings, 1).evaluate(np.tile(best.genes, (6, 1)), 2)
+    f, _, _ = evaluation.Evaluator(worm, run.settings, 1).evaluate(np.tile(best.genes, (6, 1)), 2)
     assert f[int(np.argmax(events[-1]["fitness"]))] == best.fitness
     img = read_png((tmp_path / "fitness.png").read_bytes())
     assert img.shape == (400, 640, 4)
@@ -602,8 +604,8 @@ def test_gait_bench_reports_distance_in_body_lengths(worm_file, capsys):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
 def test_gait_bench_reports_a_dead_worker_in_one_line(worm_file, monkeypatch, capsys):
-    from creeper_addon import evolve, gaitbench
-    monkeypatch.setattr(evolve._Task, "evaluate", lambda *args: os._exit(3))
+    from creeper_addon import gaitbench
+    monkeypatch.setattr(evaluation._Task, "evaluate", lambda *args: os._exit(3))
     assert gaitbench.main(["--models", worm_file, "--seeds", "1", "--generations", "1",
                            "--population", "4", "--seconds", "0.5", "--workers", "2",
                            "--no-timing"]) == 1
@@ -648,14 +650,14 @@ def test_a_stop_while_workers_start_leaves_them_to_the_parent(worm, monkeypatch,
     """A forked worker has the parent's stop handler until _worker_init replaces it; a stop to
     the process group in that window must leave it to the parent, as any stop, not make it
     raise the parent's Stopped and print a traceback. The window is widened to half a second."""
-    started = ev._worker_init
+    started = evaluation._worker_init
 
     def slow_init(*args):
         time.sleep(0.5)
         return started(*args)
 
-    monkeypatch.setattr(ev, "_worker_init", slow_init)
-    evaluator = ev.Evaluator(worm, small(), workers=2)
+    monkeypatch.setattr(evaluation, "_worker_init", slow_init)
+    evaluator = evaluation.Evaluator(worm, small(), workers=2)
     workers = list(evaluator.pool.processes)
     try:
         for worker in workers:
@@ -689,7 +691,7 @@ def test_a_stop_that_arrives_while_workers_start_ends_those_started(worm, monkey
     thread.start()
     try:
         with pytest.raises(ev.Stopped) as caught:     # kept: its frames must not keep workers
-            ev.Evaluator(worm, small(), workers=2)
+            evaluation.Evaluator(worm, small(), workers=2)
         assert forked and not any(alive(pid) for pid in forked)
         assert caught.value is not None
     finally:

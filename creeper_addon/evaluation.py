@@ -1,0 +1,235 @@
+"""Fitness (eq. 14) of a population, evaluated in contiguous chunks on worker processes, one
+batched rollout per worker.
+
+Each individual's terrain comes from (seed, generation, index) alone (terrain_seed), so the result
+does not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from .controller import network_for
+from .settings import EvolveSettings
+from .simulate import fitness, rollout, trial_score
+from .terrain import random_terrain
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def terrain_seed(seed: int, generation: int, index: int) -> int:
+    """The terrain of one individual in one generation, independent of how work is split."""
+    return int(np.random.SeedSequence([seed, generation, index]).generate_state(1, np.uint64)[0])
+
+
+class _Task:
+    """What a worker needs to evaluate any chunk: built once per process."""
+
+    def __init__(self, model, settings: EvolveSettings):
+        self.model = model
+        self.settings = settings
+
+    def evaluate(self, genes: np.ndarray, generation: int, first: int):
+        s = self.settings
+        terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
+                    for k in range(len(genes))]
+        result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
+                         s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
+        return trial_score(self.model, result, s.seconds)
+
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+class WorkerError(RuntimeError):
+    """An evaluation worker failed or died (out of memory, say); str() says how. `died`: its
+    process is gone, not an error of its evaluation, so the run can resume from its checkpoint."""
+
+    def __init__(self, message: str, died: bool = False):
+        super().__init__(message)
+        self.died = died
+
+
+def _worker_init(model, settings_dict) -> _Task:
+    # Stops reach the whole process group (Ctrl-C, `timeout`, systemd), or the workers before
+    # the parent (a tree kill): the parent alone handles them and ends the workers (close), as
+    # its death does (_end_with). A worker a stop could end would read as one that died.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)   # see _Workers
+    return _Task(model, EvolveSettings.from_dict(settings_dict))
+
+
+def _worker_main(pipe, parent_ends, parent: int, model, settings_dict) -> None:
+    # A forked worker holds copies of the parent's ends of the pipes made so far: closed, the
+    # parent's death ends every pipe (EOF), so a waiting worker ends with it.
+    for end in parent_ends:
+        end.close()
+    task = _worker_init(model, settings_dict)
+    _end_with(parent)
+    try:
+        while True:
+            pipe.send(_answer(task, pipe.recv()))
+    except (EOFError, OSError):
+        pass                # the parent is gone (killed, say): nobody wants the result
+
+
+def _answer(task: _Task, job) -> tuple:
+    """("done", the job's result), or ("failed", why) for an evaluation that raised (out of
+    memory, say), in a worker or in the main process alike."""
+    try:
+        return "done", task.evaluate(*job)
+    except Exception as e:
+        return "failed", f"{type(e).__name__}: {e}"
+
+
+def _end_with(parent: int) -> None:
+    """A daemon thread that ends this worker as soon as its parent is gone (killed with -9,
+    say), rather than after the chunk it is evaluating, which can take minutes. (On Windows
+    getppid keeps the dead parent's id: there the worker ends at its next read of its pipe.)"""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(0)
+    threading.Thread(target=watch, name="creeper-watch-parent", daemon=True).start()
+
+
+def _lost(process) -> WorkerError:
+    """The error for a worker whose pipe broke: it died (out of memory, or killed alone)."""
+    process.join()
+    return WorkerError(f"an evaluation worker died (exit code {process.exitcode})", died=True)
+
+
+@contextlib.contextmanager
+def _stops_held():
+    """Hold SIGINT and SIGTERM back while workers are forked, and deliver them after.
+
+    Blocked, they cannot reach a forked worker before _worker_init gives it its own handlers
+    (the parent's raises Stopped: a stop in between printed a worker's traceback). Recorded by
+    a handler of their own, they cannot raise in the parent between a fork and the bookkeeping
+    after it either: another thread (--watch-stdin's, say) has them unblocked, and its signal
+    runs the main thread's handler at any moment. A recorded stop is handled on the way out."""
+    held = (signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+            if hasattr(signal, "pthread_sigmask") else None)
+    main = threading.current_thread() is threading.main_thread()
+    arrived = []
+    handlers = {sig: signal.signal(sig, lambda signum, _: arrived.append(signum))
+                for sig in _STOP_SIGNALS} if main else {}
+    try:
+        yield
+    finally:
+        if held is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        for sig in arrived[:1]:
+            if callable(handlers[sig]):
+                handlers[sig](sig, None)
+            else:
+                signal.raise_signal(sig)
+
+
+class _Workers:
+    """Worker processes with a pipe each. multiprocessing.Pool shares one task queue and its
+    lock among its workers: a worker killed while waiting for a task (a stop signal to the
+    whole process group, as `timeout`, systemd or a farm's scheduler send) took the lock with
+    it, and ending the pool hung for ever. Here nothing is shared, so any of them may die."""
+
+    def __init__(self, count: int, model, settings_dict: dict):
+        context = multiprocessing.get_context(
+            "fork" if sys.platform.startswith("linux") else "spawn")
+        self.processes, self.pipes = [], []
+        try:
+            with _stops_held():
+                for _ in range(count):
+                    mine, theirs = context.Pipe()
+                    process = context.Process(target=_worker_main, daemon=True,
+                                              args=(theirs, [*self.pipes, mine], os.getpid(),
+                                                    model, settings_dict))
+                    process.start()
+                    theirs.close()
+                    self.processes.append(process)
+                    self.pipes.append(mine)
+        except BaseException as e:
+            self.close()
+            if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
+                # Fork out of memory, say: not the user's input. (A closed stdout stops.)
+                message = f"cannot start the evaluation workers: {e.strerror or e}"
+                raise WorkerError(message) from None
+            raise
+
+    def map(self, jobs: list) -> list:
+        """One job per worker, their answers (see _answer) in order."""
+        for pipe, process, job in zip(self.pipes, self.processes, jobs):
+            try:
+                pipe.send(job)
+            except OSError:
+                raise _lost(process) from None
+        answers = []
+        for pipe, process in zip(self.pipes[:len(jobs)], self.processes):
+            try:
+                answers.append(pipe.recv())
+            except (EOFError, OSError):
+                raise _lost(process) from None
+        return answers
+
+    def close(self) -> None:
+        for process in self.processes:
+            if process.is_alive():
+                process.kill()
+        for process, pipe in zip(self.processes, self.pipes):
+            process.join()
+            pipe.close()
+        self.processes, self.pipes = [], []
+
+
+class Evaluator:
+    """Fitness (eq. 14) of a population: contiguous chunks, one batched rollout per worker."""
+
+    def __init__(self, model, settings: EvolveSettings, workers: int | None = None):
+        self.task = _Task(model, settings)
+        self.workers = max(1, min(workers or default_workers(), settings.population))
+        self.pool = (_Workers(self.workers, model, settings.to_dict()) if self.workers > 1
+                     else None)
+
+    def evaluate(self, genes: np.ndarray, generation: int):
+        """(fitness, distance, energy), each (N,)."""
+        chunks = np.array_split(np.arange(len(genes)), self.workers)
+        jobs = [(genes[c], generation, int(c[0])) for c in chunks if len(c)]
+        if self.pool is None:
+            answers = [_answer(self.task, job) for job in jobs]
+        else:
+            answers = self.pool.map(jobs)
+        failed = [value for outcome, value in answers if outcome == "failed"]
+        if failed:
+            where = "worker " if self.pool is not None else ""
+            raise WorkerError(f"an evaluation {where}failed: {failed[0]}")
+        parts = [value for _, value in answers]
+        distance = np.concatenate([p[0] for p in parts])
+        energy = np.concatenate([p[1] for p in parts])
+        return fitness(distance, energy, self.task.settings.energy_weight), distance, energy
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
