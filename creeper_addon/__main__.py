@@ -1,8 +1,7 @@
 import signal
 import sys
 
-EXIT_BAD_INPUT, EXIT_STOPPED = 2, 130
-"""As cli_common names them: this module cannot import it before it knows numpy is there."""
+from .exit_codes import EXIT_BAD_INPUT, EXIT_STOPPED
 
 
 def _stopped(*_args):

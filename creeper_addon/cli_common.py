@@ -1,8 +1,7 @@
 """The parts every command of `python -m creeper_addon` shares (docs/formats.md, The command
 line): the exit codes, the parser, the argument types and the one-line error messages.
 
-Exit codes: EXIT_OK done, EXIT_FAILED failed (out of memory, say), EXIT_BAD_INPUT bad input (a
-one-line message on stderr, never a traceback), EXIT_STOPPED stopped.
+The exit codes (exit_codes.py) are EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT and EXIT_STOPPED.
 """
 
 from __future__ import annotations
@@ -13,10 +12,13 @@ import math
 import os
 import sys
 
+from .exit_codes import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED
 from .fileio import atomic_target
 from .model import ModelError, read_model
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 1, 2, 130
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "EXIT_STOPPED", "BadInput", "Parser",
+           "check_writable", "finite", "format_clock", "load_model", "print_error_event",
+           "silence_stdout", "whole"]
 
 
 class BadInput(Exception):
