@@ -8,22 +8,17 @@ import bpy
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon.bundled import MODELS_DIR, bundled_model_paths
 from . import mesh_model
 from .checks import creature_poll, value_or_report
 from .muscle_view import ensure_muscle_view
 
-MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 EXTENSION = ".txt"
 
 
 def bundled_models() -> list[tuple[str, str]]:
     """(stem, path) of every bundled creature, read from the folder each time it is asked."""
-    try:
-        names = sorted(os.listdir(MODELS_DIR))
-    except OSError:
-        return []
-    return [(n[:-len(EXTENSION)], os.path.join(MODELS_DIR, n)) for n in names
-            if n.endswith(EXTENSION)]
+    return [(os.path.basename(p)[:-len(EXTENSION)], p) for p in bundled_model_paths()]
 
 
 def add_creature(context, model, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
