@@ -1,4 +1,5 @@
-"""Creeper models: points and lines, the model text format (DESIGN.md §3) and its validation.
+"""Creeper models: points and lines, the model text format (docs/formats.md, The model text
+format) and its validation.
 
 A model is plain data. Points are indexed from 0 in the order they are given; a fixed point has an
 infinite mass. Lines whose length a controller drives are muscles.
@@ -12,6 +13,8 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .fileio import write_text_atomic
 
 DEFAULT_MASS = 1.0
 DEFAULT_RIGIDITY = 0.5
@@ -214,7 +217,6 @@ def format_model(model: Model) -> str:
 
 
 def write_model(model: Model, path) -> None:
-    from .fileio import write_text_atomic
     write_text_atomic(path, format_model(model))
 
 
