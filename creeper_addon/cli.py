@@ -11,12 +11,12 @@ import argparse
 import signal
 import sys
 
-from . import cmd_bench, cmd_evolve, cmd_simulate, cmd_validate, gaitbench
+from . import cmd_bench, cmd_cycle, cmd_evolve, cmd_simulate, cmd_validate, gaitbench
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_STOPPED, BadInput, Parser,
                          print_error_event, silence_stdout)
 
 COMMANDS = {"validate": cmd_validate, "simulate": cmd_simulate, "evolve": cmd_evolve,
-            "bench": cmd_bench}
+            "cycle": cmd_cycle, "bench": cmd_bench}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .evolve import DEFAULT_FALL_ANGLE
+from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout

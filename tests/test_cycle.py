@@ -11,9 +11,10 @@ import pytest
 
 from creeper_addon import cycle as cy
 from creeper_addon import stride as st
-from creeper_addon.controller import network_for, random_genes, genome_length, n_inputs
-from creeper_addon.evolve import MUSCLE_MAX_DELTA, EvolveSettings, Run, evolve
+from creeper_addon.evolve import Evolution, evolve
 from creeper_addon.model import parse_model, read_model
+from creeper_addon.replay import random_network
+from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings
 from creeper_addon.simulate import ControlParams
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -254,8 +255,7 @@ def test_a_creature_that_falls_over_is_refused():
 
 def test_a_random_network_that_only_twitches_is_refused():
     model = quadruped()
-    length = genome_length(n_inputs(model), 8, model.n_muscles)
-    network = network_for(model, random_genes(np.random.default_rng(7), 1, length), 8)
+    network = random_network(model, seed=7)
     rec = cy.record(model, network, control=ControlParams(max_delta=MUSCLE_MAX_DELTA),
                     warmup_s=2.0, seconds=6.0)
     with pytest.raises(cy.CycleError, match="twitches in place") as e:
@@ -272,7 +272,7 @@ CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))
 def short_champion(model):
     """A short evolution's champion: a few seconds of CPU, trials of 6 s."""
     settings = EvolveSettings(population=8, generations=4, seconds=6.0, seed=1, workers=1)
-    return evolve(Run.start(model, settings), workers=1).best_genome()
+    return evolve(Evolution.start(model, settings), workers=1).best_genome()
 
 
 @pytest.mark.parametrize("path", CREATURES, ids=lambda p: os.path.basename(p)[:-4])
