@@ -4,8 +4,9 @@ For each creature in models/ and each seed, evolve with the default settings, th
 champion of the last generation walk on fresh random terrain (never used in training) and report
 the centre of mass distance in metres and in body lengths, credited as evolution credits it (a
 creature that falls counts the share of the trial before its fall; see EvolveSettings.fall_angle).
-Then time a paper-scale run (population 100, 30 s, 150 generations, the biped) and report
-generations per minute.
+Each champion's walk cycle on flat ground (cycle.py: period, stride, speed and the closure error
+before closing) goes into the table too, or the reason it has none. Then time a paper-scale run
+(population 100, 30 s, 150 generations, the biped) and report generations per minute.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from .bundled import bundled_model_path, bundled_model_paths
 from .cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, Parser
+from .cycle import CycleError, walk_cycle
 from .evaluation import Evaluator, WorkerError, default_workers
 from .evolve import CHECKPOINT_FILE, Evolution, evolve
 from .model import ModelError, read_model
@@ -37,6 +39,19 @@ def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS) -> np.ndarray:
     _, distance, _ = Evaluator(run.model, run.settings, workers=1).evaluate(genes,
                                                                              FRESH_GENERATION)
     return distance
+
+
+CYCLE_FIGURES = ("period_s", "stride_m", "speed_m_s", "closure_error_pct")
+
+
+def cycle_figures(model, genome) -> dict:
+    """The genome's walk cycle (one stride, cycle.walk_cycle's defaults) as a row's figures;
+    None each, and the reason in "cycle_refused", for a gait that has none."""
+    try:
+        cycle = walk_cycle(model, genome)
+    except CycleError as e:
+        return {**dict.fromkeys(CYCLE_FIGURES), "cycle_refused": str(e)}
+    return {**{k: getattr(cycle, k) for k in CYCLE_FIGURES}, "cycle_refused": None}
 
 
 def _parser():
@@ -114,7 +129,7 @@ def _measure(args, models, base: EvolveSettings, workers: int):
                    "body_lengths": float(walked.mean() / model.body_length),
                    "best_first": float(history[0].max()), "mean_first": float(history[0].mean()),
                    "best_last": float(history[-1].max()), "mean_last": float(history[-1].mean()),
-                   "minutes": (time.monotonic() - started) / 60}
+                   **cycle_figures(model, run.best_genome()), "minutes": (time.monotonic() - started) / 60}
             rows.append(row)
             print(_row_text(row), file=sys.stderr, flush=True)
 
@@ -151,25 +166,42 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
                 raise ValueError(f"{folder} already holds a run; choose another --out")
 
 
+def _cycle_text(row) -> str:
+    """The row's walk cycle: period s, stride m, speed m/s, closure error %; or "no cycle"."""
+    if row["cycle_refused"] is not None:
+        return f"{'no cycle':>30}"
+    return (f"{row['period_s']:7.3f} {row['stride_m']:7.3f} {row['speed_m_s']:6.3f} "
+            f"{row['closure_error_pct']:8.2f}")
+
+
 def _row_text(row) -> str:
+    cycle = (f"no walk cycle ({row['cycle_refused']})" if row["cycle_refused"] is not None else
+             f"walk cycle {row['period_s']:.3f} s, {row['stride_m']:.3f} m, "
+             f"{row['speed_m_s']:.3f} m/s, closure error {row['closure_error_pct']:.2f}%")
     return (f"{row['model']:<10} seed {row['seed']}: {row['distance']:6.2f} m = "
             f"{row['body_lengths']:5.1f} body lengths (min {row['distance_min']:.2f} m); "
             f"best fitness {row['best_first']:.2f} -> {row['best_last']:.2f}, mean "
-            f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {row['minutes']:.1f} min")
+            f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {cycle}; "
+            f"{row['minutes']:.1f} min")
 
 
 def _table(rows, generations, population, seconds) -> str:
     lines = [f"Centre-of-mass distance in {seconds:g} s on {FRESH_TERRAINS} fresh random terrains "
-             f"(mean) by the champion after {generations} generations of {population}",
+             f"(mean) by the champion after {generations} generations of {population}, and its "
+             "walk cycle on flat ground (period, stride, speed, closure error before closing)",
              f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
-             f"{'best fitness':>13} {'mean fitness':>13}  >= {TARGET_BODY_LENGTHS:g} BL"]
+             f"{'best fitness':>13} {'mean fitness':>13}  >= {TARGET_BODY_LENGTHS:g} BL "
+             f"{'period s':>8} {'stride m':>7} {'m/s':>6} {'closure %':>8}"]
     for r in rows:
         lines.append(f"{r['model']:<10} {r['seed']:>4} {r['distance']:7.2f} "
                      f"{r['body_lengths']:12.1f} {r['best_last']:13.2f} {r['mean_last']:13.2f}  "
-                     f"{'yes' if r['body_lengths'] >= TARGET_BODY_LENGTHS else 'no'}")
+                     f"{'yes' if r['body_lengths'] >= TARGET_BODY_LENGTHS else 'no':>8} "
+                     f"{_cycle_text(r)}")
     for name in dict.fromkeys(r["model"] for r in rows):
         mine = [r for r in rows if r["model"] == name]
         ok = sum(r["body_lengths"] >= TARGET_BODY_LENGTHS for r in mine)
         lines.append(f"{name}: {ok} of {len(mine)} seeds walk >= {TARGET_BODY_LENGTHS:g} body "
                      f"lengths (body length {mine[0]['body_length']:.2f} m)")
+    lines += [f"no walk cycle for {r['model']} seed {r['seed']}: {r['cycle_refused']}"
+              for r in rows if r["cycle_refused"] is not None]
     return "\n".join(lines)

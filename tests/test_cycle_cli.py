@@ -12,7 +12,7 @@ import pytest
 
 from creeper_addon.controller import CLOCK_SCALE, N_FUNCTIONS, N_PARAMS, n_inputs
 from creeper_addon.codes import encode
-from creeper_addon.genome import make_genome, save_genome
+from creeper_addon.genome import load_genome, make_genome, save_genome
 from creeper_addon.model import read_model
 from creeper_addon.settings import EvolveSettings
 
@@ -107,3 +107,28 @@ def test_cycle_refuses_a_genome_of_another_creature_before_simulating(walking):
 def test_cycle_refuses_an_out_it_cannot_write_before_simulating(tmp_path, walking):
     r = run("cycle", QUADRUPED, "--genome", walking, "--out", tmp_path / "no" / "cycle.json")
     assert r.returncode == 2 and "cannot write cycle" in r.stderr
+
+
+def test_the_gait_bench_tabulates_each_champions_walk_cycle(walking, tmp_path, capsys):
+    from creeper_addon import gaitbench
+    model = read_model(QUADRUPED)[0]
+    looped = gaitbench.cycle_figures(model, load_genome(walking, model))
+    assert looped["cycle_refused"] is None
+    assert looped["period_s"] == pytest.approx(0.8, abs=1 / 30)
+    assert looped["speed_m_s"] == pytest.approx(looped["stride_m"] / looped["period_s"])
+    assert 0 <= looped["closure_error_pct"] <= 10
+    # A real bench run: a two-generation champion of a worm has no stride, and says why.
+    worm = tmp_path / "worm.txt"
+    worm.write_text("name worm\npoint 0 0\npoint 0.3 0.15\npoint 0.6 0\npoint 0.3 0.4\n"
+                    "line 0 1\nline 1 2\nline 1 3\nmuscle 0 3\nmuscle 2 3\n")
+    assert gaitbench.main(["--models", str(worm), "--seeds", "1", "--generations", "2",
+                           "--population", "4", "--seconds", "4", "--workers", "1",
+                           "--no-timing", "--json"]) == 0
+    row, = json.loads(capsys.readouterr().out)["runs"]
+    assert row["period_s"] is None and "worm" in row["cycle_refused"]
+    assert "\n" not in row["cycle_refused"]
+    table = gaitbench._table([{**row, **looped}, row], 2, 4, 4.0)
+    assert "period s stride m    m/s closure %" in table
+    assert (f"{looped['period_s']:7.3f} {looped['stride_m']:7.3f} {looped['speed_m_s']:6.3f} "
+            f"{looped['closure_error_pct']:8.2f}") in table
+    assert f"no walk cycle for worm seed 1: {row['cycle_refused']}" in table
