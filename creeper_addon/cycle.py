@@ -156,9 +156,10 @@ def record(model: Model, controller, physics: PhysicsParams = PhysicsParams(),
 
 
 def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
-              strides: int = 1) -> Cycle:
+              strides: int = 1, match_pct: float = math.nan) -> Cycle:
     """The loop of `lag` steps from step `start`, sampled at `fps` (frame_count = lag·dt·fps
-    rounded), root split off and closed (see the module's docstring).
+    rounded), root split off and closed (see the module's docstring); `match_pct` is the
+    recording's, from its pose distance.
 
     The closing ramp: point k's mismatch Δk = pose(end) - pose(start) is taken off in proportion
     to the time point k has spent off the ground so far, so it moves only while it is in the air
@@ -180,7 +181,7 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
 
     held = held_steps(rec)
     air = np.concatenate([np.zeros((1, model.n_points)), np.cumsum(~held, axis=0)])
-    flown = at_steps(air, u[1:-1]) - at_steps(air, u[1])                      # (F, P) steps in the air
+    flown = at_steps(air, u[1:-1]) - at_steps(air, u[1])          # (F, P) steps in the air
     total = flown[-1]
     even = np.arange(frames_n + 1)[:, None] / frames_n
     ramp = np.where(total > 0, flown / np.where(total > 0, total, 1.0), even)
@@ -193,17 +194,17 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
                   period_s=lag * rec.dt / strides, period_frames=lag * rec.dt * fps / strides,
                   stride_m=travel / strides, speed_m_s=travel / (lag * rec.dt),
                   closure_error_pct=100 * float(np.hypot(*mismatch.T).max()) / model.body_length,
-                  match_pct=math.nan, slide_mm=0.0,
+                  match_pct=match_pct, slide_mm=0.0,
                   start_time=rec.start_time + start * rec.dt, body_length=model.body_length,
                   frames=closed, root=root, touch=rec.touch[nearest], planted=planted)
-    cycle.slide_mm = 1000 * planted_slide(cycle.with_root(), planted)
+    cycle.slide_mm = 1000 * float(planted_slide(cycle.with_root(), planted).max())
     return cycle
 
 
-def planted_slide(world: np.ndarray, planted: np.ndarray) -> float:
-    """Metres: the furthest any point moves from where it was at the start of a run of frames in
-    which it is planted; world (F, P, 2), planted (F, P) bool."""
-    worst = 0.0
+def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
+    """(P,) metres: the furthest each point moves from where it was at the start of a run of
+    frames in which it is planted; world (F, P, 2), planted (F, P) bool."""
+    worst = np.zeros(planted.shape[1])
     for k in range(planted.shape[1]):
         run_start = None
         for f in range(len(planted)):
@@ -212,7 +213,7 @@ def planted_slide(world: np.ndarray, planted: np.ndarray) -> float:
                 continue
             if run_start is None:
                 run_start = f
-            worst = max(worst, float(np.hypot(*(world[f, k] - world[run_start, k]))))
+            worst[k] = max(worst[k], np.hypot(*(world[f, k] - world[run_start, k])))
     return worst
 
 
@@ -255,15 +256,15 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     if start < 0:
         raise CycleError(f"{name} twitches in place: at most {most / strides:.4f} m per stride "
                          f"of {period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.4f} m)")
-    cycle = cut_cycle(model, rec, start, lag, fps, strides)
-    cycle.match_pct = 100 * match
+    cycle = cut_cycle(model, rec, start, lag, fps, strides, 100 * match)
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "
                          f"would jump by {cycle.closure_error_pct:.1f}% of body length at its "
                          f"seam; a loop needs at most {MAX_CLOSURE_PCT:g}%)")
     if cycle.slide_mm > MAX_SLIDE_MM:
-        dragged = np.flatnonzero(cycle.planted.all(axis=0))
+        slide = planted_slide(cycle.with_root(), cycle.planted)
+        dragged = np.flatnonzero(1000 * slide > MAX_SLIDE_MM)
         raise CycleError(f"{name}: point {', '.join(map(str, dragged))} stays on the ground "
                          f"through the whole stride of {cycle.period_s:.2f} s, so the loop would "
                          f"drag it {cycle.slide_mm:.1f} mm (a planted point may slide "

@@ -129,7 +129,8 @@ def _measure(args, models, base: EvolveSettings, workers: int):
                    "body_lengths": float(walked.mean() / model.body_length),
                    "best_first": float(history[0].max()), "mean_first": float(history[0].mean()),
                    "best_last": float(history[-1].max()), "mean_last": float(history[-1].mean()),
-                   **cycle_figures(model, run.best_genome()), "minutes": (time.monotonic() - started) / 60}
+                   "minutes": (time.monotonic() - started) / 60,
+                   **cycle_figures(model, run.best_genome())}
             rows.append(row)
             print(_row_text(row), file=sys.stderr, flush=True)
 

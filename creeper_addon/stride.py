@@ -21,6 +21,9 @@ TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
 """Velocities enter the match cost times this: a mismatch of 1 m/s weighs like 0.1 m."""
+HELD_TOLERANCE_M = 1e-9
+"""metres a touching point may move in one step and still count as held (rounding)."""
+
 
 class Recording(NamedTuple):
     """A steady run on flat ground, one frame per physics step."""
@@ -126,11 +129,11 @@ def in_place_pose(model: Model, positions) -> np.ndarray:
 
 def best_start(model: Model, rec: Recording, lag: float, window: int,
                min_travel: float) -> tuple[int, np.ndarray, float]:
-    """(s, cost): the step s whose frames s-window..s+window best match those `lag` steps later
-    (mean over the window of the squared in-place pose difference, the velocity difference times
-    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
-    loop carries the creature at least MIN_STRIDE_SHARE body lengths; cost[s] for every s
-    (inf where not a candidate)."""
+    """(s, cost, most): the step s whose frames s-window..s+window best match those `lag` steps
+    later (mean over the window of the squared in-place pose difference, the velocity difference
+    times VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts
+    whose loop carries the creature at least `min_travel` metres, forward or back (s = -1 if
+    none does); cost[s] for every s (inf where not a candidate); the most any loop travels."""
     scale = model.body_length
     pose = in_place_pose(model, rec.positions) / scale
     velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
@@ -149,10 +152,6 @@ def best_start(model: Model, rec: Recording, lag: float, window: int,
     travel = np.abs(at_steps(com_x, starts + lag) - com_x[starts])
     cost[starts[travel < min_travel]] = np.inf
     return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost, float(travel.max())
-
-
-HELD_TOLERANCE_M = 1e-9
-"""metres a touching point may move in one step and still count as held (rounding)."""
 
 
 def first_fall(model: Model, positions, touch, fall_angle: float) -> int | None:
