@@ -74,6 +74,7 @@ def assert_loop(cycle, model):
     scale = model.body_length
     assert np.abs(cycle.frames[-1] - cycle.frames[0]).max() <= 1e-6 * scale
     world = cycle.with_root()
+    assert not (cycle.planted & ~cycle.touch).any()
     for k in range(model.n_points):
         for f in range(cycle.frame_count):
             if cycle.planted[f, k] and cycle.planted[f + 1, k]:
@@ -93,6 +94,7 @@ def test_a_hand_made_walk_gives_its_period_stride_and_speed(walker):
     assert cycle.speed_m_s == pytest.approx(0.3 / 0.9, rel=1e-2)
     assert cycle.closure_error_pct < 0.1
     assert cycle.frame_count == 27
+    assert cycle.planted[:, 2:].any(axis=0).all() and not cycle.planted[:, :2].any()
     assert_loop(cycle, walker)
 
 
