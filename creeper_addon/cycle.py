@@ -251,7 +251,9 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     window = int(round(WINDOW_S / dt))
     if 2 * lag + 2 * window > len(rec.positions) - 1:
         raise CycleError(f"{name}: the recording of {rec.seconds:g} s is shorter than two "
-                         f"cycles of {strides} x {period * dt:.2f} s: record longer")
+                         f"cycles of {strides} x {period * dt:.2f} s (best match "
+                         f"{period * dt:.2f} s apart, {100 * match:.1f}% of body length): "
+                         "record longer")
     start, _, most = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
     if start < 0:
         raise CycleError(f"{name} twitches in place: at most {most / strides:.4f} m per stride "

@@ -148,6 +148,13 @@ def test_a_recording_shorter_than_two_periods_is_refused(walker):
     assert "\n" not in str(e.value)
 
 
+def test_more_strides_than_half_the_recording_holds_are_refused_with_the_period_found(walker):
+    with pytest.raises(cy.CycleError, match=r"shorter than two cycles of 5 x 0.90 s \(best "
+                                            r"match 0.90 s apart") as e:
+        cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=8.0), strides=5)
+    assert "\n" not in str(e.value)
+
+
 def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
     rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)
     rng = np.random.default_rng(3)
