@@ -242,9 +242,11 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     period = find_period(distance, min_lag)
     if period is None:
         best = min_lag + int(np.argmin(distance[min_lag:]))
+        com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
         raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
                          f"recording (best match {best * dt:.2f} s apart, "
-                         f"{100 * distance[best]:.1f}% of body length): the trajectory is "
+                         f"{100 * distance[best]:.1f}% of body length; it travels "
+                         f"{com_x[1] - com_x[0]:+.3f} m in {rec.seconds:g} s): the trajectory is "
                          "shorter than two periods, or the gait has none")
     match = float(np.interp(period, np.arange(len(distance)), distance))
     lag = strides * period
