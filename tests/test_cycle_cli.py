@@ -81,6 +81,7 @@ def test_cycle_strides_and_fps_set_the_loops_length(tmp_path, walking):
     (["--seconds", "0.3"], "shorter than two"),
     (["--strides", "0"], "strides must be a whole number from 1"),
     (["--warmup", "-1"], "warm-up must be a number >= 0"),
+    (["--warmup", "30"], "evolved in trials of 30 s, no longer than the warm-up of 30 s"),
 ])
 def test_cycle_refuses_in_one_line_and_writes_nothing(tmp_path, walking, args, message):
     out = tmp_path / "cycle.json"
