@@ -16,10 +16,12 @@ import time
 import bpy
 import numpy as np
 
+from ..creeper_addon.bake_cycle import cycle_figures, loop_frames
 from ..creeper_addon.bake_ground import cross_section, upper_envelope
 from ..creeper_addon.bake_space import in_scene_units
 from ..creeper_addon.controller import (DEFAULT_HIDDEN, genome_length, n_inputs, n_outputs,
                                         network_for, random_genes)
+from ..creeper_addon.cycle import CycleError, walk_cycle
 from ..creeper_addon.genome import GenomeError, genome_from_dict
 from ..creeper_addon.simulate import ControlParams, PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
@@ -30,6 +32,12 @@ from .bake_record import bake_ids, replace_bake
 from .checks import creature_poll, report_warnings
 from .mesh_model import (MeshModelError, decimal, mesh_terms, metres_per_unit,
                          model_from_object)
+
+
+CYCLE_START = 1
+"""the frame a walk cycle's loop starts on (its keys run CYCLE_START ... CYCLE_START + N)."""
+CYCLE_GROUND_S = 10.0
+"""seconds of a walk cycle's travel the bake's ground reaches along."""
 
 
 class BakeError(Exception):
@@ -148,14 +156,27 @@ def bake_span(settings, scene) -> tuple[int, int, float]:
     return start, count, fps
 
 
+def _check_settings(creature, physics, control) -> None:
+    try:
+        physics.check()
+        control.check()
+    except ValueError as e:
+        raise BakeError(f"{creature.name}'s stored settings: {e}") from None
+
+
+def creature_model(creature):
+    """The engine's model of `creature` and its warnings, or BakeError."""
+    try:
+        return model_from_object(creature)
+    except MeshModelError as e:
+        raise BakeError(str(e)) from None
+
+
 def replay(creature, settings, depsgraph, random_seed=None) -> dict:
     """What the engine needs to run the creature on its chosen ground: its model, a controller
     (the stored best genome, or with `random_seed` a random network as `simulate --seed` makes),
     the terrain and the physics and control settings. Reads the scene, changes nothing."""
-    try:
-        model, warnings = model_from_object(creature)
-    except MeshModelError as e:
-        raise BakeError(str(e)) from None
+    model, warnings = creature_model(creature)
     if random_seed is None:
         genome = stored_genome(creature, model)
         controller, warnings = genome.controller(1), genome.warnings + warnings
@@ -165,11 +186,7 @@ def replay(creature, settings, depsgraph, random_seed=None) -> dict:
         length = genome_length(n_inputs(model), DEFAULT_HIDDEN, n_outputs(model))
         controller = network_for(model, random_genes(rng, 1, length), DEFAULT_HIDDEN)
         physics, control, terrain_params = PhysicsParams(), ControlParams(), TerrainParams()
-    try:
-        physics.check()
-        control.check()
-    except ValueError as e:
-        raise BakeError(f"{creature.name}'s stored settings: {e}") from None
+    _check_settings(creature, physics, control)
     terrain = bake_terrain(settings, terrain_params, creature, model, depsgraph)
     warnings = warnings + settings_warnings(
         creature, terrain_params if settings.ground == 'SEED' else None, physics,
@@ -199,6 +216,30 @@ def simulate(creature, settings, scene, depsgraph) -> dict:
     return baked
 
 
+def simulate_cycle(creature, settings, scene) -> dict:
+    """The walk cycle of the creature's best genome on flat ground at the scene's frame rate
+    (cycle.walk_cycle), as a bake: frames (F, P, 2) as seen, its loop (bake_cycle.LoopFrames),
+    all in Blender units; BakeError with the engine's message for a gait with no cycle."""
+    model, warnings = creature_model(creature)
+    genome = stored_genome(creature, model)
+    _check_settings(creature, genome.physics, genome.control)
+    fps = scene.render.fps / scene.render.fps_base
+    try:
+        cycle = walk_cycle(model, genome, strides=settings.strides, fps=fps)
+    except CycleError as e:
+        raise BakeError(str(e)) from None
+    unit = metres_per_unit()
+    loop = loop_frames(cycle, unit, settings.in_place)
+    model, frames, terrain = in_scene_units(
+        model, cycle.frames if settings.in_place else cycle.with_root(),
+        flat_terrain(model).points, unit)
+    warnings = genome.warnings + warnings + settings_warnings(
+        creature, None, genome.physics, "the settings its gait was evolved with")
+    return {"model": model, "warnings": warnings, "start": CYCLE_START, "fps": fps,
+            "frames": frames, "loop": loop, "cycle": cycle, "ground_s": CYCLE_GROUND_S,
+            "terrain_points": terrain, "distance": cycle.strides * cycle.stride_m}
+
+
 def bake(context, creature, settings) -> dict:
     """Simulate and build the bake of `creature`, then replace its previous bake with it;
     raises BakeError before changing anything, and a bake that fails on the way leaves the
@@ -209,7 +250,10 @@ def bake(context, creature, settings) -> dict:
                         f"{creature.name}'s last bake, which baking again removes: duplicate it "
                         "(Shift+D) to keep it as a ground of your own")
     began = time.perf_counter()
-    baked = simulate(creature, settings, context.scene, context.evaluated_depsgraph_get())
+    if settings.mode == 'CYCLE':
+        baked = simulate_cycle(creature, settings, context.scene)
+    else:
+        baked = simulate(creature, settings, context.scene, context.evaluated_depsgraph_get())
     simulated = time.perf_counter()
     if context.mode != 'OBJECT':
         bpy.ops.object.mode_set(mode='OBJECT')
@@ -230,7 +274,11 @@ def bake(context, creature, settings) -> dict:
         settings.replaced_camera = scene.camera.name if scene.camera is not None else ""
         scene.camera = camera
     start, count = baked["start"], len(baked["frames"])
-    scene.frame_start, scene.frame_end = start, start + count - 1
+    # A loop's last frame is its first again: the scene plays the frames before it, seamlessly.
+    scene.frame_start, scene.frame_end = start, start + count - (2 if "loop" in baked else 1)
+    figures = cycle_figures(baked["cycle"]) if "cycle" in baked else {"cycle_frames": 0}
+    for name, value in figures.items():
+        setattr(settings, name, value)
     scene.frame_set(start)
     _reselect(view_layer, selected + [creature.name], creature)
     baked["seconds"] = {"simulate": simulated - began, "build": time.perf_counter() - simulated}
@@ -265,6 +313,14 @@ class CREEPER_OT_bake(bpy.types.Operator):
             return {'CANCELLED'}
         report_warnings(self, baked["warnings"])
         count = len(baked["frames"])
+        if "cycle" in baked:
+            cycle = baked["cycle"]
+            self.report({'INFO'}, (
+                f"Baked {creature.name} Walk: frames {baked['start']}-{baked['start'] + count - 1}"
+                f", period {cycle.period_s:.3f} s, stride {cycle.stride_m:.3f} m, speed "
+                f"{cycle.speed_m_s:.3f} m/s, closure error {cycle.closure_error_pct:.2f}% of body "
+                f"length (simulated in {baked['seconds']['simulate']:.1f} s)"))
+            return {'FINISHED'}
         self.report({'INFO'}, (
             f"Baked {creature.name}: frames {baked['start']}-{baked['start'] + count - 1}, "
             f"{baked['distance']:.2f} m forward (simulated in "

@@ -10,9 +10,12 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from ..creeper_addon.bake_camera import follow_camera, sun_location
+from ..creeper_addon.bake_cycle import (ROOT_BONE, forward_channel, loop_camera_path,
+                                        root_bone_ends, root_location)
 from ..creeper_addon.bake_ground import ground_strip
 from ..creeper_addon.bake_rig import bone_names, bone_pose, vertex_owners
 from ..creeper_addon.bake_space import creature_size, to_local
+from .bake_loop import make_loop, push_to_nla
 from .bake_record import tag
 from .keyframes import fcurves_for, key_channels
 from .mesh_model import BAKE_MODIFIER as MODIFIER, metres_per_unit
@@ -20,16 +23,24 @@ from .node_tubes import geometry_tree, muscle_flag, tubes_along_edges
 
 
 def build(context, creature, settings, baked):
-    """Every object of the bake, beside the creature's previous bake: (rig, camera or None)."""
+    """Every object of the bake, beside the creature's previous bake: (rig, camera or None).
+    A walk cycle's bake (baked["loop"], bake_cycle.LoopFrames; its frames as seen are
+    baked["frames"]) has a looping rig, a camera that walks on with it, and flat ground for the
+    travel of baked["ground_s"] seconds."""
     model, frames, start, fps = baked["model"], baked["frames"], baked["start"], baked["fps"]
+    loop = baked.get("loop")
     size = creature_size(model, metres_per_unit())
-    rig = build_rig(creature, model, frames, start)
-    if settings.ground != 'OBJECT':
+    rig = build_rig(creature, model, frames, start, loop, size)
+    if loop is not None or settings.ground != 'OBJECT':
         reach = (3.0 if settings.camera else 1.0) * size
+        travel = 0.0 if loop is None else (
+            baked["ground_s"] * fps / (len(frames) - 1) * loop.root[-1, 0])
         build_ground(creature, baked["terrain_points"],
-                     (frames[..., 0].min() - reach, frames[..., 0].max() + reach), size)
+                     (frames[..., 0].min() + min(travel, 0.0) - reach,
+                      frames[..., 0].max() + max(travel, 0.0) + reach), size)
     build_body(creature, rig, 0.02 * size)
-    camera = build_camera(context, creature, frames, fps, start, size) if settings.camera else None
+    camera = (build_camera(context, creature, frames, fps, start, size, loop)
+              if settings.camera else None)
     if settings.light:
         build_light(creature, frames, size)
     return rig, camera
@@ -57,8 +68,11 @@ def _object(creature, name, data):
     return _link(tag(bpy.data.objects.new(f"{creature.name} {name}", data), creature), creature)
 
 
-def build_rig(creature, model, frames, start):
-    """The armature, keyed on every frame (bind_rig binds the creature to it)."""
+def build_rig(creature, model, frames, start, loop=None, size=1.0):
+    """The armature, keyed on every frame (bind_rig binds the creature to it). With `loop` (a
+    walk cycle's bake_cycle.LoopFrames), its line bones are children of a root bone carrying the
+    loop's root motion (none in place) and keyed with its in-place frames, and the action loops
+    (bake_loop)."""
     names = bone_names(model)
     data = tag(bpy.data.armatures.new(f"{creature.name} Gait"), creature)
     data.display_type = 'STICK'
@@ -73,16 +87,23 @@ def build_rig(creature, model, frames, start):
     with bpy.context.temp_override(active_object=rig, object=rig):
         bpy.ops.object.mode_set(mode='EDIT')
         try:
+            root = None
+            if loop is not None:
+                root = data.edit_bones.new(ROOT_BONE)
+                root.head, root.tail = root_bone_ends(size)
+                root.align_roll((0.0, -1.0, 0.0))
+                root.use_deform = False
             for name, (i, j) in zip(names, model.lines.tolist()):
                 bone = data.edit_bones.new(name)
                 bone.head, bone.tail = rest_points[i], rest_points[j]
                 bone.align_roll((0.0, -1.0, 0.0))
+                bone.parent = root
         finally:
             bpy.ops.object.mode_set(mode='OBJECT')
 
     rest = np.array([np.array(data.bones[name].matrix_local) for name in names])
-    pose = bone_pose(model, frames, rest)
-    action, fcurves = fcurves_for(rig, f"{creature.name} Gait")
+    pose = bone_pose(model, frames if loop is None else loop.frames, rest)
+    action, fcurves = fcurves_for(rig, f"{creature.name} {'Gait' if loop is None else 'Walk'}")
     tag(action, creature)
     channels = []
     for b, name in enumerate(names):
@@ -91,7 +112,17 @@ def build_rig(creature, model, frames, start):
         channels += [(f"{bone}.rotation_quaternion", k, pose.quaternion[:, b, k])
                      for k in range(4)]
         channels.append((f"{bone}.scale", 1, pose.stretch[:, b]))
+    travelling = []
+    if loop is not None and loop.root.any():
+        root_rest = np.array(data.bones[ROOT_BONE].matrix_local)
+        location = root_location(loop.root, root_rest)
+        path = f'pose.bones["{ROOT_BONE}"].location'
+        channels += [(path, k, location[:, k]) for k in range(3)]
+        travelling.append((path, forward_channel(root_rest)))
     key_channels(fcurves, channels, start + np.arange(len(frames)))
+    if loop is not None:
+        make_loop(action, fcurves, start, len(frames) - 1, travelling)
+        push_to_nla(rig, action, start)
     return rig
 
 
@@ -174,26 +205,34 @@ def build_body(creature, rig, radius):
     return body
 
 
-def build_camera(context, creature, frames, fps, start, size):
+def build_camera(context, creature, frames, fps, start, size, loop=None):
     """A camera that follows the creature (bake_camera.follow_camera; bake() makes it the
-    scene's)."""
+    scene's); a walk cycle's (`loop`) walks on with its root, repeating with offset."""
     data = tag(bpy.data.cameras.new(f"{creature.name} Camera"), creature)
     data.lens = 50.0
     render = context.scene.render
     aspect = (render.resolution_x * render.pixel_aspect_x) / (
         render.resolution_y * render.pixel_aspect_y)
-    framing = follow_camera(frames, fps, aspect, data.sensor_width, data.lens, size)
+    if loop is None:
+        framing = follow_camera(frames, fps, aspect, data.sensor_width, data.lens, size)
+        path = framing.path
+    else:
+        framing = follow_camera(loop.frames, fps, aspect, data.sensor_width, data.lens, size)
+        path = loop_camera_path(framing.path, loop.root)
     data.clip_end = max(100.0, 10.0 * framing.distance)
     camera = _object(creature, "Camera", data)
     # In the creature's space, as the camera is its child.
     camera.rotation_euler = Euler((math.pi / 2 - framing.pitch, 0.0, 0.0))
     if creature.matrix_world.is_negative:
         camera.scale.x = -1.0         # a mirrored parent would mirror the picture
-    camera.location = Vector(framing.path[0])
+    camera.location = Vector(path[0])
     action, fcurves = fcurves_for(camera, f"{creature.name} Camera")
     tag(action, creature)
-    key_channels(fcurves, [("location", k, framing.path[:, k]) for k in range(3)],
+    key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
                  start + np.arange(len(frames)))
+    if loop is not None:
+        make_loop(action, fcurves, start, len(frames) - 1, [("location", 0)])
+        action.use_fake_user = False     # the camera's loop is the shot's, not a gait to keep
     return camera
 
 

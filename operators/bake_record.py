@@ -108,7 +108,7 @@ def remove_bake(creature, scene, blocks) -> None:
     names = set()
     for block in blocks:
         if isinstance(block, bpy.types.Armature):
-            names.update(bone.name for bone in block.bones)
+            names.update(bone.name for bone in block.bones if bone.use_deform)
     for modifier in list(creature.modifiers):
         # Also a copied creature's binding to its original's rig, or to a rig since removed.
         copied = modifier.name.startswith(MODIFIER) and (modifier.object is None

@@ -18,6 +18,18 @@ class CREEPER_PG_baked(bpy.types.PropertyGroup):
 
 
 class CREEPER_PG_bake(bpy.types.PropertyGroup):
+    mode: EnumProperty(
+        name="Mode",
+        items=(('FULL', "Full Take", "Bake the whole simulated run, every frame keyed once"),
+               ('CYCLE', "Walk Cycle", "Bake one seamless loop of the gait on flat ground, its "
+                "forward travel on a root bone, for the NLA and game engines")),
+        default='FULL')
+    strides: IntProperty(name="Strides", default=1, min=1, soft_max=4, max=16,
+                         description="Strides per loop (a gait that alternates legs may need 2 "
+                                     "to repeat)")
+    in_place: BoolProperty(name="In Place", default=False,
+                           description="Loop without root motion: the creature walks on the "
+                                       "spot")
     length: EnumProperty(
         name="Length",
         items=(('SECONDS', "Seconds", "Bake the chosen number of seconds from the start frame"),
@@ -48,6 +60,17 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     baked_for: StringProperty(options={'HIDDEN'},
                               description="The creature's name when it made the listed bake: "
                                           "a copy of it has another name")
+    cycle_frames: IntProperty(options={'HIDDEN'},
+                              description="Frames per loop of the baked walk cycle (0: the last "
+                                          "bake is no cycle)")
+    cycle_strides: IntProperty(options={'HIDDEN'})
+    cycle_period_s: FloatProperty(options={'HIDDEN'}, description="Seconds of one stride")
+    cycle_period_frames: FloatProperty(options={'HIDDEN'}, description="Frames of one stride")
+    cycle_stride_m: FloatProperty(options={'HIDDEN'}, description="Metres forward per stride")
+    cycle_speed_m_s: FloatProperty(options={'HIDDEN'}, description="Metres per second")
+    cycle_closure_pct: FloatProperty(options={'HIDDEN'},
+                                     description="The loop's seam jump before it was closed, "
+                                                 "in % of the body length")
     replaced_camera: StringProperty(options={'HIDDEN'},
                                     description="The scene camera before the bake's follow "
                                                 "camera replaced it, put back when that goes")

@@ -19,15 +19,20 @@ class CREEPER_PT_bake(_Panel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
-        layout.prop(settings, "length")
-        if settings.length == 'SECONDS':
-            layout.prop(settings, "seconds")
-            layout.prop(settings, "start_frame")
-        layout.prop(settings, "ground")
-        if settings.ground == 'SEED':
-            layout.prop(settings, "terrain_seed")
-        elif settings.ground == 'OBJECT':
-            layout.prop(settings, "ground_object")
+        layout.prop(settings, "mode")
+        if settings.mode == 'CYCLE':
+            layout.prop(settings, "strides")
+            layout.prop(settings, "in_place")
+        else:
+            layout.prop(settings, "length")
+            if settings.length == 'SECONDS':
+                layout.prop(settings, "seconds")
+                layout.prop(settings, "start_frame")
+            layout.prop(settings, "ground")
+            if settings.ground == 'SEED':
+                layout.prop(settings, "terrain_seed")
+            elif settings.ground == 'OBJECT':
+                layout.prop(settings, "ground_object")
         layout.prop(settings, "camera")
         layout.prop(settings, "light")
         evolved = bool(obj.creeper.best_genome.strip())
@@ -40,6 +45,21 @@ class CREEPER_PT_bake(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("creeper.preview", text="Preview Random Network",
                      icon='PLAY').network = 'RANDOM'
+        if settings.cycle_frames and settings.baked_for == obj.name:
+            draw_cycle(layout.box(), settings)
+
+
+def draw_cycle(layout, settings):
+    """The figures of the walk cycle last baked."""
+    column = layout.column(align=True)
+    column.label(text=f"Walk cycle: {settings.cycle_frames} frames, "
+                      f"{settings.cycle_strides} stride{'s' if settings.cycle_strides > 1 else ''}",
+                 icon='FILE_REFRESH')
+    column.label(text=f"Period {settings.cycle_period_s:.3f} s "
+                      f"({settings.cycle_period_frames:.2f} frames)")
+    column.label(text=f"Stride {settings.cycle_stride_m:.3f} m, "
+                      f"speed {settings.cycle_speed_m_s:.3f} m/s")
+    column.label(text=f"Closure error {settings.cycle_closure_pct:.2f}% of body length")
 
 
 CLASSES = (CREEPER_PT_bake,)

@@ -1,0 +1,270 @@
+"""creeper.bake in Walk Cycle mode, in real Blender: one seamless loop of the evolved gait, its
+root motion on a root bone, in an NLA track; saved, reloaded and exported to glTF and FBX.
+
+A short real evolution (the engine's command line) gives the biped a gait that loops; the
+creature carries the genome as creeper.evolve leaves it. The loop is checked against the
+engine's own walk cycle of that genome, and the glTF against what Blender's importer reads back.
+"""
+
+import importlib.util
+import json
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+# The bake tests' helpers (importlib mode puts no test folder on sys.path).
+_spec = importlib.util.spec_from_file_location(
+    "creeper_test_bake", os.path.join(os.path.dirname(os.path.abspath(__file__)), "test_bake.py"))
+_bake_tests = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_bake_tests)
+BIPED, add_biped, engine = _bake_tests.BIPED, _bake_tests.add_biped, _bake_tests.engine
+evaluated_world, expected_world = _bake_tests.evaluated_world, _bake_tests.expected_world
+rig_of, scene_state = _bake_tests.rig_of, _bake_tests.scene_state
+
+FPS = 30
+TOLERANCE = 1e-4
+
+
+@pytest.fixture(scope="module")
+def champion(tmp_path_factory):
+    """A genome whose gait has a stride: a 12 x 5 evolution of the biped in 8 s trials (seed 1
+    loops at about 0.41 s a stride with a closure error near 5%; seeds 2-4 fall over)."""
+    out = tmp_path_factory.mktemp("evolved")
+    engine("evolve", BIPED, "--out", str(out), "--population", "12", "--generations", "5",
+           "--seconds", "8", "--seed", "1", "--workers", "1")
+    return out / "best.json"
+
+
+def cycle_biped(champion, name=None, **settings):
+    creature = add_biped(champion, name)
+    bpy.context.scene.render.fps = FPS
+    bake_settings = creature.creeper_bake
+    bake_settings.mode = 'CYCLE'
+    for key, value in settings.items():
+        setattr(bake_settings, key, value)
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+    return creature
+
+
+def engine_cycle(ext, creature, champion, strides=1):
+    genome_module = ext("creeper_addon.genome")
+    model, _ = ext("operators.mesh_model").model_from_object(creature)
+    genome = genome_module.load_genome(str(champion), model)
+    return ext("creeper_addon.cycle").walk_cycle(model, genome, strides=strides, fps=FPS)
+
+
+def channels(action, rig):
+    """The action's F-curves for `rig`, through whichever key API this Blender has."""
+    if bpy.app.version < (4, 4, 0):
+        return list(action.fcurves)
+    from bpy_extras.anim_utils import action_get_channelbag_for_slot
+    return list(action_get_channelbag_for_slot(action, rig.animation_data.action_slot).fcurves)
+
+
+def key_values(fcurve):
+    co = np.empty(len(fcurve.keyframe_points) * 2)
+    fcurve.keyframe_points.foreach_get("co", co)
+    return co.reshape(-1, 2)
+
+
+ROOT_FORWARD = 'pose.bones["root"].location'
+
+
+def test_a_walk_cycle_is_one_seamless_loop_that_walks_on_with_its_root(champion, ext):
+    creature = cycle_biped(champion)
+    expected = engine_cycle(ext, creature, champion)
+    n = expected.frame_count
+    settings = creature.creeper_bake
+    assert settings.cycle_frames == n and settings.cycle_strides == 1
+    assert settings.cycle_period_s == pytest.approx(expected.period_s)
+    assert settings.cycle_stride_m == pytest.approx(expected.stride_m)
+    assert settings.cycle_speed_m_s == pytest.approx(expected.speed_m_s)
+    assert settings.cycle_closure_pct == pytest.approx(expected.closure_error_pct)
+
+    rig = rig_of(creature)
+    action = rig.animation_data.action
+    assert action.name == "biped Walk" and action.use_fake_user
+    assert action.use_frame_range and action.use_cyclic
+    assert tuple(action.frame_range) == (1.0, 1.0 + n)
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (1, n)
+
+    bones = rig.data.bones
+    assert bones["root"].parent is None and not bones["root"].use_deform
+    assert all(b.parent == bones["root"] for b in bones if b.name != "root")
+    assert len(bones) == len(creature.data.edges) + 1
+
+    fcurves = channels(action, rig)
+    forward = [f for f in fcurves if f.data_path == ROOT_FORWARD and f.array_index == 0]
+    assert len(forward) == 1
+    for fcurve in fcurves:
+        keys = key_values(fcurve)
+        assert keys[0, 0] == 1 and keys[-1, 0] == 1 + n and len(keys) == n + 1
+        modes = [(m.type, m.mode_before, m.mode_after) for m in fcurve.modifiers]
+        if fcurve in forward:
+            assert modes == [('CYCLES', 'REPEAT_OFFSET', 'REPEAT_OFFSET')]
+            assert keys[-1, 1] - keys[0, 1] == pytest.approx(expected.stride_m, abs=1e-6)
+        else:
+            assert modes == [('CYCLES', 'REPEAT', 'REPEAT')]
+            assert keys[-1, 1] == keys[0, 1], fcurve.data_path
+
+    tracks = rig.animation_data.nla_tracks
+    assert [t.name for t in tracks] == ["biped Walk"]
+    assert [s.action for s in tracks[0].strips] == [action]
+
+    # Every frame is the engine's loop with its root motion; beyond the loop it walks on.
+    world = expected.with_root()
+    for frame in range(1, n + 2):
+        scene.frame_set(frame)
+        assert np.abs(evaluated_world(creature)
+                      - expected_world(creature, world[frame - 1])).max() < TOLERANCE
+    for frame in (n + 1, 2 * n + 4, 3 * n + 1):
+        scene.frame_set(frame)
+        loops, within = divmod(frame - 1, n)
+        seen = world[within] + [loops * expected.strides * expected.stride_m, 0.0]
+        assert np.abs(evaluated_world(creature) - expected_world(creature, seen)).max() \
+            < TOLERANCE
+
+
+def test_in_place_the_loop_has_no_root_motion(champion, ext):
+    creature = cycle_biped(champion, in_place=True)
+    expected = engine_cycle(ext, creature, champion)
+    rig = rig_of(creature)
+    fcurves = channels(rig.animation_data.action, rig)
+    assert fcurves and not [f for f in fcurves if f.data_path.startswith('pose.bones["root"]')]
+    assert "root" in rig.data.bones
+    scene = bpy.context.scene
+    for frame in (1, 5):
+        scene.frame_set(frame)
+        assert np.abs(evaluated_world(creature)
+                      - expected_world(creature, expected.frames[frame - 1])).max() < TOLERANCE
+    scene.frame_set(1)
+    first = evaluated_world(creature)
+    scene.frame_set(1 + 3 * expected.frame_count)
+    assert np.abs(evaluated_world(creature) - first).max() < TOLERANCE
+
+
+def test_two_strides_make_a_loop_of_two_periods(champion, ext):
+    creature = add_biped(champion)
+    before = scene_state(creature)
+    bpy.context.scene.render.fps = FPS
+    creature.creeper_bake.mode, creature.creeper_bake.strides = 'CYCLE', 2
+    # This champion's two strides do not repeat: the engine's refusal, scene unchanged.
+    with pytest.raises(RuntimeError, match="biped: no repeating stride"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature)[:4] == before[:4]
+
+
+def test_rebaking_a_cycle_replaces_that_creatures_cycle_only(champion):
+    first = cycle_biped(champion, name="first")
+    second = cycle_biped(champion, name="second")
+    second_rig, second_action = rig_of(second), rig_of(second).animation_data.action
+    cycle_biped_again = first.creeper_bake
+    bpy.context.view_layer.objects.active = first
+    cycle_biped_again.in_place = True
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+    walks = sorted(a.name for a in bpy.data.actions if a.name.endswith("Walk"))
+    assert walks == ["first Walk", "second Walk"]
+    assert rig_of(second) == second_rig and second_rig.animation_data.action == second_action
+    assert [t.name for t in rig_of(first).animation_data.nla_tracks] == ["first Walk"]
+    # A full take replaces the cycle, and the panel no longer shows its figures.
+    cycle_biped_again.mode = 'FULL'
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+    assert "first Walk" not in bpy.data.actions and cycle_biped_again.cycle_frames == 0
+    assert "second Walk" in bpy.data.actions
+
+
+def test_a_saved_cycle_reloads_as_it_was(champion, tmp_path):
+    creature = cycle_biped(champion)
+    n = creature.creeper_bake.cycle_frames
+    scene = bpy.context.scene
+    here = []
+    for frame in (1, 4, n + 3):
+        scene.frame_set(frame)
+        here.append(evaluated_world(creature))
+    path = str(tmp_path / "cycle.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    creature = bpy.data.objects["biped"]
+    rig = rig_of(creature)
+    action = rig.animation_data.action
+    assert action.name == "biped Walk" and action.use_cyclic and action.use_fake_user
+    assert tuple(action.frame_range) == (1.0, 1.0 + n)
+    assert [t.name for t in rig.animation_data.nla_tracks] == ["biped Walk"]
+    assert creature.creeper_bake.cycle_frames == n
+    for frame, positions in zip((1, 4, n + 3), here):
+        bpy.context.scene.frame_set(frame)
+        assert np.array_equal(evaluated_world(creature), positions)
+
+
+def select_only(*objects):
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = objects[0]
+
+
+def test_the_cycle_rig_exports_to_gltf_and_fbx_as_one_looping_clip(champion, tmp_path):
+    creature = cycle_biped(champion)
+    rig, n = rig_of(creature), creature.creeper_bake.cycle_frames
+    select_only(rig, creature)
+    gltf = str(tmp_path / "walk.gltf")
+    # The stick figure is edges: glTF lines, skinned to the rig.
+    assert bpy.ops.export_scene.gltf(filepath=gltf, export_format='GLTF_SEPARATE',
+                                     use_selection=True, use_mesh_edges=True) == {'FINISHED'}
+    assert bpy.ops.export_scene.fbx(filepath=str(tmp_path / "walk.fbx"), use_selection=True,
+                                    object_types={'ARMATURE', 'MESH'}) == {'FINISHED'}
+    exported = json.loads(open(gltf).read())
+    assert len(exported["animations"]) == 1 and len(exported["skins"]) == 1
+    assert len(exported["skins"][0]["joints"]) == len(rig.data.bones)
+
+    bpy.ops.wm.read_homefile(app_template="", use_empty=True)
+    assert not bpy.data.actions
+    assert bpy.ops.import_scene.gltf(filepath=gltf) == {'FINISHED'}
+    bone_actions = [a for a in bpy.data.actions if any('pose.bones' in f.data_path for f in
+                                                       _all_fcurves(a))]
+    assert len(bone_actions) == 1
+    action = bone_actions[0]
+    start, end = action.frame_range
+    fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    assert abs((end - start) / fps - n / FPS) <= 1.0 / FPS
+    armature = next(o for o in bpy.data.objects if o.type == 'ARMATURE')
+    mesh = next(o for o in bpy.data.objects if o.type == 'MESH')
+    assert [m.object for m in mesh.modifiers if m.type == 'ARMATURE'] == [armature]
+    armature.animation_data.action = action
+    if bpy.app.version >= (4, 4, 0) and armature.animation_data.action_slot is None:
+        armature.animation_data.action_slot = action.slots[0]
+    poses = []
+    for frame in (start, end):
+        # The importer keys at the scene's own frame rate: the ends may fall between frames.
+        bpy.context.scene.frame_set(int(frame), subframe=frame - int(frame))
+        root = armature.pose.bones["root"].matrix
+        poses.append([np.array(root.inverted() @ b.matrix) for b in armature.pose.bones
+                      if b.name != "root"])
+    assert np.abs(np.array(poses[0]) - np.array(poses[1])).max() < 1e-4
+
+
+def _all_fcurves(action):
+    if bpy.app.version < (4, 4, 0):
+        return list(action.fcurves)
+    return [f for layer in action.layers for strip in layer.strips
+            for bag in strip.channelbags for f in bag.fcurves]
+
+
+def test_a_gait_that_falls_is_refused_with_the_engines_message_and_changes_nothing(ext):
+    creature = add_biped(None, name="faller")
+    bpy.context.scene.render.fps = FPS
+    model, _ = ext("operators.mesh_model").model_from_object(creature)
+    controller = ext("creeper_addon.controller")
+    length = controller.genome_length(controller.n_inputs(model), controller.DEFAULT_HIDDEN,
+                                      controller.n_outputs(model))
+    genes = controller.random_genes(np.random.default_rng(0), 1, length)[0]
+    genome = ext("creeper_addon.genome").make_genome(model, genes, controller.DEFAULT_HIDDEN)
+    creature.creeper.best_genome = json.dumps(genome.to_dict())
+    creature.creeper_bake.mode = 'CYCLE'
+    before = scene_state(creature)
+    with pytest.raises(RuntimeError, match=r"biped falls over on flat ground after \d"):
+        bpy.ops.creeper.bake()
+    assert scene_state(creature) == before
+    assert creature.creeper_bake.cycle_frames == 0
