@@ -27,6 +27,7 @@ from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check
                                      flat_terrain, random_terrain)
 from ..properties.bake import LAST_FRAME
 from .bake_build import bind_rig, build
+from .bake_loop import kept_tracks
 from .bake_record import bake_ids, replace_bake
 from .checks import creature_poll, report_warnings
 from .mesh_model import (MeshModelError, decimal, mesh_terms, metres_per_unit,
@@ -243,12 +244,14 @@ def bake(context, creature, settings) -> dict:
         raise BakeError(f"ground object {settings.ground_object.name} is part of "
                         f"{creature.name}'s last bake, which baking again removes: duplicate it "
                         "(Shift+D) to keep it as a ground of your own")
+    kept = kept_tracks(previous)
     began = time.perf_counter()
     if settings.mode == 'CYCLE':
         baked = simulate_cycle(creature, settings, context.scene)
     else:
         baked = simulate(creature, settings, context.scene, context.evaluated_depsgraph_get())
     simulated = time.perf_counter()
+    baked["kept_tracks"] = kept
     if context.mode != 'OBJECT':
         bpy.ops.object.mode_set(mode='OBJECT')
     view_layer, scene = context.view_layer, context.scene

@@ -15,7 +15,7 @@ from ..creeper_addon.bake_cycle import (ROOT_BONE, forward_channel, loop_camera_
 from ..creeper_addon.bake_ground import ground_strip
 from ..creeper_addon.bake_rig import bone_names, bone_pose, vertex_owners
 from ..creeper_addon.bake_space import creature_size, to_local
-from .bake_loop import make_loop, push_to_nla
+from .bake_loop import make_loop, push_to_nla, restore_tracks
 from .bake_record import tag
 from .keyframes import fcurves_for, key_channels
 from .mesh_model import BAKE_MODIFIER as MODIFIER, metres_per_unit
@@ -24,13 +24,15 @@ from .node_tubes import geometry_tree, muscle_flag, tubes_along_edges
 
 def build(context, creature, settings, baked):
     """Every object of the bake, beside the creature's previous bake: (rig, camera or None).
-    A walk cycle's bake (baked["loop"], bake_cycle.LoopFrames; its frames as seen are
-    baked["frames"]) has a looping rig, a camera that walks on with it, and flat ground for the
-    travel of baked["ground_s"] seconds."""
+    The previous rig's NLA tracks of other gaits (baked["kept_tracks"], bake_loop.kept_tracks)
+    go on the new rig. A walk cycle's bake (baked["loop"], bake_cycle.LoopFrames; its frames as
+    seen are baked["frames"]) has a looping rig, a camera that walks on with it, and flat ground
+    for the travel of baked["ground_s"] seconds."""
     model, frames, start, fps = baked["model"], baked["frames"], baked["start"], baked["fps"]
     loop = baked.get("loop")
     size = creature_size(model, metres_per_unit())
     rig = build_rig(creature, model, frames, start, loop, size)
+    restore_tracks(rig, baked.get("kept_tracks", ()))
     if loop is not None or settings.ground != 'OBJECT':
         reach = (3.0 if settings.camera else 1.0) * size
         travel = 0.0 if loop is None else (

@@ -115,17 +115,29 @@ def test_a_walk_cycle_is_one_seamless_loop_that_walks_on_with_its_root(champion,
     assert [s.action for s in tracks[0].strips] == [action]
 
     # Every frame is the engine's loop with its root motion; beyond the loop it walks on.
-    world = expected.with_root()
-    for frame in range(1, n + 2):
-        scene.frame_set(frame)
-        assert np.abs(evaluated_world(creature)
-                      - expected_world(creature, world[frame - 1])).max() < TOLERANCE
-    for frame in (n + 1, 2 * n + 4, 3 * n + 1):
-        scene.frame_set(frame)
+    assert_walks(creature, expected, list(range(1, n + 2)) + [2 * n + 4, 3 * n + 1])
+
+
+def assert_walks(creature, expected, frames, unit=1.0):
+    """The creature's deformed mesh at each frame is the engine's loop with its root motion
+    (`unit` metres per Blender unit), repeated with its offset past its end."""
+    world, n = expected.with_root(), expected.frame_count
+    for frame in frames:
+        bpy.context.scene.frame_set(frame)
         loops, within = divmod(frame - 1, n)
-        seen = world[within] + [loops * expected.strides * expected.stride_m, 0.0]
+        seen = (world[within] + [loops * expected.strides * expected.stride_m, 0.0]) / unit
         assert np.abs(evaluated_world(creature) - expected_world(creature, seen)).max() \
-            < TOLERANCE
+            < TOLERANCE / unit, frame
+
+
+def test_a_cycle_in_a_scene_in_centimetres_walks_in_metres(champion, ext):
+    units = bpy.context.scene.unit_settings
+    units.system, units.scale_length = 'METRIC', 0.01
+    creature = cycle_biped(champion)
+    expected = engine_cycle(ext, creature, champion)
+    assert creature.creeper_bake.cycle_stride_m == pytest.approx(expected.stride_m)
+    assert_walks(creature, expected, [1, 5, expected.frame_count + 1, 2 * expected.frame_count + 3],
+                 unit=0.01)
 
 
 def test_in_place_the_loop_has_no_root_motion(champion, ext):
@@ -146,7 +158,7 @@ def test_in_place_the_loop_has_no_root_motion(champion, ext):
     assert np.abs(evaluated_world(creature) - first).max() < TOLERANCE
 
 
-def test_two_strides_make_a_loop_of_two_periods(champion, ext):
+def test_strides_that_do_not_repeat_are_refused_and_change_nothing(champion):
     creature = add_biped(champion)
     before = scene_state(creature)
     bpy.context.scene.render.fps = FPS
@@ -154,26 +166,34 @@ def test_two_strides_make_a_loop_of_two_periods(champion, ext):
     # This champion's two strides do not repeat: the engine's refusal, scene unchanged.
     with pytest.raises(RuntimeError, match="biped: no repeating stride"):
         bpy.ops.creeper.bake()
-    assert scene_state(creature)[:4] == before[:4]
+    assert scene_state(creature) == before
 
 
 def test_rebaking_a_cycle_replaces_that_creatures_cycle_only(champion):
     first = cycle_biped(champion, name="first")
     second = cycle_biped(champion, name="second")
     second_rig, second_action = rig_of(second), rig_of(second).animation_data.action
+    # The animator keeps first's gait by renaming it, then bakes another beside it.
+    kept = rig_of(first).animation_data.action
+    kept.name = rig_of(first).animation_data.nla_tracks[0].name = "first Run"
     cycle_biped_again = first.creeper_bake
     bpy.context.view_layer.objects.active = first
     cycle_biped_again.in_place = True
     assert bpy.ops.creeper.bake() == {'FINISHED'}
-    walks = sorted(a.name for a in bpy.data.actions if a.name.endswith("Walk"))
-    assert walks == ["first Walk", "second Walk"]
+    walks = sorted(a.name for a in bpy.data.actions if a.name.endswith(("Walk", "Run")))
+    assert walks == ["first Run", "first Walk", "second Walk"]
     assert rig_of(second) == second_rig and second_rig.animation_data.action == second_action
-    assert [t.name for t in rig_of(first).animation_data.nla_tracks] == ["first Walk"]
+    assert [t.name for t in second_rig.animation_data.nla_tracks] == ["second Walk"]
+    rig = rig_of(first)
+    assert rig.animation_data.action == bpy.data.actions["first Walk"]
+    tracks = {t.name: [s.action for s in t.strips] for t in rig.animation_data.nla_tracks}
+    assert tracks == {"first Walk": [bpy.data.actions["first Walk"]], "first Run": [kept]}
     # A full take replaces the cycle, and the panel no longer shows its figures.
     cycle_biped_again.mode = 'FULL'
     assert bpy.ops.creeper.bake() == {'FINISHED'}
     assert "first Walk" not in bpy.data.actions and cycle_biped_again.cycle_frames == 0
     assert "second Walk" in bpy.data.actions
+    assert [t.name for t in rig_of(first).animation_data.nla_tracks] == ["first Run"]
 
 
 def test_a_saved_cycle_reloads_as_it_was(champion, tmp_path):
