@@ -233,8 +233,8 @@ def build_camera(context, creature, frames, fps, start, size, loop=None):
     key_channels(fcurves, [("location", k, path[:, k]) for k in range(3)],
                  start + np.arange(len(frames)))
     if loop is not None:
-        make_loop(action, fcurves, start, len(frames) - 1, [("location", 0)])
-        action.use_fake_user = False     # the camera's loop is the shot's, not a gait to keep
+        # The camera's loop is the shot's, not a gait to keep.
+        make_loop(action, fcurves, start, len(frames) - 1, [("location", 0)], keep=False)
     return camera
 
 

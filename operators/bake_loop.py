@@ -5,13 +5,15 @@ channel travels, so the root walks on), a fake user, and an NLA track of its own
 import bpy
 
 
-def make_loop(action, fcurves, first: int, frame_count: int, travelling=()) -> None:
+def make_loop(action, fcurves, first: int, frame_count: int, travelling=(),
+              keep: bool = True) -> None:
     """Make `action` loop over frames first ... first + frame_count (its last key equal to its
-    first); `travelling` holds the (data path, index) of channels that repeat with offset."""
+    first); `travelling` holds the (data path, index) of channels that repeat with offset, and
+    `keep` gives the action a fake user (a gait to keep, even on no rig)."""
     action.use_frame_range = True
     action.frame_start, action.frame_end = first, first + frame_count
     action.use_cyclic = True
-    action.use_fake_user = True
+    action.use_fake_user = keep
     travelling = set(travelling)
     for fcurve in fcurves:
         cycles = fcurve.modifiers.new('CYCLES')

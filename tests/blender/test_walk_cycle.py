@@ -116,6 +116,16 @@ def test_a_walk_cycle_is_one_seamless_loop_that_walks_on_with_its_root(champion,
 
     # Every frame is the engine's loop with its root motion; beyond the loop it walks on.
     assert_walks(creature, expected, list(range(1, n + 2)) + [2 * n + 4, 3 * n + 1])
+    # And so does the follow camera, at the loop's speed.
+    camera = scene.camera
+    assert camera.name == "biped Camera"
+    seen = []
+    for frame in (2, 2 + n, 2 + 3 * n):
+        scene.frame_set(frame)
+        seen.append(camera.matrix_world.translation.copy())
+    assert seen[1].x - seen[0].x == pytest.approx(expected.stride_m, abs=1e-5)
+    assert seen[2].x - seen[0].x == pytest.approx(3 * expected.stride_m, abs=1e-5)
+    assert seen[2].z == pytest.approx(seen[0].z, abs=1e-6)
 
 
 def assert_walks(creature, expected, frames, unit=1.0):
