@@ -11,9 +11,10 @@ import pytest
 
 from creeper_addon import cycle as cy
 from creeper_addon import stride as st
-from creeper_addon.controller import network_for, random_genes, genome_length, n_inputs
-from creeper_addon.evolve import MUSCLE_MAX_DELTA, EvolveSettings, Run, evolve
+from creeper_addon.evolve import Evolution, evolve
 from creeper_addon.model import parse_model, read_model
+from creeper_addon.replay import random_network
+from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings
 from creeper_addon.simulate import ControlParams
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -73,6 +74,7 @@ def assert_loop(cycle, model):
     scale = model.body_length
     assert np.abs(cycle.frames[-1] - cycle.frames[0]).max() <= 1e-6 * scale
     world = cycle.with_root()
+    assert not (cycle.planted & ~cycle.touch).any()
     for k in range(model.n_points):
         for f in range(cycle.frame_count):
             if cycle.planted[f, k] and cycle.planted[f + 1, k]:
@@ -92,6 +94,7 @@ def test_a_hand_made_walk_gives_its_period_stride_and_speed(walker):
     assert cycle.speed_m_s == pytest.approx(0.3 / 0.9, rel=1e-2)
     assert cycle.closure_error_pct < 0.1
     assert cycle.frame_count == 27
+    assert cycle.planted[:, 2:].any(axis=0).all() and not cycle.planted[:, :2].any()
     assert_loop(cycle, walker)
 
 
@@ -142,6 +145,13 @@ def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
 def test_a_recording_shorter_than_two_periods_is_refused(walker):
     with pytest.raises(cy.CycleError, match="shorter than two") as e:
         cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=1.5))
+    assert "\n" not in str(e.value)
+
+
+def test_more_strides_than_half_the_recording_holds_are_refused_with_the_period_found(walker):
+    with pytest.raises(cy.CycleError, match=r"shorter than two cycles of 5 x 0.90 s \(best "
+                                            r"match 0.90 s apart") as e:
+        cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=8.0), strides=5)
     assert "\n" not in str(e.value)
 
 
@@ -254,8 +264,7 @@ def test_a_creature_that_falls_over_is_refused():
 
 def test_a_random_network_that_only_twitches_is_refused():
     model = quadruped()
-    length = genome_length(n_inputs(model), 8, model.n_muscles)
-    network = network_for(model, random_genes(np.random.default_rng(7), 1, length), 8)
+    network = random_network(model, seed=7)
     rec = cy.record(model, network, control=ControlParams(max_delta=MUSCLE_MAX_DELTA),
                     warmup_s=2.0, seconds=6.0)
     with pytest.raises(cy.CycleError, match="twitches in place") as e:
@@ -272,7 +281,7 @@ CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))
 def short_champion(model):
     """A short evolution's champion: a few seconds of CPU, trials of 6 s."""
     settings = EvolveSettings(population=8, generations=4, seconds=6.0, seed=1, workers=1)
-    return evolve(Run.start(model, settings), workers=1).best_genome()
+    return evolve(Evolution.start(model, settings), workers=1).best_genome()
 
 
 @pytest.mark.parametrize("path", CREATURES, ids=lambda p: os.path.basename(p)[:-4])
