@@ -80,6 +80,12 @@ def build_rig(creature, model, frames, start, loop=None, size=1.0):
     data.display_type = 'STICK'
     rig = _object(creature, "Gait", data)
     rig.show_in_front = True
+    if loop is not None:
+        # Made for export, and FBX cannot import a mesh that is the parent of its own armature:
+        # the loop's rig follows the creature by a constraint instead.
+        rig.parent = None
+        follow = rig.constraints.new('COPY_TRANSFORMS')
+        follow.name, follow.target = "Creeper Follow", creature
 
     rest_points = to_local(model.points)
     # Bones are made in edit mode, which mode_set enters on the context's active object (and its

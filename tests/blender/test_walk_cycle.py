@@ -8,11 +8,13 @@ engine's own walk cycle of that genome, and the glTF against what Blender's impo
 
 import importlib.util
 import json
+import math
 import os
 
 import bpy
 import numpy as np
 import pytest
+from mathutils import Matrix
 
 # The bake tests' helpers (importlib mode puts no test folder on sys.path).
 _spec = importlib.util.spec_from_file_location(
@@ -166,6 +168,14 @@ def test_in_place_the_loop_has_no_root_motion(champion, ext):
     first = evaluated_world(creature)
     scene.frame_set(1 + 3 * expected.frame_count)
     assert np.abs(evaluated_world(creature) - first).max() < TOLERANCE
+    # The rig is no child of the creature (FBX could not import it back) but follows it.
+    assert rig.parent is None and rig.constraints["Creeper Follow"].target == creature
+    creature.matrix_world = Matrix.LocRotScale((2.0, -1.0, 0.5),
+                                               Matrix.Rotation(math.radians(40), 3, 'Z'), None)
+    for frame in (1, 7):
+        scene.frame_set(frame)
+        assert np.abs(evaluated_world(creature)
+                      - expected_world(creature, expected.frames[frame - 1])).max() < TOLERANCE
 
 
 def test_strides_that_do_not_repeat_are_refused_and_change_nothing(champion):
@@ -243,8 +253,11 @@ def test_the_cycle_rig_exports_to_gltf_and_fbx_as_one_looping_clip(champion, tmp
     # The stick figure is edges: glTF lines, skinned to the rig.
     assert bpy.ops.export_scene.gltf(filepath=gltf, export_format='GLTF_SEPARATE',
                                      use_selection=True, use_mesh_edges=True) == {'FINISHED'}
-    assert bpy.ops.export_scene.fbx(filepath=str(tmp_path / "walk.fbx"), use_selection=True,
-                                    object_types={'ARMATURE', 'MESH'}) == {'FINISHED'}
+    fbx = str(tmp_path / "walk.fbx")
+    # One take per NLA strip, not one per Action in the file (the camera's would be one).
+    assert bpy.ops.export_scene.fbx(filepath=fbx, use_selection=True,
+                                    object_types={'ARMATURE', 'MESH'},
+                                    bake_anim_use_all_actions=False) == {'FINISHED'}
     exported = json.loads(open(gltf).read())
     assert len(exported["animations"]) == 1 and len(exported["skins"]) == 1
     assert len(exported["skins"][0]["joints"]) == len(rig.data.bones)
@@ -273,6 +286,14 @@ def test_the_cycle_rig_exports_to_gltf_and_fbx_as_one_looping_clip(champion, tmp
         poses.append([np.array(root.inverted() @ b.matrix) for b in armature.pose.bones
                       if b.name != "root"])
     assert np.abs(np.array(poses[0]) - np.array(poses[1])).max() < 1e-4
+
+    bpy.ops.wm.read_homefile(app_template="", use_empty=True)
+    assert bpy.ops.import_scene.fbx(filepath=fbx) == {'FINISHED'}
+    assert sorted(o.type for o in bpy.data.objects) == ['ARMATURE', 'MESH']
+    (take,) = bpy.data.actions
+    start, end = take.frame_range
+    fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    assert take.name.endswith("biped Walk") and abs((end - start) / fps - n / FPS) <= 1.0 / FPS
 
 
 def _all_fcurves(action):
