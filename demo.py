@@ -10,6 +10,7 @@ Everything lands in one output folder, whose path it prints last:
     creature.blend      the scene: creature, rig and animation, ground, camera, light
     frames/0001.png...  the rendered animation (Workbench), and gait.mp4 made from them
     poster.png          one frame from the middle of the walk
+    filmstrip.png       six frames over one stride, like the paper's Figure 6
     fitness.png         the fitness graph (best and mean fitness per generation)
     run/                the evolution's files: best.json, history.json, checkpoint.json
     blender.log         Blender's own messages
@@ -28,8 +29,13 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 REPO = os.path.dirname(os.path.abspath(__file__))
 ADDON = "creeper"
+SHADOW_DIRECTION = (0.3, 0.8, 0.5)
+"""Workbench's light direction for shadows: chosen by rendering the bake's follow shot, where it
+casts a foot's shadow a little behind and beside the foot, on the ground the camera sees."""
 
 
 def parse_args(argv=None):
@@ -170,6 +176,63 @@ def encode_video(bpy, frames, fps, resolution, path):
     bpy.data.scenes.remove(scene)
 
 
+def set_workbench(scene):
+    """Workbench, with the cues that show a foot on the ground: shadows cast along
+    SHADOW_DIRECTION and cavity shading darkening the creases where a foot meets it."""
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    shading = scene.display.shading
+    shading.light = 'STUDIO'
+    shading.color_type = 'MATERIAL'     # the body's muscles and the ground's checks are materials
+    shading.show_shadows = True
+    shading.shadow_intensity = 0.6
+    scene.display.light_direction = SHADOW_DIRECTION
+    shading.show_cavity = True
+    shading.cavity_type = 'BOTH'
+    scene.display.render_aa = 'FXAA'
+    scene.view_settings.view_transform = 'Standard'  # the materials' own colours
+    scene.world.color = (0.42, 0.55, 0.72)  # Workbench draws the world colour as the sky
+
+
+def walk_points(bpy, creature, frames):
+    """(F, P, 2): the creature's points in its drawing plane (local x, z) on every frame, from
+    its evaluated mesh (the bake's rig moving it)."""
+    scene = bpy.context.scene
+    points = []
+    for frame in frames:
+        scene.frame_set(frame)
+        mesh = creature.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        co = np.empty(3 * len(mesh.vertices))
+        mesh.vertices.foreach_get("co", co)
+        points.append(co.reshape(-1, 3)[:, [0, 2]])
+    return np.array(points)
+
+
+def read_png(bpy, path):
+    """A PNG file as an (H, W, 4) uint8 array, row 0 at the top."""
+    image = bpy.data.images.load(path)
+    try:
+        width, height = image.size
+        pixels = np.empty(width * height * 4, np.float32)
+        image.pixels.foreach_get(pixels)
+    finally:
+        bpy.data.images.remove(image)
+    return np.flipud(np.rint(pixels.reshape(height, width, 4) * 255).astype(np.uint8))
+
+
+def write_filmstrip(bpy, package, creature, scene, pngs, path):
+    """filmstrip.png: frames of one stride of the rendered walk (see creeper_addon/filmstrip)."""
+    engine = package.__name__ + ".creeper_addon."
+    filmstrip = importlib.import_module(engine + "filmstrip")
+    encode_png = importlib.import_module(engine + "png").encode_png
+    write_bytes_atomic = importlib.import_module(engine + "fileio").write_bytes_atomic
+    numbers = range(scene.frame_start, scene.frame_end + 1)
+    period = filmstrip.stride_period(walk_points(bpy, creature, numbers), scene.render.fps)
+    chosen = filmstrip.strip_frames(len(pngs), period, scene.render.fps)
+    write_bytes_atomic(path, encode_png(filmstrip.compose([read_png(bpy, pngs[k])
+                                                           for k in chosen])))
+    return period
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     out = os.path.abspath(args.out)
@@ -241,11 +304,7 @@ def run(args, out, progress) -> int:
                  f"{time.perf_counter() - began:.1f} s")
 
     render = scene.render
-    render.engine = 'BLENDER_WORKBENCH'
-    scene.display.shading.light = 'STUDIO'
-    scene.display.shading.color_type = 'MATERIAL'
-    scene.display.render_aa = 'FXAA'
-    scene.world.color = (0.42, 0.55, 0.72)  # Workbench draws the world colour as the sky
+    set_workbench(scene)
     render.resolution_x, render.resolution_y = args.resolution
     render.resolution_percentage = 100
     render.image_settings.file_format = 'PNG'
@@ -268,6 +327,10 @@ def run(args, out, progress) -> int:
     frames = [os.path.join(out, "frames", f"{f:04d}.png")
               for f in range(scene.frame_start, scene.frame_end + 1)]
     shutil.copyfile(frames[len(frames) // 2], os.path.join(out, "poster.png"))
+    period = write_filmstrip(bpy, package, creature, scene, frames,
+                             os.path.join(out, "filmstrip.png"))
+    progress.say("filmstrip.png: " + (f"one stride of {period} frames" if period is not None
+                                      else "no stride repeats; frames of the middle second"))
     if not args.no_video:
         encode_video(bpy, frames, args.fps, args.resolution, os.path.join(out, "gait.mp4"))
         progress.say("encoded gait.mp4")
