@@ -14,8 +14,9 @@ import numpy as np
 
 from .bake_space import to_local
 
-CAMERA_PITCH = math.radians(12.0)
-"""The follow camera looks down this much, so the ground's top shows."""
+CAMERA_PITCH = math.radians(25.0)
+"""The follow camera looks down this much, so the ground's top shows behind and in front of the
+feet, with their shadows on it."""
 CAMERA_SMOOTHING = 1.0
 """seconds: the follow camera tracks the creature's centre averaged over this window."""
 CAMERA_MARGIN = 1.15

@@ -1,5 +1,5 @@
 """The ground of a bake: a mesh's profile in the creature's drawing plane, and the strip of
-ground a bake shows under the walked stretch.
+ground a bake shows under the walked stretch, a checkerboard of metres so that travel shows.
 
 A ground object is a mesh (a curve as its mesh) in the creature's local space; where it crosses
 the drawing plane (local y = 0) it leaves segments, and the ground is the highest of them at
@@ -8,15 +8,18 @@ every x: their upper envelope, a polyline with increasing x as terrain.Terrain n
 
 from __future__ import annotations
 
-import numpy as np
+from typing import NamedTuple
 
-from .bake_space import to_local
+import numpy as np
 
 SAME_X = 1e-9
 """metres: ground profile points closer than this along x are one."""
 STEP_SHIFT = 1e-3
 """Where a ground profile jumps, its lower side's point moves this share of its segment along,
 so that x keeps increasing."""
+TILES_PER_METRE = 10
+"""The ground's checks are a metre square, each a checkerboard of tiles a tenth of that: the
+metres show how far a creature went, the tiles its every step."""
 
 
 def cross_section(points, edges, triangles):
@@ -106,24 +109,56 @@ def upper_envelope(a, b):
     return points[np.concatenate([[True], np.diff(points[:, 0]) > SAME_X])]
 
 
-def ground_strip(terrain_points, x_range, size: float, metre: float):
-    """A solid-looking strip of the terrain (K, 2) over `x_range` (low, high), as vertices
-    (V, 3) in the creature's local space and quads (Q, 4) of vertex indices: the top surface
-    max(1 m, size) deep on each side of the drawing plane, and a skirt down to max(0.5 m, size)
-    below its lowest point. `size` and `metre` in Blender units (see bake_space)."""
+class GroundStrip(NamedTuple):
+    vertices: np.ndarray
+    """(V, 3) in the creature's local space."""
+    quads: np.ndarray
+    """(Q, 4) vertex indices."""
+    shades: np.ndarray
+    """(Q,) which of the ground's four colours each quad has: 2 on the dark checks of the metre
+    checkerboard, 0 on the light ones, plus 1 on the odd tiles of its tenth-of-a-metre board."""
+
+
+def checker_shade(x, y, metre: float) -> np.ndarray:
+    """The shade (see GroundStrip.shades) of the ground at local (x, y), in units of which
+    `metre` make a metre: a checkerboard of metre squares, each a checkerboard of tiles."""
+    tile = metre / TILES_PER_METRE
+    checks = np.floor(np.asarray(x) / metre) + np.floor(np.asarray(y) / metre)
+    tiles = np.floor(np.asarray(x) / tile) + np.floor(np.asarray(y) / tile)
+    return (2 * (checks % 2) + tiles % 2).astype(np.int64)
+
+
+def _cuts(low: float, high: float, step: float) -> np.ndarray:
+    """The multiples of `step` strictly between low and high (not within SAME_X steps of
+    either)."""
+    cuts = step * np.arange(np.ceil(low / step), np.floor(high / step) + 1)
+    return cuts[(cuts > low + SAME_X * step) & (cuts < high - SAME_X * step)]
+
+
+def ground_strip(terrain_points, x_range, size: float, metre: float) -> GroundStrip:
+    """A solid-looking strip of the terrain (K, 2) over `x_range` (low, high): the top surface
+    max(1 m, size) deep on each side of the drawing plane, cut into a checkerboard of metre
+    squares each of TILES_PER_METRE tiles a side so that travel over it shows, and a skirt down
+    to max(0.5 m, size) below its lowest point, along its front. `size` and `metre` in Blender
+    units (see bake_space)."""
     terrain_points = np.asarray(terrain_points, dtype=np.float64)
     low, high = x_range
-    inside = terrain_points[(terrain_points[:, 0] > low) & (terrain_points[:, 0] < high)]
-    ends = np.column_stack([[low, high], np.interp([low, high], terrain_points[:, 0],
-                                                   terrain_points[:, 1])])
-    profile = np.vstack([ends[:1], inside, ends[1:]])
-    k = len(profile)
-    half_depth, bottom = max(metre, size), profile[:, 1].min() - max(0.5 * metre, size)
-    front = to_local(profile, -half_depth)
-    back = to_local(profile, half_depth)
-    base = front.copy()
-    base[:, 2] = bottom
-    a = np.arange(k - 1)
-    top = np.column_stack([a, a + 1, k + a + 1, k + a])
-    skirt = np.column_stack([2 * k + a, 2 * k + a + 1, a + 1, a])
-    return np.vstack([front, back, base]), np.vstack([top, skirt])
+    tile = metre / TILES_PER_METRE
+    inside = terrain_points[(terrain_points[:, 0] > low) & (terrain_points[:, 0] < high), 0]
+    xs = np.union1d(np.concatenate([[low, high], inside]), _cuts(low, high, tile))
+    xs = xs[np.concatenate([[True], np.diff(xs) > SAME_X * metre])]   # a cut on a terrain point
+    zs = np.interp(xs, terrain_points[:, 0], terrain_points[:, 1])
+    half_depth, bottom = max(metre, size), zs.min() - max(0.5 * metre, size)
+    ys = np.concatenate([[-half_depth], _cuts(-half_depth, half_depth, tile), [half_depth]])
+    nx, ny = len(xs), len(ys)
+    top = np.stack(np.broadcast_arrays(xs[None, :], ys[:, None], zs[None, :]), axis=-1)
+    base = np.column_stack([xs, np.full(nx, -half_depth), np.full(nx, bottom)])
+    corner = (np.arange(nx - 1)[None, :] + nx * np.arange(ny - 1)[:, None]).ravel()
+    a = np.arange(nx - 1)
+    quads = np.vstack([np.column_stack([corner, corner + 1, corner + nx + 1, corner + nx]),
+                       np.column_stack([ny * nx + a, ny * nx + a + 1, a + 1, a])])
+    x_mid, y_mid = 0.5 * (xs[:-1] + xs[1:]), 0.5 * (ys[:-1] + ys[1:])
+    # The skirt continues the front row of the top's pattern down its face.
+    shades = np.concatenate([checker_shade(x_mid[None, :], y_mid[:, None], metre).ravel(),
+                             checker_shade(x_mid, y_mid[0], metre)])
+    return GroundStrip(np.vstack([top.reshape(-1, 3), base]), quads, shades)

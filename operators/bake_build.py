@@ -113,12 +113,23 @@ def bind_rig(creature, model, rig) -> None:
     creature.modifiers.move(len(creature.modifiers) - 1, 0)
 
 
+GROUND_SHADES = (("Ground", (0.62, 0.60, 0.50, 1.0)), ("Ground Tile", (0.55, 0.53, 0.44, 1.0)),
+                 ("Ground Dark", (0.33, 0.42, 0.26, 1.0)),
+                 ("Ground Dark Tile", (0.29, 0.37, 0.23, 1.0)))
+"""The ground's materials, in the order of bake_ground's shades: light and dark metres, each in
+two tiles. Face materials, not a colour attribute: Workbench's Material colour (the viewport's
+and the demo's) keeps the body's red muscles, which its Attribute colour would lose."""
+
+
 def build_ground(creature, terrain_points, x_range, size):
-    """A solid-looking strip along the walked stretch of the terrain, in the creature's frame."""
-    vertices, quads = ground_strip(terrain_points, x_range, size, 1.0 / metres_per_unit())
+    """A solid-looking strip along the walked stretch of the terrain, in the creature's frame,
+    chequered every metre."""
+    strip = ground_strip(terrain_points, x_range, size, 1.0 / metres_per_unit())
     mesh = tag(bpy.data.meshes.new(f"{creature.name} Ground"), creature)
-    mesh.from_pydata(vertices.tolist(), [], quads.tolist())
-    mesh.materials.append(_material(creature, "Ground", (0.30, 0.42, 0.22, 1.0)))
+    mesh.from_pydata(strip.vertices.tolist(), [], strip.quads.tolist())
+    for what, colour in GROUND_SHADES:
+        mesh.materials.append(_material(creature, what, colour))
+    mesh.polygons.foreach_set("material_index", strip.shades.astype(np.int32))
     return _object(creature, "Ground", mesh)
 
 

@@ -4,7 +4,8 @@ the strip of ground a bake shows."""
 import numpy as np
 import pytest
 
-from creeper_addon.bake_ground import STEP_SHIFT, cross_section, ground_strip, upper_envelope
+from creeper_addon.bake_ground import (STEP_SHIFT, TILES_PER_METRE, cross_section, ground_strip,
+                                       upper_envelope)
 from creeper_addon.terrain import Terrain
 
 
@@ -68,16 +69,63 @@ def test_a_surface_ending_above_another_keeps_both_heights_as_a_step():
     assert np.allclose(top[3], [2.0, 0.0])
 
 
+def top_and_skirt(strip):
+    """The strip's quads facing up (its top) and the others (its skirt), as masks."""
+    corners = strip.vertices[strip.quads]
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 3] - corners[:, 0])
+    return normal[:, 2] > 0, np.abs(normal[:, 2]) < 1e-12
+
+
 def test_the_ground_strip_spans_the_range_on_the_terrain_and_stands_below_it():
     terrain = np.array([[-10.0, 0.0], [0.0, 1.0], [10.0, 0.0]])
-    vertices, quads = ground_strip(terrain, (-5.0, 5.0), size=0.5, metre=1.0)
-    k = len(vertices) // 3
-    front, back, base = vertices[:k], vertices[k:2 * k], vertices[2 * k:]
-    assert np.allclose(front[:, 0], [-5.0, 0.0, 5.0])
-    assert np.allclose(front[:, 2], [0.5, 1.0, 0.5])             # on the terrain
-    assert np.allclose(front[:, 1], -1.0) and np.allclose(back[:, 1], 1.0)   # 1 m each side
-    assert np.allclose(base[:, 2], 0.5 - 0.5)                     # half a metre below its lowest
-    assert quads.shape == (2 * (k - 1), 4) and quads.max() == len(vertices) - 1
+    strip = ground_strip(terrain, (-5.0, 5.0), size=0.5, metre=1.0)
+    top, skirt = top_and_skirt(strip)
+    assert np.all(top | skirt)
+    above = strip.vertices[np.unique(strip.quads[top])]
+    assert above[:, 0].min() == pytest.approx(-5.0) and above[:, 0].max() == pytest.approx(5.0)
+    assert np.allclose(above[:, 2], np.interp(above[:, 0], terrain[:, 0], terrain[:, 1]))
+    assert np.any(np.isclose(above[:, 0], 0.0) & np.isclose(above[:, 2], 1.0))   # the peak kept
+    assert above[:, 1].min() == pytest.approx(-1.0) and above[:, 1].max() == pytest.approx(1.0)
+    below = strip.vertices[np.unique(strip.quads[skirt])]
+    assert below[:, 2].min() == pytest.approx(0.5 - 0.5)    # half a metre below its lowest
+    assert np.allclose(below[:, 1], -1.0)                   # the skirt is the front face
+    assert strip.quads.max() == len(strip.vertices) - 1 == len(np.unique(strip.quads)) - 1
     # A big creature gets a deeper strip.
-    big, _ = ground_strip(terrain, (-5.0, 5.0), size=3.0, metre=1.0)
-    assert np.allclose(big[:k, 1], -3.0) and np.allclose(big[2 * k:, 2], 0.5 - 3.0)
+    big = ground_strip(terrain, (-5.0, 5.0), size=3.0, metre=1.0)
+    assert big.vertices[:, 1].min() == pytest.approx(-3.0)
+    assert big.vertices[:, 2].min() == pytest.approx(0.5 - 3.0)
+
+
+@pytest.mark.parametrize("metre", [1.0, 100.0])          # a scene in metres, in centimetres
+def test_the_ground_is_a_checkerboard_of_metres_of_tiles_a_tenth_as_big(metre):
+    terrain = np.array([[-20.0, 0.3], [0.0, 0.0], [0.25, 0.1], [20.0, -0.2]]) * metre
+    strip = ground_strip(terrain, (-2.37 * metre, 3.61 * metre), size=0.4 * metre, metre=metre)
+    top, _ = top_and_skirt(strip)
+    corners = strip.vertices[strip.quads[top]]
+    # Every top quad lies within one tile, and takes the shade of where it is.
+    low, high = corners.min(axis=1) / metre, corners.max(axis=1) / metre
+    tile = 1.0 / TILES_PER_METRE
+    assert np.all(np.floor(low[:, :2] / tile + 1e-9) == np.floor(high[:, :2] / tile - 1e-9))
+    centre = 0.5 * (low + high)
+    metres = np.floor(centre[:, 0]) + np.floor(centre[:, 1])
+    tiles = np.floor(centre[:, 0] / tile) + np.floor(centre[:, 1] / tile)
+    assert np.array_equal(strip.shades[top], 2 * (metres % 2) + tiles % 2)
+    # Along x, in the row just in front of the drawing plane, the dark and light metres take
+    # turns at every whole metre, and within each the tiles alternate.
+    row = (centre[:, 1] > -tile) & (centre[:, 1] < 0)
+    order = np.argsort(centre[row, 0])
+    x, shade = centre[row, 0][order], strip.shades[top][row][order]
+    for m in range(-2, 3):
+        inside = (x > m) & (x < m + 1)
+        assert set(shade[inside] // 2) == {(m + 1) % 2}        # y in [-1, 0): floor(y) = -1
+        # A terrain point may cut a tile in two quads; tile by tile, they alternate.
+        tiles_here, first = np.unique(np.floor(x[inside] / tile), return_index=True)
+        assert len(tiles_here) == TILES_PER_METRE
+        assert np.all(np.diff(shade[inside][first] % 2) != 0)
+
+
+def test_checks_are_cut_where_they_meet_a_terrain_point_without_slivers():
+    terrain = np.array([[-10.0, 0.0], [0.3, 0.2], [0.3 + 1e-12, 0.2], [10.0, 0.0]])
+    strip = ground_strip(terrain, (-1.0, 1.0), size=0.5, metre=1.0)
+    xs = np.unique(strip.vertices[:, 0])
+    assert np.diff(xs).min() > 1e-6
