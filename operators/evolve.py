@@ -14,9 +14,9 @@ import os
 import bpy
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.evolve import (CHECKPOINT_FILE, CheckpointError, ResumeMismatch,
-                                    SettingsError, check_ground, check_resume,
-                                    settings_from_flags)
+from ..creeper_addon.cmd_evolve import ResumeMismatch, check_resume, settings_from_flags
+from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, check_ground
+from ..creeper_addon.settings import SettingsError
 from ..creeper_addon.genome import model_hash
 from ..creeper_addon.terrain import TerrainError
 from ..properties.presets import PRESETS, SETTINGS_FLAGS, apply_preset, settings_flags

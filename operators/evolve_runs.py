@@ -17,7 +17,7 @@ import secrets
 import bpy
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.cli import EXIT_STOPPED
+from ..creeper_addon.exit_codes import EXIT_STOPPED
 from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, load_checkpoint
 from ..creeper_addon.fileio import json_text
 from ..properties.preferences import ADDON_PACKAGE

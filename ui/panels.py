@@ -3,7 +3,7 @@ run."""
 
 import bpy
 
-from ..creeper_addon.evolve import clock
+from ..creeper_addon.cli_common import format_clock as clock
 from ..operators import evolve_runs, mesh_model
 from ..operators.checks import active_mesh
 
