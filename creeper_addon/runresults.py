@@ -89,17 +89,33 @@ def folder_results(folder, model) -> RunResults | None:
 
 
 def _checkpoint(path: str, model) -> Run:
-    """The checkpoint's run for `model` under the run's own name."""
+    """The checkpoint's run for `model`, which takes the run's name."""
     try:
         info = read_json(path, "checkpoint").get("model")
+        if isinstance(info, dict) and isinstance(info.get("name"), str) and all(
+                k in info for k in ("points", "lines", "muscles", "hash")):
+            model = _named_as_run(info, model, "checkpoint")
     except JsonFileError as e:
         raise RunReadError(str(e)) from None
-    if isinstance(info, dict) and isinstance(info.get("name"), str):
-        model = dataclasses.replace(model, name=info["name"])
+    except GenomeError as e:
+        raise RunReadError(f"{path}: {e}") from None
     try:
         return load_checkpoint(path, model)
     except CheckpointError as e:
         raise RunReadError(str(e)) from None
+
+
+def _named_as_run(info: dict, model, what: str):
+    """`model` under the name of the run described by `info` (a genome's or checkpoint's
+    "model"), if it is that run's model but for its name; else GenomeError naming the model by
+    its own name."""
+    renamed = dataclasses.replace(model, name=info["name"])
+    try:
+        check_model(info, renamed, what=what, strict=True)
+    except GenomeError:
+        check_model(info, model, what=what, strict=True)
+        raise
+    return renamed
 
 
 def _genome_file(path: str, model) -> RunResults:
@@ -107,8 +123,7 @@ def _genome_file(path: str, model) -> RunResults:
     the genome's and has reached its generation."""
     try:
         genome = load_genome(path)
-        check_model(genome.model, dataclasses.replace(model, name=genome.model["name"]),
-                    strict=True)
+        _named_as_run(genome.model, model, "genome")
         settings = EvolveSettings.from_dict(genome.settings)
     except GenomeError as e:
         raise RunReadError(f"{path}: {e}" if not str(e).startswith(path) else str(e)) from None

@@ -18,8 +18,9 @@ import bpy
 
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.cli import EXIT_STOPPED
-from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, load_checkpoint
+from ..creeper_addon.evolve import CHECKPOINT_FILE
 from ..creeper_addon.fileio import json_text
+from ..creeper_addon.runresults import RunReadError, folder_results
 from ..properties.preferences import ADDON_PACKAGE
 from ..properties.presets import settings_flags
 from . import graph
@@ -72,8 +73,8 @@ class LiveRun:
 
 _runs: dict[int, LiveRun] = {}
 
-RUN_STATE = ("run_dir", "status", "message", "generation", "generations_total", "best", "mean",
-             "elapsed", "eta", "best_genome", "history")
+RUN_STATE = ("run_dir", "loaded_from", "status", "message", "generation", "generations_total",
+             "best", "mean", "elapsed", "eta", "best_genome", "history")
 """The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
 undo steps, so an undo would put back older ones: see _on_undo_redo."""
 
@@ -121,6 +122,7 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
         engine_model.write_model(model, model_path)
     process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
     settings.run_dir = run_dir
+    settings.loaded_from = ""
     settings.status = 'RUNNING'
     settings.message = ""
     if not resume:
@@ -191,32 +193,45 @@ def _apply(run: LiveRun, event: dict) -> None:
 
 
 def _load_results(obj, run_dir: str):
-    """The results of the run folder's checkpoint into the object, once it has some: best
-    genome, history, and the generation, best and mean from that history. The folder can be ahead
-    of the object (a resumed run, a run killed before its last event, a file saved mid-run), and
-    its checkpoint is where Resume goes on from: not history.json and best.json, which are written
-    before it and so can be a generation ahead of it. Returns the checkpoint's run, None if there
-    were no results to load."""
+    """The results of the run folder's checkpoint into the object, once it has some (see
+    show_results). The folder can be ahead of the object (a resumed run, a run killed before its
+    last event, a file saved mid-run), and its checkpoint is where Resume goes on from. Returns
+    the folder's RunResults, None if there were none to load."""
     if not run_dir or not os.path.isfile(os.path.join(run_dir, CHECKPOINT_FILE)):
         return None
     try:
         model, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))
-        checkpoint = load_checkpoint(os.path.join(run_dir, CHECKPOINT_FILE), model)
-    except (engine_model.ModelError, CheckpointError):
+        results = folder_results(run_dir, model)
+    except (engine_model.ModelError, RunReadError):
         return None     # Resume says what is wrong with the folder
-    genome = checkpoint.best_genome()
-    if genome is None:
+    if results is None:
         return None     # a new run keeps the previous gait until its first generation
+    show_results(obj, results)
+    return results
+
+
+def show_results(obj, results) -> None:
+    """A run's results (runresults.RunResults) as the creature's: its best genome, history and
+    graph, and the generation, best and mean from that history (a genome alone: its own)."""
     settings = obj.creeper
-    settings.best_genome = json_text(genome.to_dict())
-    settings.history = json_text(checkpoint.history_dict())
-    fitness = checkpoint.history
+    settings.best_genome = json_text(results.genome.to_dict())
+    settings.history = json_text(results.history) if results.history is not None else ""
+    settings.generation = results.generations_done
+    fitness = results.fitness
     if fitness:
-        settings.generation = len(fitness)
         settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
-    graph.update_graph(obj, fitness)
-    return checkpoint
+        graph.update_graph(obj, fitness)
+    else:
+        settings.best = results.genome.fitness or 0.0
+        settings.mean = 0.0
+        settings.graph = None
+
+
+def forget(obj) -> None:
+    """Forget what a run last wrote into `obj`: a user's edit has replaced it (Load Run), and
+    undoing that edit may put back what was there before."""
+    _written.pop(obj.session_uid, None)
 
 
 def _done_message(settings) -> str:
@@ -291,12 +306,12 @@ def _mark_interrupted(obj) -> None:
     settings = obj.creeper
     if settings.status == 'RUNNING' and run_of(obj) is None:
         asked = settings.generations_total
-        checkpoint = _load_results(obj, settings.run_dir)
+        results = _load_results(obj, settings.run_dir)
         # The folder may know of more generations (resumed further elsewhere) or of fewer (a
         # resume for more, cut off before its first write: not done).
-        total = asked if checkpoint is None else checkpoint.settings.generations
+        total = asked if results is None else results.settings.generations
         settings.generations_total = max(asked, total)
-        if checkpoint is not None and checkpoint.finished() and asked <= total:
+        if results is not None and results.finished and asked <= total:
             settings.status = 'DONE'
             settings.message = _done_message(settings)
         else:

@@ -27,6 +27,8 @@ STATUS_ITEMS = [
     ('INTERRUPTED', "Interrupted", "Blender closed or another file was opened during the run; "
                                    "Resume continues from the checkpoint"),
     ('ERROR', "Failed", "The evolution process failed; see the message"),
+    ('LOADED', "Loaded", "The gait and history were loaded from a run evolved elsewhere (a run "
+                         "folder or a best.json); Evolve starts a run of this creature's own"),
 ]
 
 
@@ -110,6 +112,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")
     run_dir: _run_state(StringProperty, "Run Folder", "Where the run's checkpoint, history and "
                         "best genome are kept; Resume continues from here", subtype='DIR_PATH')
+    loaded_from: _run_state(StringProperty, "Loaded From", "The run folder or genome file the "
+                            "gait was loaded from (Load Run)", subtype='FILE_PATH')
     best_genome: _run_state(StringProperty, "Best Genome", "The best genome so far (genome JSON)")
     history: _run_state(StringProperty, "Fitness History",
                         "Every individual's fitness in every generation (JSON)")

@@ -3,7 +3,7 @@ presets that set them."""
 
 import numpy as np
 
-from ..creeper_addon.evolve import EvolveSettings
+from ..creeper_addon.evolve import EvolveSettings, settings_from_flags
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
 SETTINGS_FLAGS = {
@@ -14,6 +14,18 @@ SETTINGS_FLAGS = {
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
+}
+
+# The same settings as EvolveSettings fields: property name -> (group of settings or None, field).
+SETTINGS_FIELDS = {
+    "population": (None, "population"), "generations": (None, "generations"),
+    "seconds": (None, "seconds"), "energy_weight": (None, "energy_weight"),
+    "fall_angle": (None, "fall_angle"), "bump_height": ("terrain", "bump_height"),
+    "bump_length": ("terrain", "bump_length"), "roughness": ("terrain", "roughness"),
+    "slope": ("terrain", "slope"), "gravity": ("physics", "gravity"),
+    "drag": ("physics", "drag"), "self_collision": ("physics", "self_collision"),
+    "mutation": (None, "mu_mut"), "crossover": (None, "mu_cross"), "elites": (None, "elites"),
+    "hidden": (None, "hidden"), "seed": (None, "seed"),
 }
 
 PRESETS = {
@@ -42,6 +54,22 @@ def settings_flags(settings, resume=False) -> list[str]:
             # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).
             out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
     return out
+
+
+def _field(settings: EvolveSettings, name: str):
+    group, field = SETTINGS_FIELDS[name]
+    return getattr(getattr(settings, group) if group else settings, field)
+
+
+def apply_settings(panel, settings: EvolveSettings) -> list[str]:
+    """Set the panel (an Object.creeper) to a run's settings, its workers kept, so that Evolve
+    would repeat the run. Returns the labels of the settings the panel cannot hold as the run
+    had them (beyond a property's range, say), which it shows otherwise."""
+    for name in SETTINGS_FIELDS:
+        setattr(panel, name, _field(settings, name))
+    shown = settings_from_flags(settings_flags(panel))
+    return [panel.bl_rna.properties[name].name for name in SETTINGS_FIELDS
+            if _field(shown, name) != _field(settings, name)]
 
 
 def apply_preset(settings, key: str) -> None:

@@ -107,11 +107,12 @@ def test_a_renamed_model_loads_its_run(worm, run_dir):
 
 
 def test_another_model_is_refused_naming_both(worm, run_dir):
-    other = parse_model(WORM.replace("point 0.3 0.4", "point 0.3 0.4\npoint 0.5 0.5")
+    other = parse_model(WORM.replace("name worm", "name big")
+                        .replace("point 0.3 0.4", "point 0.3 0.4\npoint 0.5 0.5")
                         .replace("line 0 2 0.3", "line 0 2 0.3\nline 3 4"), "big.txt")[0]
     for path in (run_dir, os.path.join(run_dir, "best.json")):
         with pytest.raises(RunReadError, match=r"evolved for model 'worm' \(4 points, 6 lines, "
-                                               r"2 muscles\), not for 'worm' \(5 points"):
+                                               r"2 muscles\), not for 'big' \(5 points"):
             read_run(path, other)
 
 

@@ -33,6 +33,7 @@ def _draw_edges(self, context):
 
 def _draw_import(self, context):
     self.layout.operator("import_scene.creeper_model", text="Creeper Model (.txt)")
+    self.layout.operator("creeper.load_run", text="Creeper Run (best.json, run folder)")
 
 
 def _draw_export(self, context):

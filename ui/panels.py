@@ -68,6 +68,7 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
                 row.operator("creeper.evolve", text="Resume", icon='FILE_REFRESH').resume = True
         else:
             row.operator("creeper.evolve_stop", text="Stop", icon='PAUSE')
+        layout.operator("creeper.load_run", text="Load Run...", icon='IMPORT')
 
         self.draw_run(layout, settings, run)
 
@@ -83,15 +84,20 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
         col = box.column(align=True)
         col.label(text=f"{status}" + (f", ETA {clock(settings.eta)}" if run else ""),
                   icon='ERROR' if settings.status == 'ERROR' else 'TIME')
-        if settings.generation:
+        if settings.generation and settings.history:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
+        elif settings.generation:
+            col.label(text=f"Best fitness {settings.best:.3f} (no history loaded)")
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)
         image = settings.graph
         if image is not None and image.preview is not None:
             box.template_icon(icon_value=image.preview.icon_id, scale=9.0)
-        box.label(text=settings.run_dir, icon='FILE_FOLDER')
+        if settings.loaded_from:
+            box.label(text=settings.loaded_from, icon='IMPORT')
+        else:
+            box.label(text=settings.run_dir, icon='FILE_FOLDER')
 
 
 def _wrap(text, width):
