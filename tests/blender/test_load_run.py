@@ -47,14 +47,13 @@ def add(model="biped"):
     return creature
 
 
-def evaluated_world(obj):
+def drawing_plane(obj):
+    """The evaluated (baked, deformed) mesh's vertices in the creature's local XZ plane."""
     evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mesh = evaluated.to_mesh()
-    co = np.empty(len(mesh.vertices) * 3)
-    mesh.vertices.foreach_get("co", co)
-    evaluated.to_mesh_clear()
-    world = np.array(obj.matrix_world)
-    return co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+    try:
+        return np.array([v.co[:] for v in evaluated.to_mesh().vertices])[:, [0, 2]]
+    finally:
+        evaluated.to_mesh_clear()
 
 
 def test_a_command_line_run_loads_into_the_creature_and_bakes_its_gait(run_dir, tmp_path):
@@ -85,8 +84,7 @@ def test_a_command_line_run_loads_into_the_creature_and_bakes_its_gait(run_dir, 
     assert np.ptp(frames[..., 0]) > 0.01, "the champion should move"
     for k in (0, len(frames) // 2, len(frames) - 1):
         scene.frame_set(scene.frame_start + k)
-        got = evaluated_world(creature)
-        assert np.abs(got[:, [0, 2]] - frames[k]).max() < 1e-4
+        assert np.abs(drawing_plane(creature) - frames[k]).max() < 1e-4
 
 
 def test_best_json_brings_its_folders_history(run_dir):
@@ -116,7 +114,8 @@ def test_evolve_after_loading_repeats_the_run(run_dir):
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     s = creature.creeper
     assert s.status == 'DONE' and s.loaded_from == "" and s.run_dir
-    assert json.loads(s.history)["fitness"] == read(os.path.join(run_dir, "history.json"))["fitness"]
+    made_here = json.loads(s.history)["fitness"]
+    assert made_here == read(os.path.join(run_dir, "history.json"))["fitness"]
 
 
 def test_a_folder_being_written_loads_as_of_its_last_complete_generation(run_dir, tmp_path):
