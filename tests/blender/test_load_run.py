@@ -200,3 +200,14 @@ def test_the_loaded_gait_is_saved_with_the_blend(run_dir, tmp_path):
     bpy.context.view_layer.objects.active = creature
     creature.creeper_bake.seconds = 1.0
     assert bpy.ops.creeper.bake() == {'FINISHED'}
+
+
+def test_settings_the_panel_cannot_hold_load_with_a_warning(tmp_path, capfd):
+    out = tmp_path / "two"
+    engine("evolve", BIPED, "--out", out, "--population", 2, "--elites", 1, "--generations", 1,
+           "--seconds", 0.5, "--workers", 1)
+    creature = add()
+    assert bpy.ops.creeper.load_run(filepath=str(out)) == {'FINISHED'}
+    assert "the panel cannot hold the run's Population, so Evolve here would not repeat it" \
+        in capfd.readouterr().out
+    assert creature.creeper.status == 'LOADED' and creature.creeper.seconds == 0.5
