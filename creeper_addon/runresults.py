@@ -17,10 +17,10 @@ import os
 
 import numpy as np
 
-from .evolve import (CHECKPOINT_FILE, CheckpointError, EvolveSettings, Run, SettingsError,
-                     load_checkpoint)
+from .evolve import CHECKPOINT_FILE, CheckpointError, Evolution, load_checkpoint
 from .fileio import JsonFileError, read_json
-from .genome import Genome, GenomeError, check_model, load_genome
+from .genome import Genome, GenomeError, check_made_for, load_genome
+from .settings import EvolveSettings, SettingsError
 
 BEST_FILE = "best.json"
 
@@ -88,7 +88,7 @@ def folder_results(folder, model) -> RunResults | None:
                       finished=run.finished())
 
 
-def _checkpoint(path: str, model) -> Run:
+def _checkpoint(path: str, model) -> Evolution:
     """The checkpoint's run for `model`, which takes the run's name."""
     try:
         info = read_json(path, "checkpoint").get("model")
@@ -111,9 +111,9 @@ def _named_as_run(info: dict, model, what: str):
     its own name."""
     renamed = dataclasses.replace(model, name=info["name"])
     try:
-        check_model(info, renamed, what=what, strict=True)
+        check_made_for(info, renamed, what=what, strict=True)
     except GenomeError:
-        check_model(info, model, what=what, strict=True)
+        check_made_for(info, model, what=what, strict=True)
         raise
     return renamed
 

@@ -3,7 +3,8 @@ presets that set them."""
 
 import numpy as np
 
-from ..creeper_addon.evolve import EvolveSettings, settings_from_flags
+from ..creeper_addon.cmd_evolve import settings_from_flags
+from ..creeper_addon.settings import EvolveSettings
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
 SETTINGS_FLAGS = {

@@ -13,6 +13,7 @@ from creeper_addon import evolve as ev
 from creeper_addon.genome import load_genome
 from creeper_addon.model import parse_model
 from creeper_addon.runresults import RunReadError, folder_results, read_run
+from creeper_addon.settings import EvolveSettings
 
 HOPPER = """name hopper
 point 0 0
@@ -28,7 +29,7 @@ muscle 1 3
 """
 
 def settings(**kw):
-    return ev.EvolveSettings(**{"population": 6, "generations": 3, "seconds": 0.5, "seed": 5,
+    return EvolveSettings(**{"population": 6, "generations": 3, "seconds": 0.5, "seed": 5,
                                 "hidden": 4, "workers": 1, **kw})
 
 
@@ -40,7 +41,7 @@ def hopper():
 @pytest.fixture(scope="module")
 def run_dir(hopper, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("runs") / "hopper")
-    ev.evolve(ev.Run.start(hopper, settings()), out)
+    ev.evolve(ev.Evolution.start(hopper, settings()), out)
     return out
 
 
@@ -152,7 +153,7 @@ def test_a_folder_without_a_run_and_a_missing_path_are_refused(hopper, tmp_path)
 
 def test_a_run_without_a_generation_done_has_nothing_to_load(hopper, tmp_path):
     out = str(tmp_path / "zero")
-    ev.evolve(ev.Run.start(hopper, settings(generations=0)), out)
+    ev.evolve(ev.Evolution.start(hopper, settings(generations=0)), out)
     assert folder_results(out, hopper) is None
     with pytest.raises(RunReadError, match="no generation done yet"):
         read_run(out, hopper)
