@@ -170,6 +170,16 @@ def _resume_settings(run: Evolution, args, path) -> None:
         if name in given:
             setattr(run.settings, name, given[name])
     run.settings.check()
+    if run.settings.generations < run.generation:
+        raise SettingsError(behind_message(run.generation, run.settings.generations))
+
+
+def behind_message(done: int, asked: int) -> str:
+    """Why a resume for no more generations than its run has done goes nowhere: refused by
+    `evolve` when fewer, by the add-on's Resume when as many too, in the same words."""
+    than = "more than" if asked < done else "as many as"
+    return (f"the run has {done} generations done, {than} the {asked} asked for: generations "
+            f"count the run's total, so ask for more than {done} to go on")
 
 
 class _Output:
@@ -184,9 +194,9 @@ class _Output:
                   f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
                   f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}", flush=True)
         elif event["event"] == "start":
-            print(f"evolving {event['model']}: population {event['population']}, from generation "
-                  f"{event['generation']} to {event['generations']}, into {event['out']}",
-                  flush=True)
+            print(f"evolving {event['model']}: population {event['population']}, "
+                  f"{_generations_to_go(event['generation'], event['generations'])}, into "
+                  f"{event['out']}", flush=True)
         elif event["event"] == "done" and event["best"] is None:
             print(f"done after {event['generation']} generations: nothing evolved yet",
                   flush=True)
@@ -201,6 +211,15 @@ class _Output:
         print(f"error: {message}", file=sys.stderr, flush=True)
         if self.as_json:
             print_error_event(message)
+
+
+def _generations_to_go(done: int, total: int) -> str:
+    """The generations a run is about to evolve, numbered as the generation lines number them
+    (1 is the first)."""
+    if done >= total:
+        return f"all {total} generations done"
+    span = f"generation {total}" if done + 1 == total else f"generations {done + 1} to {total}"
+    return span + (f" ({done} done)" if done else "")
 
 
 def _watch_stdin() -> None:

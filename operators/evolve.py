@@ -14,7 +14,8 @@ import os
 import bpy
 
 from ..creeper_addon import model as engine_model
-from ..creeper_addon.cmd_evolve import ResumeMismatch, check_resume, settings_from_flags
+from ..creeper_addon.cmd_evolve import (ResumeMismatch, behind_message, check_resume,
+                                         settings_from_flags)
 from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, check_ground
 from ..creeper_addon.settings import SettingsError
 from ..creeper_addon.genome import model_hash
@@ -151,8 +152,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             self.report({'ERROR'}, f"{obj.name}: cannot resume: {e}")
             return None
         if run.generation >= obj.creeper.generations:
-            self.report({'ERROR'}, f"{obj.name}: its run has {run.generation} generations "
-                                   "already; raise Generations above that to resume")
+            self.report({'ERROR'}, f"{obj.name}: cannot resume: "
+                                   f"{behind_message(run.generation, obj.creeper.generations)}")
             return None
         return run_dir
 

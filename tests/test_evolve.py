@@ -535,6 +535,24 @@ def test_bad_input_gives_one_line_and_exit_2(worm_file, tmp_path):
     one_line_error(p, "elites (60) cannot exceed the population (50)")
 
 
+def test_generations_count_the_runs_total_and_a_resume_behind_it_is_refused(worm_file, tmp_path):
+    out = tmp_path / "run"
+    p = cli(worm_file, "--out", out, "--population", 4, "--generations", 3, "--seconds", 0.5,
+            "--hidden", 3, "--workers", 1)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[0] == f"evolving worm: population 4, generations 1 to 3, into {out}"
+    assert p.stdout.splitlines()[-2].startswith("generation 3/3 ")
+    before = {name: (out / name).read_bytes() for name in os.listdir(out)}
+    one_line_error(cli(worm_file, "--out", out, "--resume", "--generations", 2),
+                   "the run has 3 generations done, more than the 2 asked for: generations "
+                   "count the run's total, so ask for more than 3 to go on")
+    assert {name: (out / name).read_bytes() for name in os.listdir(out)} == before
+    p = cli(worm_file, "--out", out, "--resume", "--generations", 4)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[0].startswith("evolving worm: population 4, generation 4 (3 done)")
+    assert p.stdout.splitlines()[1].startswith("generation 4/4 ")
+
+
 def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     out = tmp_path / "run"
     assert cli(worm_file, "--out", out, "--population", 4, "--generations", 1, "--seconds", 0.5,

@@ -109,9 +109,12 @@ def test_resume_refuses_settings_its_run_was_not_made_with(walker, mesh_state):
         bpy.ops.creeper.evolve(resume=True)
     obj.creeper.mutation = 0.1
     obj.creeper.population = 6
-    obj.creeper.generations = 2
-    with pytest.raises(RuntimeError, match="has 2 generations already; raise Generations"):
-        bpy.ops.creeper.evolve(resume=True)
+    for asked, than in ((2, "as many as"), (1, "more than")):
+        obj.creeper.generations = asked
+        with pytest.raises(RuntimeError, match=f"walker: cannot resume: the run has 2 generations "
+                                               f"done, {than} the {asked} asked for: generations "
+                                               "count the run's total, so ask for more than 2"):
+            bpy.ops.creeper.evolve(resume=True)
     obj.creeper.population, obj.creeper.generations = 9, 3
     assert mesh_state(obj) == before
 
