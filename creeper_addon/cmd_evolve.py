@@ -14,8 +14,8 @@ import threading
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
 from .evaluation import WorkerError
-from .evolve import (CHECKPOINT_FILE, CheckpointError, Evolution, Stopped, StopSignal,
-                     check_ground, evolve, load_checkpoint)
+from .evolve import (BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, CheckpointError, Evolution,
+                     Stopped, StopSignal, check_ground, evolve, load_checkpoint)
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .settings import EvolveSettings, SettingsError
@@ -201,8 +201,14 @@ class _Output:
             print(f"done after {event['generation']} generations: nothing evolved yet",
                   flush=True)
         elif event["event"] == "done":
+            ever = ""
+            if event["best_ever"] > event["best"]:
+                ever = (f"; best ever {event['best_ever']:.3f} in generation "
+                        f"{event['best_ever_generation']}: "
+                        f"{os.path.join(event['out'], BEST_EVER_FILE)}")
             print(f"done after {event['generation']} generations, best fitness "
-                  f"{event['best']:.3f}: {os.path.join(event['out'], 'best.json')}", flush=True)
+                  f"{event['best']:.3f}: {os.path.join(event['out'], BEST_FILE)}{ever}",
+                  flush=True)
         elif event["event"] == "stopped":
             print(f"stopped after {event['generation']} generations; resume with --resume",
                   file=sys.stderr, flush=True)
@@ -281,8 +287,10 @@ def run(args) -> int:
     except WorkerError as e:
         output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
         return EXIT_FAILED
-    best = run.best
+    best, ever = run.best_genome(), run.best_ever_genome()
     output.event({"event": "done", "generation": run.generation,
-                  "best": None if best is None else best["fitness"], "out": out})
+                  "best": None if best is None else best.fitness,
+                  "best_ever": None if ever is None else ever.fitness,
+                  "best_ever_generation": None if ever is None else ever.generation, "out": out})
     return EXIT_OK
 

@@ -8,7 +8,11 @@ equals an uninterrupted one bit for bit.
 
 Files in the output folder, each written atomically after every generation:
 checkpoint.json (everything needed to resume), history.json (every individual's fitness in every
-generation), best.json (the champion of the latest generation, a genome file), fitness.png.
+generation), best.json (the champion of the latest generation, a genome file), best-ever.json (the
+champion of highest fitness in any generation), fitness.png.
+
+Generations are numbered from 1 in what users read (the console, events, genome files, the graph);
+inside the run and its checkpoint, `generation` indices count from 0, as the terrain seeds use them.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import numpy as np
 
 from . import ga
 from .controller import genome_length, n_inputs, n_outputs, random_genes
-from .evaluation import Evaluator
+from .evaluation import Evaluator, terrain_seed
 from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
                      write_json_atomic)
 from .genome import (GenomeError, check_made_for, genes_from_list, make_genome, model_info,
@@ -55,7 +59,8 @@ class Evolution:
     """An evolution between generations: `genes` is the population of generation `generation`
     (0-based, not yet evaluated), `history` the fitness of every generation before it."""
 
-    def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best):
+    def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best,
+                 best_ever=None):
         self.model = model
         self.settings = settings
         self.generation = generation
@@ -63,6 +68,11 @@ class Evolution:
         self.rng = rng
         self.history = history
         self.best = best
+        """The latest generation's champion: its genes, fitness, generation (the 0-based index
+        terrain seeds use) and index in its population (None in older checkpoints)."""
+        self.best_ever = best_ever if best_ever is not None else best
+        """The champion of highest fitness in any generation so far (the earliest of equals).
+        The latest can be lower: every generation, the elites too, meets new terrain."""
 
     @classmethod
     def start(cls, model, settings: EvolveSettings) -> "Evolution":
@@ -78,7 +88,9 @@ class Evolution:
         """Record the fitness of the current population and breed the next one."""
         champion = int(ga.elite_indices(fitness, 1)[0])
         self.best = {"genes": self.genes[champion].copy(), "fitness": float(fitness[champion]),
-                     "generation": self.generation}
+                     "generation": self.generation, "index": champion}
+        if self.best_ever is None or self.best["fitness"] > self.best_ever["fitness"]:
+            self.best_ever = self.best
         self.history.append(np.asarray(fitness, dtype=np.float64))
         s = self.settings
         self.genes = ga.next_generation(self.genes, fitness, self.rng, s.mu_cross, s.mu_mut,
@@ -93,17 +105,32 @@ class Evolution:
             and float(self.history[-1].max()) >= s.target_fitness)
 
     def best_genome(self):
-        if self.best is None:
+        """The latest generation's champion as a genome, None before the first generation."""
+        return self._genome(self.best)
+
+    def best_ever_genome(self):
+        """The best champion of any generation so far as a genome (see best_ever)."""
+        return self._genome(self.best_ever)
+
+    def _genome(self, champion):
+        if champion is None:
             return None
-        return make_genome(self.model, self.best["genes"], self.settings.hidden,
-                           self.best["fitness"], self.best["generation"], self.settings.to_dict())
+        s = self.settings
+        index = champion.get("index")
+        return make_genome(self.model, champion["genes"], s.hidden, champion["fitness"],
+                           champion["generation"] + 1, s.to_dict(),
+                           None if index is None else
+                           terrain_seed(s.seed, champion["generation"], index))
 
     def checkpoint(self) -> dict:
-        best = None if self.best is None else {**self.best, "genes": self.best["genes"].tolist()}
+        def plain(champion):
+            return None if champion is None else {**champion, "genes": champion["genes"].tolist()}
+
         return {"format": CHECKPOINT_FORMAT, "version": VERSION, "model": model_info(self.model),
                 "settings": self.settings.to_dict(), "generation": self.generation,
                 "population": self.genes.tolist(), "rng": self.rng.bit_generator.state,
-                "history": [h.tolist() for h in self.history], "best": best}
+                "history": [h.tolist() for h in self.history], "best": plain(self.best),
+                "best_ever": plain(self.best_ever)}
 
     def history_dict(self) -> dict:
         return {"format": HISTORY_FORMAT, "version": VERSION, "model": self.model.name,
@@ -155,20 +182,35 @@ class Evolution:
             rng.bit_generator.state = d.get("rng")
         except (TypeError, ValueError, KeyError, OverflowError) as e:
             raise CheckpointError(f"{where}: bad random generator state ({e})") from None
-        best = d.get("best")
+        best = best_ever = None
         if generation:
-            need(isinstance(best, dict), "\"best\" is missing")
-            need(finite_number(best.get("fitness")), "\"best\" needs a finite fitness")
-            need(whole_number(best.get("generation")),
-                 "\"best\" needs the whole number of its generation")
-            try:
-                best = {"genes": genes_from_list(best.get("genes"), f"{where}: best", length),
-                        "fitness": float(best["fitness"]), "generation": int(best["generation"])}
-            except (GenomeError, KeyError, TypeError, ValueError) as e:
-                raise CheckpointError(f"{where}: bad \"best\" ({e})") from None
-        else:
-            best = None
-        return cls(model, settings, generation, genes, rng, fitness, best)
+            need(isinstance(d.get("best"), dict), "\"best\" is missing")
+            best = _champion(d["best"], "best", where, length, generation, settings.population)
+            if d.get("best_ever") is not None:       # older checkpoints know the latest only
+                best_ever = _champion(d["best_ever"], "best_ever", where, length, generation,
+                                      settings.population)
+        return cls(model, settings, generation, genes, rng, fitness, best, best_ever)
+
+
+def _champion(d, key: str, where: str, length: int, generations: int, population: int) -> dict:
+    """A checkpoint's "best" or "best_ever", validated."""
+    def need(ok, message):
+        if not ok:
+            raise CheckpointError(f"{where}: {message}")
+
+    need(isinstance(d, dict), f"\"{key}\" must be an object")
+    need(finite_number(d.get("fitness")), f"\"{key}\" needs a finite fitness")
+    need(whole_number(d.get("generation")) and 0 <= d["generation"] < generations,
+         f"\"{key}\" needs the whole number of its generation")
+    index = d.get("index")
+    need(index is None or whole_number(index) and 0 <= index < population,
+         f"\"{key}\" needs its index in the population")
+    try:
+        genes = genes_from_list(d.get("genes"), f"{where}: {key}", length)
+    except GenomeError as e:
+        raise CheckpointError(f"{where}: bad \"{key}\" ({e})") from None
+    return {"genes": genes, "fitness": float(d["fitness"]), "generation": int(d["generation"]),
+            **({} if index is None else {"index": int(index)})}
 
 
 def load_checkpoint(path, model) -> Evolution:
@@ -181,19 +223,21 @@ def load_checkpoint(path, model) -> Evolution:
 
 CHECKPOINT_FILE = "checkpoint.json"
 """The file of a run folder that Resume reads."""
-OUTPUTS = ("history.json", "best.json", "fitness.png", CHECKPOINT_FILE)
+BEST_FILE = "best.json"
+BEST_EVER_FILE = "best-ever.json"
+OUTPUTS = ("history.json", BEST_FILE, BEST_EVER_FILE, "fitness.png", CHECKPOINT_FILE)
 """The files write_outputs writes into a run folder, in that order."""
 
 
 def write_outputs(run: Evolution, out: str) -> None:
     """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
-    history, best, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
+    history, best, best_ever, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
     write_json_atomic(history, run.history_dict())
-    genome = run.best_genome()
-    if genome is not None:
-        save_genome(genome, best)
-    elif os.path.exists(best):
-        os.remove(best)     # an overwritten run's champion, not this run's: it has none yet
+    for path, genome in ((best, run.best_genome()), (best_ever, run.best_ever_genome())):
+        if genome is not None:
+            save_genome(genome, path)
+        elif os.path.exists(path):
+            os.remove(path)     # an overwritten run's champion, not this run's: it has none yet
     write_bytes_atomic(graph, encode_png(render_fitness_graph(run.history)))
     write_json_atomic(checkpoint, run.checkpoint())
 

@@ -4,11 +4,12 @@ A genome file is JSON (never pickle):
 
     {"format": "creeper-genome", "version": 2,
      "model": {"name", "points", "lines", "muscles", "hash"},   # the model it was evolved for
-     "hidden": H, "genes": [codes], "fitness": f, "generation": g,
+     "hidden": H, "genes": [codes], "fitness": f, "generation": g (from 1),
+     "terrain_seed": its trial's terrain seed or null,
      "settings": {"physics": {...}, "control": {...}, "terrain": {...},
                   "energy_weight": w_e, "seconds": s, ...}}      # enough to replay the run
 
-`evolve` writes it as DIR/best.json; the add-on stores the same object in the .blend.
+`evolve` writes it as DIR/best.json and DIR/best-ever.json; the add-on stores the same object in the .blend.
 """
 
 from __future__ import annotations
@@ -88,7 +89,12 @@ class Genome:
     genes: np.ndarray
     fitness: float | None = None
     generation: int = 0
+    """The generation it was the champion of, counted from 1 as the console counts them (0: of
+    none, or a file written before generations were counted so)."""
     settings: dict = field(default_factory=dict)
+    terrain_seed: int | None = None
+    """The seed of the random terrain its fitness was scored on in its generation: its own
+    trial, which `simulate --genome` replays. None if unknown."""
     warnings: list = field(default_factory=list, compare=False)
 
     @property
@@ -128,18 +134,19 @@ class Genome:
         return {"format": FORMAT, "version": VERSION, "model": dict(self.model),
                 "hidden": self.hidden, "genes": self.genes.tolist(),
                 "fitness": self.fitness, "generation": self.generation,
-                "settings": self.settings}
+                "terrain_seed": self.terrain_seed, "settings": self.settings}
 
 
 def make_genome(model, genes, hidden: int, fitness=None, generation: int = 0,
-                settings: dict | None = None) -> Genome:
+                settings: dict | None = None, terrain_seed: int | None = None) -> Genome:
     genes = np.asarray(genes, dtype=np.uint16).reshape(-1)
     expected = genome_length(n_inputs(model), hidden, n_outputs(model))
     if len(genes) != expected:
         raise GenomeError(f"{len(genes)} genes given, the network needs {expected}")
     return Genome(model=model_info(model), hidden=int(hidden), genes=genes,
                   fitness=None if fitness is None else float(fitness),
-                  generation=int(generation), settings=dict(settings or {}))
+                  generation=int(generation), settings=dict(settings or {}),
+                  terrain_seed=None if terrain_seed is None else int(terrain_seed))
 
 
 def _need(cond, where, message):
@@ -182,6 +189,9 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     generation = d.get("generation", 0)
     _need(whole_number(generation) and generation >= 0, where,
           "\"generation\" must be a whole number")
+    terrain_seed = d.get("terrain_seed")
+    _need(terrain_seed is None or whole_number(terrain_seed) and 0 <= terrain_seed < 1 << 64,
+          where, "\"terrain_seed\" must be a whole number from 0 to 2^64 - 1, or null")
     settings = d.get("settings", {})
     _need(isinstance(settings, dict), where, "\"settings\" must be an object")
     _check_settings(settings, where)
@@ -193,7 +203,7 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
                     hidden=hidden, genes=genes,
                     fitness=None if fitness is None else float(fitness),
-                    generation=generation, settings=settings)
+                    generation=generation, settings=settings, terrain_seed=terrain_seed)
     if model is not None:
         try:
             genome.warnings = check_made_for(genome.model, model)

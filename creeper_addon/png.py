@@ -127,10 +127,11 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
         lo, hi = lo - 1.0, hi + 1.0
     pad = 0.05 * (hi - lo)
     lo, hi = lo - pad, hi + pad
-    g_hi = max(n_gen - 1, 1)
+    # Generations are numbered from 1, as the console numbers them; the axis spans 1..n.
+    g_hi = max(n_gen, 2)
 
     def px(g):
-        return left + np.asarray(g, float) / g_hi * (right - left)
+        return left + (np.asarray(g, float) - 1) / (g_hi - 1) * (right - left)
 
     def py(f):
         return bottom - (np.asarray(f, float) - lo) / (hi - lo) * (bottom - top)
@@ -141,8 +142,8 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
         y = float(py(value))
         canvas.polyline([left, right], [y, y], AXIS if abs(value) < 1e-12 else GRID)
         canvas.text(left - 6, int(y) - 5, _label(value, y_step), AXIS, align="right")
-    x_ticks = nice_ticks(0, g_hi, max_ticks=9)
-    x_ticks = x_ticks[x_ticks == np.round(x_ticks)]
+    x_ticks = nice_ticks(1, g_hi, max_ticks=9)
+    x_ticks = x_ticks[(x_ticks == np.round(x_ticks)) & (x_ticks >= 1)]
     for g in x_ticks:
         x = float(px(g))
         canvas.polyline([x, x], [bottom, bottom + 4], AXIS)
@@ -151,12 +152,12 @@ def render_fitness_graph(history, width: int = 640, height: int = 400) -> np.nda
     canvas.text((left + right) // 2, height - 12, "generation", AXIS, align="center")
 
     if n_gen:
-        gens = np.concatenate([np.full(len(h), k) for k, h in enumerate(history)])
+        gens = np.concatenate([np.full(len(h), k) for k, h in enumerate(history, start=1)])
         every = np.concatenate(history)
         shown = every >= lo
         canvas.points(px(gens[shown]), py(every[shown]), DOT, size=2)
         drawn = np.isfinite(best)
-        g = np.arange(n_gen)[drawn]
+        g = np.arange(1, n_gen + 1)[drawn]
         canvas.polyline(px(g), py(np.clip(mean[drawn], lo, hi)), MEAN, size=2)
         canvas.polyline(px(g), py(best[drawn]), BEST, size=2)
     canvas.text(left + 8, top + 4, "best", BEST)

@@ -43,6 +43,9 @@ class RunResults:
     generations_done: int
     finished: bool
     """Whether the run has all its generations (or reached its target fitness)."""
+    best_ever: Genome | None = None
+    """The run's champion of highest fitness in any generation; None for a genome file without
+    its run folder."""
     warnings: list = dataclasses.field(default_factory=list)
 
     @property
@@ -85,7 +88,7 @@ def folder_results(folder, model) -> RunResults | None:
         return None
     return RunResults(source=folder, genome=genome, settings=run.settings,
                       history=run.history_dict(), generations_done=run.generation,
-                      finished=run.finished())
+                      finished=run.finished(), best_ever=run.best_ever_genome())
 
 
 def _checkpoint(path: str, model) -> Evolution:
@@ -139,7 +142,7 @@ def _genome_file(path: str, model) -> RunResults:
             warnings.append(f"warning: {e}; loading the genome without its run's history")
         if run is not None and _same_run(run, genome):
             return dataclasses.replace(run, source=path, genome=genome, warnings=warnings)
-    done = genome.generation + 1
+    done = genome.generation
     return RunResults(source=path, genome=genome, settings=settings, history=None,
                       generations_done=done, finished=done >= settings.generations,
                       warnings=warnings)
@@ -153,4 +156,4 @@ def _same_run(run: RunResults, genome: Genome) -> bool:
 
     return (genome.model["hash"] == run.genome.model["hash"]
             and fixed(genome.settings) == fixed(run.settings.to_dict())
-            and genome.generation < run.generations_done)
+            and genome.generation <= run.generations_done)

@@ -17,6 +17,7 @@ from creeper_addon import evolve as ev
 from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
 from creeper_addon.genome import load_genome
 from creeper_addon.model import parse_model
+from creeper_addon import png
 from creeper_addon.png import BEST, DOT, MEAN, encode_png, render_fitness_graph
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -197,6 +198,28 @@ def test_target_fitness_stops_early(worm):
 
 # --- output files ----------------------------------------------------------------------------
 
+def test_best_ever_keeps_the_highest_champion_beside_the_latest(worm, tmp_path):
+    """The latest champion can score less than an earlier one (elites meet new terrain every
+    generation); best-ever.json keeps the earlier one, and so does a checkpoint."""
+    run = ev.Evolution.start(worm, small(generations=3))
+    first = run.genes.copy()
+    run.advance(np.array([0.1, 0.5, 0.2, 0.0, 0.3, 0.4]))
+    run.advance(np.array([0.2, 0.1, 0.3, 0.25, 0.0, 0.1]))
+    ev.write_outputs(run, str(tmp_path))
+    best_ever = load_genome(tmp_path / "best-ever.json", worm)
+    assert (best_ever.fitness, best_ever.generation) == (0.5, 1)
+    assert np.array_equal(best_ever.genes, first[1])
+    assert best_ever.terrain_seed == evaluation.terrain_seed(run.settings.seed, 0, 1)
+    latest = load_genome(tmp_path / "best.json", worm)
+    assert (latest.fitness, latest.generation) == (0.3, 2)
+    resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
+    assert resumed.best_ever_genome().to_dict() == best_ever.to_dict()
+    resumed.advance(np.array([0.5, 0.5, 0.6, 0.5, 0.5, 0.5]))    # a new best ever
+    assert resumed.best_ever_genome().generation == resumed.best_genome().generation == 3
+    resumed.advance(np.full(6, 0.6))                              # equal is not better
+    assert resumed.best_ever_genome().generation == 3
+
+
 def test_output_files_describe_the_run(worm, tmp_path):
     events, folder_at_start = [], []
 
@@ -214,7 +237,8 @@ def test_output_files_describe_the_run(worm, tmp_path):
     assert history["fitness"] == [e["fitness"] for e in events]
     assert history["best"] == [max(e["fitness"]) for e in events]
     best = load_genome(tmp_path / "best.json", worm)
-    assert best.fitness == max(events[-1]["fitness"]) and best.generation == 2
+    # Numbered as the console and the events number it: the champion of generation 3 of 3.
+    assert best.fitness == max(events[-1]["fitness"]) and best.generation == 3
     assert best.hidden == 4 and best.settings["seconds"] == 1.0
     # What a replay (simulate --genome, Bake) reads back from it: the run's own settings.
     assert best.physics == run.settings.physics and best.control == run.settings.control
@@ -223,6 +247,8 @@ def test_output_files_describe_the_run(worm, tmp_path):
     # The champion replays: the same genome on the same terrain walks the same distance.
     f, _, _ = evaluation.Evaluator(worm, run.settings, 1).evaluate(np.tile(best.genes, (6, 1)), 2)
     assert f[int(np.argmax(events[-1]["fitness"]))] == best.fitness
+    assert best.terrain_seed == evaluation.terrain_seed(run.settings.seed, 2,
+                                                        int(np.argmax(events[-1]["fitness"])))
     img = read_png((tmp_path / "fitness.png").read_bytes())
     assert img.shape == (400, 640, 4)
     ckpt = json.loads((tmp_path / "checkpoint.json").read_text())
@@ -253,6 +279,25 @@ def test_fitness_graph_draws_dots_best_and_mean():
         assert abs(b1.mean() - b2.mean()) <= 3
     empty = render_fitness_graph([], 100, 80)
     assert empty.shape == (80, 100, 4)
+
+
+def test_fitness_graph_numbers_generations_from_1_as_the_console_does():
+    """The x axis of 5 generations runs from 1 (the first) to 5 (generation 5/5)."""
+    img = render_fitness_graph([np.linspace(-1, g + 1, 7) for g in range(5)], 320, 200)
+    left, right, bottom = 56, 320 - 12, 200 - 34
+
+    def tick_label(x, text):
+        canvas = png._Canvas(320, 200)
+        canvas.text(x, bottom + 8, text, png.AXIS, align="center")
+        return canvas.img
+
+    for x, text in ((left, "1"), (right, "5")):
+        region = np.s_[bottom + 8:bottom + 24, x - 8:x + 8]
+        drawn = np.all(img[region] == png.AXIS, axis=-1)
+        assert np.array_equal(drawn, np.all(tick_label(x, text)[region] == png.AXIS, axis=-1))
+    # The first generation's dots stand on the axis' left end.
+    dots = np.flatnonzero(np.all(img == DOT, axis=-1).any(axis=0))
+    assert abs(dots.min() - left) <= 1 and abs(dots.max() - right) <= 1
 
 
 # --- the command line ------------------------------------------------------------------------

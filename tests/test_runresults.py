@@ -58,6 +58,7 @@ def test_a_run_folder_gives_its_champion_history_and_settings(hopper, run_dir):
     assert [len(f) for f in results.fitness] == [6, 6, 6]
     assert results.generations_done == 3 and results.finished
     assert results.settings.to_dict() == settings().to_dict()
+    assert results.best_ever.to_dict() == read(os.path.join(run_dir, "best-ever.json"))
 
 
 def test_a_folder_being_written_is_read_as_of_its_checkpoint(hopper, run_dir, tmp_path):
@@ -79,7 +80,7 @@ def test_a_folder_being_written_is_read_as_of_its_checkpoint(hopper, run_dir, tm
 
     # best.json itself, a generation ahead: its own gait, without a history it is not part of yet.
     alone = read_run(os.path.join(ahead, "best.json"), hopper)
-    assert alone.genome.generation == 3 and alone.history is None
+    assert alone.genome.generation == 4 and alone.history is None
     assert alone.generations_done == 4 and not alone.warnings
 
 
@@ -95,7 +96,7 @@ def test_a_genome_file_alone_is_its_gait_without_a_history(hopper, run_dir, tmp_
     shutil.copy(os.path.join(run_dir, "best.json"), path)
     results = read_run(path, hopper)
     assert results.history is None and results.fitness == []
-    assert results.generations_done == results.genome.generation + 1 == 3
+    assert results.generations_done == results.genome.generation == 3
     assert results.finished
     assert np.array_equal(results.genome.genes, load_genome(path).genes)
 
