@@ -74,7 +74,8 @@ class LiveRun:
 _runs: dict[int, LiveRun] = {}
 
 RUN_STATE = ("run_dir", "loaded_from", "status", "message", "generation", "generations_total",
-             "best", "mean", "elapsed", "eta", "best_genome", "history")
+             "best", "mean", "elapsed", "eta", "best_genome", "history", "best_ever",
+             "best_ever_generation", "best_ever_genome")
 """The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
 undo steps, so an undo would put back older ones: see _on_undo_redo."""
 
@@ -226,6 +227,10 @@ def show_results(obj, results) -> None:
         settings.best = results.genome.fitness or 0.0
         settings.mean = 0.0
         settings.graph = None
+    ever = results.best_ever
+    settings.best_ever_genome = json_text(ever.to_dict()) if ever is not None else ""
+    settings.best_ever = (ever.fitness or 0.0) if ever is not None else 0.0
+    settings.best_ever_generation = ever.generation if ever is not None else 0
 
 
 def forget(obj) -> None:

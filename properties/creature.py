@@ -120,7 +120,17 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     generations_total: _run_state(IntProperty, "Of", "Generations the run was asked for")
     # Engine values, in metres whatever the scene's unit scale: not LENGTH properties, which
     # Blender shows in scene units.
-    best: _run_state(FloatProperty, "Best", "Best fitness in the latest generation (metres)")
+    best: _run_state(FloatProperty, "Best", "Best fitness in the latest generation (metres). It "
+                     "can fall from one generation to the next: every generation, the elites "
+                     "too, walks new random terrain, so the last champion may score less on "
+                     "this one's; Best Ever keeps the highest")
+    best_ever: _run_state(FloatProperty, "Best Ever", "The highest best fitness of any "
+                          "generation (metres); its champion is in the run folder's "
+                          "best-ever.json, which Load Run can make the creature's gait")
+    best_ever_generation: _run_state(IntProperty, "Best Ever Generation",
+                                     "The generation of the best ever champion (1 is the first)")
+    best_ever_genome: _run_state(StringProperty, "Best Ever Genome",
+                                 "The best ever champion (genome JSON)")
     mean: _run_state(FloatProperty, "Mean", "Mean fitness of the last generation (metres)")
     elapsed: _run_state(FloatProperty, "Elapsed", unit='TIME_ABSOLUTE')
     eta: _run_state(FloatProperty, "ETA", "Estimated time until the run's last generation",

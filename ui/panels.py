@@ -88,6 +88,13 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
         elif settings.generation:
             col.label(text=f"Best fitness {settings.best:.3f} (no history loaded)")
+        if settings.best_ever_genome:
+            # Shown as (read-only) properties for their tooltips: why the latest best can fall.
+            values = col.column(align=True)
+            values.enabled = False
+            values.prop(settings, "best", text="Latest Best")
+            values.prop(settings, "best_ever",
+                        text=f"Best Ever (generation {settings.best_ever_generation})")
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)

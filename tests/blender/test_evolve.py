@@ -70,6 +70,9 @@ def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_modu
     genome = json.loads(s.best_genome)
     with open(os.path.join(run_dir, "best.json")) as f:
         assert genome == json.load(f)
+    with open(os.path.join(run_dir, "best-ever.json")) as f:
+        assert json.loads(s.best_ever_genome) == json.load(f)
+    assert s.best_ever == pytest.approx(max(history["best"]), rel=1e-6)
     assert genome["model"]["muscles"] == 2 and genome["model"]["points"] == 5
 
     image = s.graph

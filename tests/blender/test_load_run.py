@@ -68,6 +68,11 @@ def test_a_command_line_run_loads_into_the_creature_and_bakes_its_gait(run_dir, 
     assert s.mean == pytest.approx(np.mean(history["fitness"][-1]), rel=1e-6, abs=1e-6)
     assert s.loaded_from == run_dir and run_dir in s.message and s.run_dir == ""
     assert s.graph is not None and s.graph.packed_file is not None
+    ever = read(os.path.join(run_dir, "best-ever.json"))
+    assert json.loads(s.best_ever_genome) == ever
+    assert (s.best_ever, s.best_ever_generation) == (pytest.approx(ever["fitness"]),
+                                                     ever["generation"])
+    assert s.best_ever >= s.best and s.best_ever == pytest.approx(max(history["best"]))
     # The panel shows the run's settings, as after an evolution in Blender.
     assert (s.population, s.generations, s.seconds, s.seed) == tuple(RUN.values())
 
@@ -102,6 +107,7 @@ def test_a_copied_best_json_loads_alone_and_previews(run_dir, tmp_path):
     assert bpy.ops.creeper.load_run(filepath=str(path)) == {'FINISHED'}
     s = creature.creeper
     assert s.history == "" and s.graph is None and s.generation == 3
+    assert s.best_ever_genome == "" and s.best_ever == 0.0
     assert s.best == pytest.approx(read(path)["fitness"])
     assert bpy.ops.creeper.preview(seconds=0.5, frames=4) == {'FINISHED'}
 
