@@ -14,8 +14,8 @@ import threading
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
 from .evaluation import WorkerError
-from .evolve import (CHECKPOINT_FILE, CheckpointError, Evolution, Stopped, StopSignal,
-                     check_ground, evolve, load_checkpoint)
+from .evolve import (BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, CheckpointError, Evolution,
+                     Stopped, StopSignal, check_ground, evolve, load_checkpoint)
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .settings import EvolveSettings, SettingsError
@@ -170,6 +170,16 @@ def _resume_settings(run: Evolution, args, path) -> None:
         if name in given:
             setattr(run.settings, name, given[name])
     run.settings.check()
+    if run.settings.generations < run.generation:
+        raise SettingsError(behind_message(run.generation, run.settings.generations))
+
+
+def behind_message(done: int, asked: int) -> str:
+    """Why a resume for no more generations than its run has done goes nowhere: refused by
+    `evolve` when fewer, by the add-on's Resume when as many too, in the same words."""
+    than = "more than" if asked < done else "as many as"
+    return (f"the run has {done} generations done, {than} the {asked} asked for: generations "
+            f"count the run's total, so ask for more than {done} to go on")
 
 
 class _Output:
@@ -184,15 +194,21 @@ class _Output:
                   f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
                   f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}", flush=True)
         elif event["event"] == "start":
-            print(f"evolving {event['model']}: population {event['population']}, from generation "
-                  f"{event['generation']} to {event['generations']}, into {event['out']}",
-                  flush=True)
+            print(f"evolving {event['model']}: population {event['population']}, "
+                  f"{_generations_to_go(event['generation'], event['generations'])}, into "
+                  f"{event['out']}", flush=True)
         elif event["event"] == "done" and event["best"] is None:
             print(f"done after {event['generation']} generations: nothing evolved yet",
                   flush=True)
         elif event["event"] == "done":
+            ever = ""
+            if event["best_ever"] > event["best"]:
+                ever = (f"; best ever {event['best_ever']:.3f} in generation "
+                        f"{event['best_ever_generation']}: "
+                        f"{os.path.join(event['out'], BEST_EVER_FILE)}")
             print(f"done after {event['generation']} generations, best fitness "
-                  f"{event['best']:.3f}: {os.path.join(event['out'], 'best.json')}", flush=True)
+                  f"{event['best']:.3f}: {os.path.join(event['out'], BEST_FILE)}{ever}",
+                  flush=True)
         elif event["event"] == "stopped":
             print(f"stopped after {event['generation']} generations; resume with --resume",
                   file=sys.stderr, flush=True)
@@ -201,6 +217,15 @@ class _Output:
         print(f"error: {message}", file=sys.stderr, flush=True)
         if self.as_json:
             print_error_event(message)
+
+
+def _generations_to_go(done: int, total: int) -> str:
+    """The generations a run is about to evolve, numbered as the generation lines number them
+    (1 is the first)."""
+    if done >= total:
+        return f"all {total} generations done"
+    span = f"generation {total}" if done + 1 == total else f"generations {done + 1} to {total}"
+    return span + (f" ({done} done)" if done else "")
 
 
 def _watch_stdin() -> None:
@@ -262,8 +287,10 @@ def run(args) -> int:
     except WorkerError as e:
         output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
         return EXIT_FAILED
-    best = run.best
+    best, ever = run.best_genome(), run.best_ever_genome()
     output.event({"event": "done", "generation": run.generation,
-                  "best": None if best is None else best["fitness"], "out": out})
+                  "best": None if best is None else best.fitness,
+                  "best_ever": None if ever is None else ever.fitness,
+                  "best_ever_generation": None if ever is None else ever.generation, "out": out})
     return EXIT_OK
 
