@@ -171,7 +171,8 @@ def test_in_place_the_loop_has_no_root_motion(champion, ext):
     # The rig is no child of the creature (FBX could not import it back) but follows it.
     assert rig.parent is None and rig.constraints["Creeper Follow"].target == creature
     creature.matrix_world = Matrix.LocRotScale((2.0, -1.0, 0.5),
-                                               Matrix.Rotation(math.radians(40), 3, 'Z'), None)
+                                               Matrix.Rotation(math.radians(40), 3, 'Z'),
+                                               (-1.0, 1.0, 2.0))          # mirrored, stretched
     for frame in (1, 7):
         scene.frame_set(frame)
         assert np.abs(evaluated_world(creature)
