@@ -10,6 +10,8 @@ import importlib.util
 import json
 import math
 import os
+import subprocess
+import sys
 
 import bpy
 import numpy as np
@@ -251,9 +253,7 @@ def test_the_cycle_rig_exports_to_gltf_and_fbx_as_one_looping_clip(champion, tmp
     rig, n = rig_of(creature), creature.creeper_bake.cycle_frames
     select_only(rig, creature)
     gltf = str(tmp_path / "walk.gltf")
-    # The stick figure is edges: glTF lines, skinned to the rig.
-    assert bpy.ops.export_scene.gltf(filepath=gltf, export_format='GLTF_SEPARATE',
-                                     use_selection=True, use_mesh_edges=True) == {'FINISHED'}
+    export_gltf(tmp_path, gltf, rig, creature)
     fbx = str(tmp_path / "walk.fbx")
     # One take per NLA strip, not one per Action in the file (the camera's would be one).
     assert bpy.ops.export_scene.fbx(filepath=fbx, use_selection=True,
@@ -295,6 +295,34 @@ def test_the_cycle_rig_exports_to_gltf_and_fbx_as_one_looping_clip(champion, tmp
     start, end = take.frame_range
     fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
     assert take.name.endswith("biped Walk") and abs((end - start) / fps - n / FPS) <= 1.0 / FPS
+
+
+GLTF_EXPORT = """
+import os, sys
+import bpy
+blend, gltf, names = sys.argv[-3], sys.argv[-2], sys.argv[-1].split("|")
+bpy.ops.wm.open_mainfile(filepath=blend)
+for obj in bpy.context.view_layer.objects:
+    obj.select_set(obj.name in names)
+bpy.context.view_layer.objects.active = bpy.data.objects[names[0]]
+# The stick figure is edges: glTF lines, skinned to the rig.
+result = bpy.ops.export_scene.gltf(filepath=gltf, export_format='GLTF_SEPARATE',
+                                   use_selection=True, use_mesh_edges=True)
+print("EXPORTED", sorted(result), flush=True)
+# Blender 4.2's bpy crashes on leaving Python once its glTF exporter has run (a file written,
+# even of the default cube): leave without the interpreter's teardown.
+os._exit(0)
+"""
+
+
+def export_gltf(tmp_path, gltf, *objects):
+    """Export `objects` (selected, the first active) to glTF with Blender's own exporter, in a
+    Blender of its own opening this file as saved."""
+    blend = str(tmp_path / "export.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True)
+    result = subprocess.run([sys.executable, "-c", GLTF_EXPORT, blend, gltf,
+                             "|".join(o.name for o in objects)], capture_output=True, text=True)
+    assert result.returncode == 0 and "EXPORTED ['FINISHED']" in result.stdout, result.stderr
 
 
 def _all_fcurves(action):
