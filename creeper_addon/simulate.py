@@ -69,6 +69,8 @@ class Rollout:
     """(F, N, P) bool: touch sensors at each recorded frame."""
     fell: np.ndarray | None = None
     """(N,) bool: individuals that fell (see rollout's fall_angle); None if not watched."""
+    fell_at: np.ndarray | None = None
+    """(N,) seconds into the trial at which each fell (NaN: it did not); None if not watched."""
 
 
 def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
@@ -118,10 +120,9 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     travel = body.centre_of_mass_x(state.x) - start_x
     distance = np.where(falls.standing, travel, falls.fall_distance)
     fell = ~falls.standing if falls.on else None
-    if recorder:
-        frames, touch = recorder.result()
-        return Rollout(distance, travel, energy, spent, state, frames, touch, fell)
-    return Rollout(distance, travel, energy, spent, state, fell=fell)
+    fell_at = falls.fall_share * seconds if falls.on else None
+    frames, touch = recorder.result() if recorder else (None, None)
+    return Rollout(distance, travel, energy, spent, state, frames, touch, fell, fell_at)
 
 
 class MuscleIO:
@@ -182,6 +183,8 @@ class FallWatch:
         self.on = bool(fall_angle) and body.mass.sum() > 0
         self.standing = np.ones(n, dtype=bool)
         self.fall_distance = np.zeros(n)
+        self.fall_share = np.full(n, np.nan)
+        """The share of the trial gone by when each fell (NaN: still standing)."""
         if self.on:
             self.max_tilt = math.radians(fall_angle)
             centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
@@ -196,6 +199,7 @@ class FallWatch:
                                 | state.contact[:, self.upper].any(axis=1))
         if fell.any():
             self.fall_distance[fell] = (body.centre_of_mass_x(state.x) - self.start_x)[fell] * stood
+            self.fall_share[fell] = stood
             self.standing &= ~fell
 
 
@@ -306,7 +310,8 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
     "distance" is how far the centre of mass went and "energy" what the network spent, both over
     the whole trial; "fitness" is what evolution would score it with this fall angle and energy
     weight (see trial_score: after a fall neither counts), None without a weight; "fell" says
-    whether the fall rule saw a fall, None without one."""
+    whether the fall rule saw a fall, None without one, and "fell_at" when (seconds), None if
+    it did not."""
     result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
                      fall_angle=fall_angle)
     score = None
@@ -324,4 +329,6 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
         "energy": float(result.spent[0]),
         "fitness": score,
         "fell": None if result.fell is None else bool(result.fell[0]),
+        "fell_at": float(result.fell_at[0]) if result.fell is not None and result.fell[0]
+        else None,
     }

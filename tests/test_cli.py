@@ -56,6 +56,64 @@ def test_simulate_writes_a_trajectory(tmp_path):
     assert again.read_text() == out.read_text()
 
 
+@pytest.fixture(scope="module")
+def evolved(tmp_path_factory):
+    """best.json of a short real run of the biped, 2 s trials."""
+    out = tmp_path_factory.mktemp("evolved")
+    r = run("evolve", BIPED, "--out", str(out), "--population", "6", "--generations", "2",
+            "--seconds", "2", "--seed", "3", "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    return out / "best.json"
+
+
+def test_simulate_genome_replays_the_trial_evolution_scored(evolved, tmp_path):
+    genome = json.loads(evolved.read_text())
+    out = tmp_path / "traj.json"
+    r = run("simulate", BIPED, "--genome", str(evolved), "--out", str(out))
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    traj = json.loads(out.read_text())
+    # Its own trial: 2 s on the terrain its fitness was scored on, so the same fitness.
+    assert len(traj["frames"]) == 2 * 30 + 1
+    assert traj["fitness"] == pytest.approx(genome["fitness"], abs=1e-12)
+    fall = (f", fell after {traj['fell_at']:.2f} s" if traj["fell"] else ", did not fall")
+    assert r.stdout.strip() == (
+        f"biped: 61 frames at 30 fps, centre of mass moved {traj['distance']:+.3f} m in 2 s; "
+        f"fitness {traj['fitness']:.3f}{fall} (evolution scored it {genome['fitness']:.3f} on "
+        f"this trial); wrote {out}")
+    # Another length or terrain is another trial: no claim about evolution's score then.
+    r = run("simulate", BIPED, "--genome", str(evolved), "--seconds", "1", "--terrain", "flat")
+    assert r.returncode == 0 and " in 1 s; fitness " in r.stdout
+    assert "evolution scored" not in r.stdout
+
+
+def test_simulate_says_whether_and_when_a_genome_fell(evolved, tmp_path):
+    genome = json.loads(evolved.read_text())
+    genome["settings"]["fall_angle"] = 0.5      # any sway is a fall
+    strict = tmp_path / "strict.json"
+    strict.write_text(json.dumps(genome))
+    out = tmp_path / "traj.json"
+    r = run("simulate", BIPED, "--genome", str(strict), "--out", str(out))
+    traj = json.loads(out.read_text())
+    assert r.returncode == 0 and traj["fell"] is True and 0 < traj["fell_at"] < 2
+    assert f", fell after {traj['fell_at']:.2f} s" in r.stdout
+    genome["settings"]["fall_angle"] = 0        # no fall rule: neither
+    strict.write_text(json.dumps(genome))
+    r = run("simulate", BIPED, "--genome", str(strict), "--out", str(out))
+    assert json.loads(out.read_text())["fell_at"] is None
+    assert "fell" not in r.stdout and "did not fall" not in r.stdout
+
+
+def test_flags_a_genome_makes_moot_say_so(evolved):
+    r = run("simulate", BIPED, "--genome", str(evolved), "--hidden", "16", "--seed", "5")
+    assert r.returncode == 0
+    assert r.stderr.splitlines() == [
+        "note: --hidden 16 is not used: the genome brings its own network, of 8 hidden neurons",
+        "note: --seed 5 is not used: the genome replays its own trial's terrain; add --terrain "
+        "rough to walk the random terrain of seed 5"]
+    r = run("simulate", BIPED, "--genome", str(evolved), "--seed", "5", "--terrain", "rough")
+    assert r.returncode == 0 and r.stderr == ""
+
+
 def test_simulate_passes_gravity_and_drag_to_the_physics(tmp_path):
     """Without gravity nothing pulls the biped's centre of mass down (the ground only pushes up);
     with it, the biped sags or falls. Drag changes how its random kicking moves it."""
@@ -177,7 +235,8 @@ def test_every_option_says_what_it_does_and_its_default():
             assert text, f"{name} {action.option_strings or action.dest} has no help"
             if action.option_strings and action.default not in (None, False):
                 assert "default" in text, f"{name} {action.option_strings} hides its default"
-    assert "(default 10)" in run("simulate", "--help").stdout
+    assert "(default 10, or the genome's trial length)" in " ".join(
+        run("simulate", "--help").stdout.split())
 
 
 def test_files_a_command_cannot_use_exit_2_with_a_message(tmp_path):

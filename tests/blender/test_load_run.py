@@ -81,7 +81,7 @@ def test_a_command_line_run_loads_into_the_creature_and_bakes_its_gait(run_dir, 
     assert bpy.ops.creeper.bake() == {'FINISHED'}
     traj = tmp_path / "traj.json"
     engine("simulate", BIPED, "--genome", os.path.join(run_dir, "best.json"), "--seconds", 2,
-           "--fps", FPS, "--out", traj)
+           "--fps", FPS, "--terrain", "flat", "--out", traj)
     frames = np.array(read(traj)["frames"])
     frames = frames.reshape(len(frames), -1, 2)
     scene = bpy.context.scene
