@@ -11,8 +11,9 @@ checkpoint.json (everything needed to resume), history.json (every individual's 
 generation), best.json (the champion of the latest generation, a genome file), best-ever.json (the
 champion of highest fitness in any generation), fitness.png.
 
-Generations are numbered from 1 in what users read (the console, events, genome files, the graph);
-inside the run and its checkpoint, `generation` indices count from 0, as the terrain seeds use them.
+Generations are numbered from 1 in what users read (the console, events, genome files, the
+graph); inside the run and its checkpoint, `generation` indices count from 0, as the terrain seeds
+use them.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ A genome file is JSON (never pickle):
      "settings": {"physics": {...}, "control": {...}, "terrain": {...},
                   "energy_weight": w_e, "seconds": s, ...}}      # enough to replay the run
 
-`evolve` writes it as DIR/best.json and DIR/best-ever.json; the add-on stores the same object in the .blend.
+`evolve` writes it as DIR/best.json and DIR/best-ever.json; the add-on stores the same object in
+the .blend.
 """
 
 from __future__ import annotations

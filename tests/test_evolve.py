@@ -585,7 +585,8 @@ def test_generations_count_the_runs_total_and_a_resume_behind_it_is_refused(worm
     p = cli(worm_file, "--out", out, "--population", 4, "--generations", 3, "--seconds", 0.5,
             "--hidden", 3, "--workers", 1)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0] == f"evolving worm: population 4, generations 1 to 3, into {out}"
+    assert p.stdout.splitlines()[0] == (f"evolving worm: population 4, generations 1 to 3, "
+                                        f"into {out}")
     assert p.stdout.splitlines()[-2].startswith("generation 3/3 ")
     before = {name: (out / name).read_bytes() for name in os.listdir(out)}
     one_line_error(cli(worm_file, "--out", out, "--resume", "--generations", 2),
@@ -594,7 +595,8 @@ def test_generations_count_the_runs_total_and_a_resume_behind_it_is_refused(worm
     assert {name: (out / name).read_bytes() for name in os.listdir(out)} == before
     p = cli(worm_file, "--out", out, "--resume", "--generations", 4)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0].startswith("evolving worm: population 4, generation 4 (3 done)")
+    assert p.stdout.splitlines()[0].startswith("evolving worm: population 4, generation 4 "
+                                               "(3 done)")
     assert p.stdout.splitlines()[1].startswith("generation 4/4 ")
 
 
