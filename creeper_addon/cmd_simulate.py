@@ -134,4 +134,7 @@ def _unused_flags(args, genome) -> list[str]:
         notes.append(f"note: --seed {args.seed} is not used: the genome replays its own trial's "
                      f"terrain; add --terrain rough to walk the random terrain of seed "
                      f"{args.seed}")
+    elif args.seed is not None and args.terrain not in (None, "rough"):
+        notes.append(f"note: --seed {args.seed} is not used: the genome brings its own network, "
+                     f"and --terrain {args.terrain} is not random")
     return notes

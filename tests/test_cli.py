@@ -112,6 +112,9 @@ def test_flags_a_genome_makes_moot_say_so(evolved):
         "rough to walk the random terrain of seed 5"]
     r = run("simulate", BIPED, "--genome", str(evolved), "--seed", "5", "--terrain", "rough")
     assert r.returncode == 0 and r.stderr == ""
+    r = run("simulate", BIPED, "--genome", str(evolved), "--seed", "5", "--terrain", "flat")
+    assert r.returncode == 0 and r.stderr == ("note: --seed 5 is not used: the genome brings its "
+                                              "own network, and --terrain flat is not random\n")
 
 
 def test_simulate_passes_gravity_and_drag_to_the_physics(tmp_path):
