@@ -4,8 +4,9 @@ into the active creature, from its run folder or a genome file (best.json).
 The engine reads the run (runresults: a folder as of its last complete generation) and checks it
 was evolved for this mesh as Resume checks a checkpoint; only then does the creature take its
 gait, history, graph and settings, as after an evolution in Blender: Bake, Preview and Evolve
-(which would repeat the run) work from there. A loaded run is not the creature's own run folder:
-Resume is for runs Blender started, and never writes into a folder it did not make.
+(which would repeat the run) work from there. A run from elsewhere does not become the creature's
+run folder: Resume is for runs Blender started, and never writes into a folder it did not make;
+a file of the creature's own run folder (its best-ever.json, say) keeps that folder for Resume.
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ class CREEPER_OT_load_run(bpy.types.Operator, ImportHelper):
         show_results(obj, results)
         settings.generations_total = results.settings.generations
         settings.elapsed = settings.eta = 0.0
-        settings.run_dir = ""
+        if not _in_folder(results.source, settings.run_dir):
+            settings.run_dir = ""       # Resume goes on with the creature's own run only
         settings.loaded_from = results.source
         settings.status = 'LOADED'
         settings.message = (f"Loaded generation {results.generations_done} of "
@@ -77,6 +79,15 @@ class CREEPER_OT_load_run(bpy.types.Operator, ImportHelper):
                                      f"{', '.join(unheld)}, so Evolve here would not repeat it")
         self.report({'INFO'}, f"{obj.name}: {settings.message}")
         return {'FINISHED'}
+
+
+def _in_folder(path: str, folder: str) -> bool:
+    """Whether `path` is `folder` or a file in it."""
+    if not folder:
+        return False
+    folder = os.path.realpath(bpy.path.abspath(folder))
+    path = os.path.realpath(path)
+    return path == folder or os.path.dirname(path) == folder
 
 
 CLASSES = (CREEPER_OT_load_run,)

@@ -217,3 +217,19 @@ def test_settings_the_panel_cannot_hold_load_with_a_warning(tmp_path, capfd):
     assert "the panel cannot hold the run's Population, so Evolve here would not repeat it" \
         in capfd.readouterr().out
     assert creature.creeper.status == 'LOADED' and creature.creeper.seconds == 0.5
+
+
+def test_the_best_ever_of_the_creatures_own_run_loads_and_the_run_still_resumes(walker):
+    creature = walker()
+    for name, value in dict(population=6, generations=3, seconds=1.0, workers=1, seed=2).items():
+        setattr(creature.creeper, name, value)
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    run_dir = creature.creeper.run_dir
+    best_ever = os.path.join(run_dir, "best-ever.json")
+    assert bpy.ops.creeper.load_run(filepath=best_ever) == {'FINISHED'}
+    s = creature.creeper
+    assert json.loads(s.best_genome) == read(best_ever)
+    assert (s.status, s.run_dir, s.loaded_from) == ('LOADED', run_dir, best_ever)
+    s.generations = 4
+    assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
+    assert (s.status, s.generation, s.loaded_from) == ('DONE', 4, "")
