@@ -38,10 +38,16 @@ class BakeError(Exception):
 # --- what to simulate ------------------------------------------------------------------------
 
 def stored_genome(creature, model):
-    """The creature's best genome (final, or best so far) as stored by creeper.evolve."""
+    """The creature's champion its bake settings choose (the latest, or the best ever), as
+    creeper.evolve or creeper.load_run stored it."""
     text = creature.creeper.best_genome
     if not text.strip():
         raise BakeError(f"{creature.name} has no evolved gait yet: run Evolve Gait first")
+    if creature.creeper_bake.gait == 'BEST_EVER':
+        text = creature.creeper.best_ever_genome
+        if not text.strip():
+            raise BakeError(f"{creature.name} has no best ever champion (a genome loaded "
+                            "without its run has none): bake the Latest Champion")
     try:
         genome = genome_from_dict(json.loads(text), model, where=f"{creature.name}'s best genome")
     except json.JSONDecodeError as e:

@@ -18,6 +18,14 @@ class CREEPER_PG_baked(bpy.types.PropertyGroup):
 
 
 class CREEPER_PG_bake(bpy.types.PropertyGroup):
+    gait: EnumProperty(
+        name="Gait",
+        items=(('LATEST', "Latest Champion", "The best of the run's latest generation "
+                "(best.json)"),
+               ('BEST_EVER', "Best Ever", "The champion of highest fitness in any generation "
+                "(best-ever.json): the latest can score less, since every generation, the "
+                "elites too, walks new terrain")),
+        default='LATEST')
     length: EnumProperty(
         name="Length",
         items=(('SECONDS', "Seconds", "Bake the chosen number of seconds from the start frame"),

@@ -19,6 +19,8 @@ class CREEPER_PT_bake(_Panel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
+        if obj.creeper.best_ever_genome:
+            layout.prop(settings, "gait")
         layout.prop(settings, "length")
         if settings.length == 'SECONDS':
             layout.prop(settings, "seconds")

@@ -92,6 +92,38 @@ def test_a_command_line_run_loads_into_the_creature_and_bakes_its_gait(run_dir, 
         assert np.abs(drawing_plane(creature) - frames[k]).max() < 1e-4
 
 
+def test_bake_and_preview_take_the_best_ever_champion_when_chosen(run_dir, tmp_path, mesh_state):
+    other = tmp_path / "other"
+    engine("evolve", BIPED, "--out", other, "--population", 6, "--generations", 1, "--seconds",
+           1, "--seed", 6, "--workers", 1)
+    creature = add()
+    assert bpy.ops.creeper.load_run(filepath=run_dir) == {'FINISHED'}
+    # Another champion of the same creature stands in for an earlier, better one.
+    creature.creeper.best_ever_genome = (other / "best.json").read_text()
+    settings = creature.creeper_bake
+    settings.gait, settings.seconds, settings.ground = 'BEST_EVER', 1.0, 'FLAT'
+    assert bpy.ops.creeper.bake() == {'FINISHED'}
+    traj = tmp_path / "traj.json"
+    engine("simulate", BIPED, "--genome", other / "best.json", "--seconds", 1, "--fps", FPS,
+           "--terrain", "flat", "--out", traj)
+    frames = np.array(read(traj)["frames"])
+    last = frames[-1].reshape(-1, 2)
+    latest = tmp_path / "latest.json"
+    engine("simulate", BIPED, "--genome", os.path.join(run_dir, "best.json"), "--seconds", 1,
+           "--fps", FPS, "--terrain", "flat", "--out", latest)
+    assert np.abs(np.array(read(latest)["frames"])[-1].reshape(-1, 2) - last).max() > 1e-3
+    scene = bpy.context.scene
+    scene.frame_set(scene.frame_end)
+    assert np.abs(drawing_plane(creature) - last).max() < 1e-4
+    assert bpy.ops.creeper.preview(seconds=0.5, frames=3) == {'FINISHED'}
+
+    creature.creeper.best_ever_genome = ""      # as after loading a lone genome
+    before = mesh_state(creature)
+    with pytest.raises(RuntimeError, match="biped has no best ever champion"):
+        bpy.ops.creeper.bake()
+    assert mesh_state(creature) == before
+
+
 def test_best_json_brings_its_folders_history(run_dir):
     creature = add()
     assert bpy.ops.creeper.load_run(filepath=os.path.join(run_dir, "best.json")) == {'FINISHED'}
