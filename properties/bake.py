@@ -30,6 +30,14 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     in_place: BoolProperty(name="In Place", default=False,
                            description="Loop without root motion: the creature walks on the "
                                        "spot")
+    gait: EnumProperty(
+        name="Gait",
+        items=(('LATEST', "Latest Champion", "The best of the run's latest generation "
+                "(best.json)"),
+               ('BEST_EVER', "Best Ever", "The champion of highest fitness in any generation "
+                "(best-ever.json): the latest can score less, since every generation, the "
+                "elites too, walks new terrain")),
+        default='LATEST')
     length: EnumProperty(
         name="Length",
         items=(('SECONDS', "Seconds", "Bake the chosen number of seconds from the start frame"),
