@@ -7,8 +7,8 @@ def _stopped(*_args):
     sys.exit(130)
 
 
-# Guarded: worker processes started with "spawn" (macOS, Windows) import this module again.
-if __name__ == "__main__":
+def run():
+    """`python -m creeper_addon …`, and the `creeper` command pip installs (pyproject.toml)."""
     # Until the command installs its own handlers, a stop (during the imports, say) ends it as
     # any stop does.
     for stop in (signal.SIGINT, signal.SIGTERM):
@@ -17,3 +17,8 @@ if __name__ == "__main__":
     sys.stdout.reconfigure(errors="backslashreplace")
     from .cli import main
     sys.exit(main())
+
+
+# Guarded: worker processes started with "spawn" (macOS, Windows) import this module again.
+if __name__ == "__main__":
+    run()
