@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from . import ga
+from . import ga, runlock
 from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_outputs, random_genes
 from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
                      write_json_atomic)
@@ -36,6 +36,7 @@ from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make
 from .model import Model, ModelError, read_model
 from .params import finite_number, finite_numbers, whole_number
 from .png import encode_png, render_fitness_graph
+from .runlock import RunLocked
 from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
 from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_terrain
 
@@ -806,6 +807,14 @@ def _watch_stdin() -> None:
     threading.Thread(target=watch, name="creeper-watch-stdin", daemon=True).start()
 
 
+def _lock(out: str) -> runlock.RunLock:
+    lock = runlock.take(out)
+    if lock.took_over:
+        print(f"{out}: taking over from {runlock.describe(lock.took_over)}, which ended "
+              "without letting go of it", file=sys.stderr, flush=True)
+    return lock
+
+
 def run_evolve_command(args) -> int:
     """`python -m creeper_addon evolve …`: 0 done, 2 bad input, 130 stopped."""
     output = _Output(bool(getattr(args, "json", False)))
@@ -813,7 +822,7 @@ def run_evolve_command(args) -> int:
     stop.install()
     out = args.out
     path = os.path.join(out, CHECKPOINT_FILE)
-    run = None
+    run = lock = None
     try:
         model, warnings = read_model(args.model)
         for w in warnings:
@@ -821,19 +830,26 @@ def run_evolve_command(args) -> int:
         if args.resume:
             if not os.path.exists(path):
                 raise SettingsError(f"{path} does not exist: nothing to resume")
+            lock = _lock(out)   # before the checkpoint: a writer may still be advancing it
             run = load_checkpoint(path, model)
             _resume_settings(run, args, path)
+            check_ground(model, run.settings)
         else:
+            run = Run.start(model, _settings_from_args(args))
+            check_ground(model, run.settings)
+            if os.path.exists(out) and not os.path.isdir(out):
+                raise SettingsError(f"--out {out} is a file, not a folder")
+            os.makedirs(out, exist_ok=True)
+            lock = _lock(out)
             if os.path.exists(path) and not args.overwrite:
                 raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
                                     "or --overwrite to start afresh")
-            run = Run.start(model, _settings_from_args(args))
-        check_ground(model, run.settings)
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
             _watch_stdin()
         evolve(run, out, report=output.event, stop=stop)
+    except RunLocked as e:
+        output.error(str(e))
+        return 2
     except Stopped:
         output.event({"event": "stopped", "generation": run.generation if run else 0})
         return 130
@@ -848,6 +864,9 @@ def run_evolve_command(args) -> int:
     except WorkerError as e:
         output.error(f"{e}; the run can resume from its checkpoint" if e.died else str(e))
         return 1
+    finally:
+        if lock is not None:
+            lock.release()
     best = run.best
     output.event({"event": "done", "generation": run.generation,
                   "best": None if best is None else best["fitness"], "out": out})

@@ -335,7 +335,7 @@ def test_kill_9_mid_run_then_resume_equals_uninterrupted(worm_file, tmp_path):
     assert (broken / "history.json").read_text() == (whole / "history.json").read_text()
     assert (broken / "best.json").read_text() == (whole / "best.json").read_text()
     assert sorted(f.name for f in broken.iterdir()) == [".tmp-0123456789ab-notes.txt",
-                                                         *sorted(ev.OUTPUTS)]
+                                                         *sorted([*ev.OUTPUTS, "run.lock"])]
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "stdin", "SIGTERM+SIGINT"])
