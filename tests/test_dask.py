@@ -1,0 +1,188 @@
+"""Evaluation on a real Dask cluster (worker processes): the same fitnesses as a local run bit for
+bit, a worker killed mid-generation costs time and not results, a scheduler that goes away or
+an address that answers nothing is a one-line error, and a worker with another engine version
+is refused. One LocalCluster serves the module: starting one takes seconds."""
+
+import logging
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+import creeper_addon
+from creeper_addon import dask_eval
+from creeper_addon import evolve as ev
+from creeper_addon.model import read_model
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIPED = os.path.join(ROOT, "models", "biped.txt")
+LOOPBACK = "127.0.0.1:0"
+"""Where the clusters' own HTTP servers listen: this machine only, any free port."""
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=LOOPBACK,
+                                  silence_logs=logging.CRITICAL) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def biped():
+    return read_model(BIPED)[0]
+
+
+def local_fitnesses(model, settings, genes, generation):
+    with ev.Evaluator(model, settings, workers=1) as evaluator:
+        return evaluator.evaluate(genes, generation)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_cluster_gives_the_fitnesses_of_a_local_run_bit_for_bit(cluster, biped):
+    settings = ev.EvolveSettings(population=9, seconds=2.0, seed=11, terrain=ev.TerrainParams(
+        bump_height=0.05))
+    run = ev.Run.start(biped, settings)
+    where = dask_eval.parse_address(cluster.scheduler_address)
+    with dask_eval.DaskEvaluator(biped, settings, where) as evaluator:
+        for generation in range(2):
+            on_cluster = evaluator.evaluate(run.genes, generation)
+            here = local_fitnesses(biped, settings, run.genes, generation)
+            for a, b in zip(on_cluster, here):
+                assert a.tobytes() == b.tobytes()
+            run.advance(on_cluster[0])
+
+
+def test_a_worker_killed_mid_generation_costs_time_not_results(cluster, biped):
+    settings = ev.EvolveSettings(population=8, seconds=8.0, seed=4)
+    run = ev.Run.start(biped, settings)
+    undisturbed = local_fitnesses(biped, settings, run.genes, 0)
+    client = distributed.Client(cluster, set_as_default=False)
+    try:
+        pids = client.run(os.getpid)
+        with dask_eval.DaskEvaluator(biped, settings,
+                                     dask_eval.parse_address(cluster.scheduler_address)) as ev_:
+            result = {}
+            worker = threading.Thread(target=lambda: result.update(
+                value=ev_.evaluate(run.genes, 0)))
+            worker.start()
+            deadline = time.monotonic() + 60
+            while not any(client.processing().values()):
+                assert time.monotonic() < deadline, "no batch started"
+                time.sleep(0.05)
+            busy = next(w for w, keys in client.processing().items() if keys)
+            os.kill(pids[busy], signal.SIGKILL)
+            worker.join(timeout=120)
+            assert not worker.is_alive()
+        assert pids[busy] not in client.run(os.getpid).values(), "the worker did die"
+        for a, b in zip(result["value"], undisturbed):
+            assert a.tobytes() == b.tobytes()
+    finally:
+        client.close()
+        cluster.wait_for_workers(2, timeout=60)    # its nanny restarts it for the next test
+
+
+def test_an_address_that_answers_nothing_is_one_line_within_the_timeout(biped):
+    settings = ev.EvolveSettings(population=2, seconds=1.0)
+    where = dask_eval.parse_address(f"tcp://127.0.0.1:{free_port()}", timeout=2)
+    started = time.monotonic()
+    with pytest.raises(ev.WorkerError) as failed:
+        dask_eval.DaskEvaluator(biped, settings, where)
+    assert time.monotonic() - started < 15
+    message = str(failed.value)
+    assert "\n" not in message
+    assert message.startswith(f"cannot reach the Dask scheduler at {where.address} with a "
+                              "worker within 2 s")
+
+
+@pytest.mark.parametrize("address, options, message", [
+    ("local:0", {}, "local:N needs a whole number of worker processes from 1 to 256"),
+    ("local:two", {}, "local:N needs a whole number"),
+    ("http://farm:8786", {}, "expected tcp://HOST:PORT, tls://HOST:PORT or local:N"),
+    ("farm:8786", {}, "expected tcp://HOST:PORT"),
+    ("tls://farm:8786", {}, "a tls:// scheduler needs --dask-tls-ca and --dask-tls-cert"),
+    ("tcp://farm:8786", {"tls_ca": "ca.pem"}, "the --dask-tls-* options need a tls:// address"),
+    ("tls://farm:8786", {"tls_ca": "missing-ca.pem", "tls_cert": "missing.pem"},
+     "--dask-tls-ca missing-ca.pem: no such file"),
+])
+def test_a_bad_address_or_certificate_option_is_named(address, options, message):
+    with pytest.raises(dask_eval.DaskSetupError, match=message.replace("*", r"\*")):
+        dask_eval.parse_address(address, **options)
+
+
+def _engine_of_version(tmp_path, version: str) -> str:
+    """A copy of the engine that says it is another version: another installation's."""
+    site = tmp_path / "other-site"
+    shutil.copytree(os.path.join(ROOT, "creeper_addon"), site / "creeper_addon",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    init = site / "creeper_addon" / "__init__.py"
+    init.write_text(init.read_text().replace(f'"{creeper_addon.__version__}"', f'"{version}"'))
+    return str(site)
+
+
+def start_worker(address, *, pythonpath=None):
+    env = {**os.environ, "PYTHONPATH": pythonpath or ROOT}
+    return subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                             "--nthreads", "1", "--no-nanny", "--dashboard-address", LOOPBACK],
+                            cwd="/", env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def test_a_worker_with_another_engine_version_is_refused_naming_both(tmp_path, biped):
+    settings = ev.EvolveSettings(population=2, seconds=1.0)
+    with distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1",
+                                  dashboard_address=LOOPBACK,
+                                  silence_logs=logging.CRITICAL) as empty:
+        worker = start_worker(empty.scheduler_address,
+                              pythonpath=_engine_of_version(tmp_path, "0.0.7"))
+        try:
+            with pytest.raises(ev.WorkerError) as refused:
+                dask_eval.DaskEvaluator(biped, settings, dask_eval.parse_address(
+                    empty.scheduler_address, timeout=60))
+        finally:
+            worker.kill()
+            worker.wait()
+    message = str(refused.value)
+    assert "has Creeper 0.0.7, this process Creeper " + creeper_addon.__version__ in message
+    assert "\n" not in message
+
+
+def test_a_scheduler_that_goes_away_ends_the_evaluation_in_one_line(biped):
+    port = free_port()
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                                  "--host", "127.0.0.1", "--port", str(port), "--dashboard-address",
+                                  LOOPBACK],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = start_worker(f"tcp://127.0.0.1:{port}")
+    settings = ev.EvolveSettings(population=4, seconds=20.0, seed=2)
+    run = ev.Run.start(biped, settings)
+    try:
+        where = dask_eval.parse_address(f"tcp://127.0.0.1:{port}", timeout=60)
+        with dask_eval.DaskEvaluator(biped, settings, where) as evaluator:
+            threading.Timer(1.0, scheduler.kill).start()
+            started = time.monotonic()
+            with pytest.raises(ev.WorkerError) as lost:
+                evaluator.evaluate(run.genes, 0)
+            assert time.monotonic() - started < 30
+    finally:
+        scheduler.kill()
+        worker.kill()
+        scheduler.wait()
+        worker.wait()
+    assert lost.value.died, "the run can resume from its checkpoint"
+    assert str(lost.value).startswith(f"lost the Dask scheduler at tcp://127.0.0.1:{port}")
+    assert "\n" not in str(lost.value)
