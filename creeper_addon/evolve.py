@@ -27,15 +27,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from . import ga, runlock
+from . import ga, runfiles, runlock
 from .controller import DEFAULT_HIDDEN, genome_length, network_for, n_inputs, n_outputs, random_genes
-from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
-                     write_json_atomic)
+from .fileio import JsonFileError, read_json
 from .genome import (MAX_HIDDEN, GenomeError, check_model, genes_from_list, make_genome,
-                     model_info, save_genome)
+                     model_info)
 from .model import Model, ModelError, read_model
 from .params import finite_number, finite_numbers, whole_number
-from .png import encode_png, render_fitness_graph
+from .runfiles import CHECKPOINT_FILE, OUTPUTS
 from .runlock import RunLocked
 from .simulate import ControlParams, PhysicsParams, fitness, rollout, trial_score
 from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_terrain
@@ -43,7 +42,10 @@ from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_t
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
 VERSION = 2
-"""Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
+"""Of history files; version 1 held genomes of genome version 1 (see genome.py)."""
+CHECKPOINT_VERSION = 3
+"""Version 3 names the generations of history.jsonl that are the run's (runfiles.py); version
+2, which holds the whole history itself, is still read."""
 DEFAULT_ENERGY_WEIGHT = 0.001
 """w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; random networks
 on the biped spend 0.2-54 units before they fall or the 30 s end (the default fall rule), so this
@@ -433,12 +435,13 @@ class Run:
         return make_genome(self.model, self.best["genes"], self.settings.hidden,
                            self.best["fitness"], self.best["generation"], self.settings.to_dict())
 
-    def checkpoint(self) -> dict:
+    def checkpoint(self, history: dict) -> dict:
+        """The checkpoint file's object; `history` says where the history is (runfiles.py)."""
         best = None if self.best is None else {**self.best, "genes": self.best["genes"].tolist()}
-        return {"format": CHECKPOINT_FORMAT, "version": VERSION, "model": model_info(self.model),
-                "settings": self.settings.to_dict(), "generation": self.generation,
-                "population": self.genes.tolist(), "rng": self.rng.bit_generator.state,
-                "history": [h.tolist() for h in self.history], "best": best}
+        return {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                "model": model_info(self.model), "settings": self.settings.to_dict(),
+                "generation": self.generation, "population": self.genes.tolist(),
+                "rng": self.rng.bit_generator.state, "history": history, "best": best}
 
     def history_dict(self) -> dict:
         return {"format": HISTORY_FORMAT, "version": VERSION, "model": self.model.name,
@@ -455,8 +458,9 @@ class Run:
 
         need(isinstance(d, dict) and d.get("format") == CHECKPOINT_FORMAT,
              f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
-        need(d.get("version") == VERSION, f"checkpoint version {d.get('version')!r} is not "
-                                          f"supported (this Creeper reads {VERSION})")
+        need(d.get("version") in (2, CHECKPOINT_VERSION),
+             f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads 2 "
+             f"and {CHECKPOINT_VERSION})")
         info = d.get("model")
         need(isinstance(info, dict) and all(k in info for k in
                                             ("name", "points", "lines", "muscles", "hash")),
@@ -507,30 +511,17 @@ class Run:
 
 
 def load_checkpoint(path, model) -> Run:
+    """The run in the checkpoint file at `path`, with its history from the folder's
+    history.jsonl (or, in a version 2 checkpoint, its own)."""
     try:
         d = read_json(path, "checkpoint")
-    except JsonFileError as e:
+        if d.get("version") == CHECKPOINT_VERSION and isinstance(d.get("settings"), dict):
+            d["history"] = runfiles.read_history(os.path.dirname(os.fspath(path)) or ".",
+                                                 d.get("history"),
+                                                 d["settings"].get("population"))
+    except (JsonFileError, runfiles.HistoryError) as e:
         raise CheckpointError(str(e)) from None
     return Run.from_checkpoint(d, model, where=os.fspath(path))
-
-
-CHECKPOINT_FILE = "checkpoint.json"
-"""The file of a run folder that Resume reads."""
-OUTPUTS = ("history.json", "best.json", "fitness.png", CHECKPOINT_FILE)
-"""The files write_outputs writes into a run folder, in that order."""
-
-
-def write_outputs(run: Run, out: str) -> None:
-    """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
-    history, best, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
-    write_json_atomic(history, run.history_dict())
-    genome = run.best_genome()
-    if genome is not None:
-        save_genome(genome, best)
-    elif os.path.exists(best):
-        os.remove(best)     # an overwritten run's champion, not this run's: it has none yet
-    write_bytes_atomic(graph, encode_png(render_fitness_graph(run.history)))
-    write_json_atomic(checkpoint, run.checkpoint())
 
 
 # --- the loop --------------------------------------------------------------------------------
@@ -574,24 +565,35 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
     s = run.settings
     stop = stop or StopSignal()
     report = report or (lambda event: None)
-    if out is not None:
-        os.makedirs(out, exist_ok=True)
-        remove_temporaries(out, OUTPUTS)    # of a run killed while it wrote
+    files = None if out is None else runfiles.RunFiles(out)
+    if files is not None:
         stop.writing = True
-        write_outputs(run, out)
+        files.begin(run)
         stop.writing = False
         stop.check()
     # After the first write: a reader told of the start finds the run's settings in its folder.
     report({"event": "start", "generation": run.generation, "generations": s.generations,
             "population": s.population, "out": out, "model": run.model.name})
     started, first = time.monotonic(), run.generation
+    try:
+        _generations(run, files, workers, report, stop, started, first)
+    finally:
+        if files is not None:
+            stop.writing = True
+            files.end(run)
+            stop.writing = False
+    return run
+
+
+def _generations(run, files, workers, report, stop, started, first) -> None:
+    s = run.settings
     with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
         while not run.finished():
             fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
             stop.writing = True
             run.advance(fitness)
-            if out is not None:
-                write_outputs(run, out)
+            if files is not None:
+                files.generation(run)
             stop.writing = False
             elapsed = time.monotonic() - started
             per_generation = elapsed / (run.generation - first)
@@ -601,7 +603,6 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
                     "eta": round(per_generation * (s.generations - run.generation), 3),
                     "fitness": fitness.tolist()})
             stop.check()
-    return run
 
 
 # --- the command line ------------------------------------------------------------------------

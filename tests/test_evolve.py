@@ -142,25 +142,30 @@ def test_fitness_is_distance_less_weighted_energy_spent_on_changing_outputs(worm
 
 # --- determinism -----------------------------------------------------------------------------
 
+def whole_state(run) -> dict:
+    """The run's checkpoint with its history in it."""
+    return run.checkpoint([h.tolist() for h in run.history])
+
+
 def test_one_worker_and_several_give_bit_identical_runs(worm):
     runs = []
     for workers in (1, 2, 4):
         run = ev.evolve(ev.Run.start(worm, small(population=7)), workers=workers)
-        runs.append(run.checkpoint())
+        runs.append(whole_state(run))
     assert runs[0] == runs[1] == runs[2]
     history = runs[0]["history"]
     assert len(history) == 3 and len(set(history[0])) == 7
 
 
 def test_resumed_run_equals_uninterrupted_run(worm, tmp_path):
-    whole = ev.evolve(ev.Run.start(worm, small(generations=4)), workers=1).checkpoint()
+    whole = whole_state(ev.evolve(ev.Run.start(worm, small(generations=4)), workers=1))
     part = ev.Run.start(worm, small(generations=2))
     ev.evolve(part, str(tmp_path), workers=1)
     resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
     assert resumed.generation == 2
     resumed.settings.generations = 4
     ev.evolve(resumed, str(tmp_path), workers=2)
-    assert resumed.checkpoint() == whole
+    assert whole_state(resumed) == whole
 
 
 def test_evolution_selects_better_walkers_than_chance(worm):
@@ -563,12 +568,6 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
     one_line_error(cli(worm_file, "--out", out, "--resume"), "genome 1", "gene 0 is 1048576")
     for edit, message in ((lambda d: d["best"].update(fitness="nan"), "needs a finite fitness"),
                           (lambda d: d["best"].update(fitness=10 ** 400), "needs a finite fitness"),
-                          (lambda d: d["history"][0].__setitem__(2, float("inf")),
-                           "history of generation 0 must list 4 finite numbers"),
-                          (lambda d: d["history"][0].__setitem__(1, 10 ** 400),
-                           "history of generation 0 must list 4 finite numbers"),
-                          (lambda d: d["history"][0].__setitem__(3, True),
-                           "history of generation 0 must list 4 finite numbers"),
                           (lambda d: d["population"][2].__setitem__(3, True),
                            "genome 2: gene 3 is True"),
                           (lambda d: d["settings"]["physics"].update(gravity=10 ** 400),
@@ -580,6 +579,20 @@ def test_bad_checkpoints_are_refused_clearly(worm_file, tmp_path):
         edit(d)
         ckpt.write_text(json.dumps(d))
         one_line_error(cli(worm_file, "--out", out, "--resume"), message)
+    ckpt.write_text(good)
+    lines = out / "history.jsonl"
+    good_lines = lines.read_bytes()
+    for k, bad in ((2, float("inf")), (1, 10 ** 400), (3, True)):
+        header, row = good_lines.splitlines(keepends=True)
+        row = json.loads(row)
+        row["fitness"][k] = bad
+        lines.write_bytes(header + (json.dumps(row) + "\n").encode())
+        d = json.loads(good)
+        d["history"]["bytes"] = lines.stat().st_size
+        ckpt.write_text(json.dumps(d))
+        one_line_error(cli(worm_file, "--out", out, "--resume"),
+                       "history of generation 0 must list 4 finite numbers")
+    lines.write_bytes(good_lines)
     ckpt.write_text(good)
     assert cli(worm_file, "--out", out, "--resume", "--generations", 2).returncode == 0
 
