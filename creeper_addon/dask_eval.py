@@ -174,7 +174,8 @@ class DaskEvaluator:
     """evolve.Evaluator's interface, evaluating on a Dask cluster."""
 
     def __init__(self, model, settings: EvolveSettings, where: ClusterAddress):
-        self.where = where
+        self.where = where.describe()
+        """Where the generations go, for the start event and the user."""
         self.settings = settings
         self._model_text = format_model(model)
         self._settings = settings.to_dict()
@@ -228,7 +229,7 @@ class DaskEvaluator:
         """(fitness, distance, energy), each (N,), as evolve.Evaluator.evaluate."""
         distributed = _distributed()
         if self.client.status != "running":
-            raise WorkerError(f"lost {self.where.describe()}", died=True)
+            raise WorkerError(f"lost {self.where}", died=True)
         threads = max(1, sum(self.client.nthreads().values()))
         batches = np.array_split(np.arange(len(genes)),
                                  min(len(genes), BATCHES_PER_THREAD * threads))
@@ -239,7 +240,7 @@ class DaskEvaluator:
         try:
             results = self.client.gather(futures)
         except (distributed.CancelledError, OSError, TimeoutError) as e:
-            raise WorkerError(f"lost {self.where.describe()} ({_first_line(e)})",
+            raise WorkerError(f"lost {self.where} ({_first_line(e)})",
                               died=True) from None
         except distributed.KilledWorker as e:
             raise WorkerError(f"a batch of generation {generation} killed Dask workers "

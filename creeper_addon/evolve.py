@@ -352,6 +352,8 @@ class Evaluator:
         self.workers = max(1, min(workers or default_workers(), settings.population))
         self.pool = (_Workers(self.workers, model, settings.to_dict()) if self.workers > 1
                      else None)
+        self.where = (f"{self.workers} worker processes on this machine" if self.pool
+                      else "this process")
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""
@@ -558,10 +560,11 @@ class StopSignal:
 
 
 def evolve(run: Run, out: str | None = None, workers: int | None = None, report=None,
-           stop: StopSignal | None = None) -> Run:
+           stop: StopSignal | None = None, evaluator=None) -> Run:
     """Run generations until settings.generations or target_fitness; `report(event)` receives
     the start and a dict per generation (as the --json lines). Raises Stopped when `stop`
-    fires."""
+    fires. `evaluator(model, settings)` makes what evaluates the generations (default: an
+    Evaluator on `workers` local processes; dask_eval.DaskEvaluator for a cluster)."""
     s = run.settings
     stop = stop or StopSignal()
     report = report or (lambda event: None)
@@ -571,12 +574,16 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
         files.begin(run)
         stop.writing = False
         stop.check()
-    # After the first write: a reader told of the start finds the run's settings in its folder.
-    report({"event": "start", "generation": run.generation, "generations": s.generations,
-            "population": s.population, "out": out, "model": run.model.name})
-    started, first = time.monotonic(), run.generation
+    make = evaluator or (lambda model, settings: Evaluator(
+        model, settings, workers if workers is not None else settings.workers))
     try:
-        _generations(run, files, workers, report, stop, started, first)
+        with make(run.model, s) as evaluation:
+            # After the first write: a reader told of the start finds the run's settings in its
+            # folder, and the evaluation can begin.
+            report({"event": "start", "generation": run.generation, "generations": s.generations,
+                    "population": s.population, "out": out, "model": run.model.name,
+                    "evaluation": evaluation.where})
+            _generations(run, evaluation, files, report, stop)
     finally:
         if files is not None:
             stop.writing = True
@@ -585,24 +592,24 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
     return run
 
 
-def _generations(run, files, workers, report, stop, started, first) -> None:
+def _generations(run: Run, evaluation, files, report, stop: StopSignal) -> None:
     s = run.settings
-    with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
-        while not run.finished():
-            fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
-            stop.writing = True
-            run.advance(fitness)
-            if files is not None:
-                files.generation(run)
-            stop.writing = False
-            elapsed = time.monotonic() - started
-            per_generation = elapsed / (run.generation - first)
-            report({"event": "generation", "generation": run.generation,
-                    "generations": s.generations, "best": float(fitness.max()),
-                    "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
-                    "eta": round(per_generation * (s.generations - run.generation), 3),
-                    "fitness": fitness.tolist()})
-            stop.check()
+    started, first = time.monotonic(), run.generation
+    while not run.finished():
+        fitness, _, _ = evaluation.evaluate(run.genes, run.generation)
+        stop.writing = True
+        run.advance(fitness)
+        if files is not None:
+            files.generation(run)
+        stop.writing = False
+        elapsed = time.monotonic() - started
+        per_generation = elapsed / (run.generation - first)
+        report({"event": "generation", "generation": run.generation,
+                "generations": s.generations, "best": float(fitness.max()),
+                "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
+                "eta": round(per_generation * (s.generations - run.generation), 3),
+                "fitness": fitness.tolist()})
+        stop.check()
 
 
 # --- the command line ------------------------------------------------------------------------
