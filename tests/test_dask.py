@@ -186,3 +186,54 @@ def test_a_scheduler_that_goes_away_ends_the_evaluation_in_one_line(biped):
     assert lost.value.died, "the run can resume from its checkpoint"
     assert str(lost.value).startswith(f"lost the Dask scheduler at tcp://127.0.0.1:{port}")
     assert "\n" not in str(lost.value)
+
+
+def _certificates(folder, name: str) -> dict:
+    """A certificate authority of our own and a certificate it signed for 127.0.0.1."""
+    folder.mkdir()
+    ca_key, ca, key, csr, cert = (str(folder / f) for f in (
+        "ca.key", "ca.pem", "node.key", "node.csr", "node.pem"))
+    openssl = shutil.which("openssl")
+    if openssl is None:
+        pytest.skip("openssl is needed to make test certificates")
+
+    def run(*args):
+        subprocess.run([openssl, *args], check=True, capture_output=True)
+
+    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", ca_key, "-out", ca,
+        "-days", "2", "-subj", f"/CN={name} test CA")
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", csr,
+        "-subj", "/CN=127.0.0.1")
+    extensions = folder / "san.cnf"
+    extensions.write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+    run("x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial",
+        "-out", cert, "-days", "2", "-extfile", str(extensions))
+    return {"tls_ca": ca, "tls_cert": cert, "tls_key": key}
+
+
+def test_a_tls_cluster_is_used_with_certificates_and_refuses_others(tmp_path, biped):
+    ours = _certificates(tmp_path / "ours", "farm")
+    strangers = _certificates(tmp_path / "strangers", "elsewhere")
+    security = distributed.Security(
+        tls_ca_file=ours["tls_ca"], tls_scheduler_cert=ours["tls_cert"],
+        tls_scheduler_key=ours["tls_key"], tls_worker_cert=ours["tls_cert"],
+        tls_worker_key=ours["tls_key"], tls_client_cert=ours["tls_cert"],
+        tls_client_key=ours["tls_key"], require_encryption=True)
+    settings = ev.EvolveSettings(population=3, seconds=1.0, seed=8)
+    genes = ev.Run.start(biped, settings).genes
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  protocol="tls://", host="127.0.0.1", security=security,
+                                  dashboard_address=LOOPBACK,
+                                  silence_logs=logging.CRITICAL) as tls:
+        assert tls.scheduler_address.startswith("tls://")
+        where = dask_eval.parse_address(tls.scheduler_address, timeout=30, **ours)
+        with dask_eval.DaskEvaluator(biped, settings, where) as evaluator:
+            on_cluster = evaluator.evaluate(genes, 0)
+        for a, b in zip(on_cluster, local_fitnesses(biped, settings, genes, 0)):
+            assert a.tobytes() == b.tobytes()
+        with pytest.raises(ev.WorkerError) as refused:
+            dask_eval.DaskEvaluator(biped, settings, dask_eval.parse_address(
+                tls.scheduler_address, timeout=3, **strangers))
+        assert str(refused.value).startswith(f"cannot reach the Dask scheduler at "
+                                             f"{tls.scheduler_address}")
+        assert "\n" not in str(refused.value)
