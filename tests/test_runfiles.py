@@ -7,32 +7,12 @@ import os
 import subprocess
 import sys
 
-import pytest
 
 from creeper_addon import runfiles
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
 RUN = ["--population", "5", "--seconds", "0.5", "--hidden", "3", "--seed", "3",
        "--workers", "1"]
-
-
-@pytest.fixture
-def worm_file(tmp_path):
-    path = tmp_path / "worm.txt"
-    path.write_text(WORM)
-    return str(path)
 
 
 def evolve(*args):

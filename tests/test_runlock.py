@@ -15,27 +15,8 @@ from creeper_addon import runlock
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EVOLVE = [sys.executable, "-m", "creeper_addon", "evolve"]
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
 LONG_RUN = ["--population", "6", "--generations", "100000", "--seconds", "1.0", "--hidden",
             "3", "--json"]
-
-
-@pytest.fixture
-def worm_file(tmp_path):
-    path = tmp_path / "worm.txt"
-    path.write_text(WORM)
-    return str(path)
 
 
 def start_writer(worm_file, out, *extra):
