@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 
-
 from creeper_addon import runfiles
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
