@@ -34,9 +34,10 @@ from .simulate import fitness
 
 CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler and find a worker there before giving up with a message."""
-BATCHES_PER_THREAD = 2
-"""Batches per worker thread of the cluster in each generation: more balance uneven workers and
-lose less to a dying one; fewer rollouts share the numpy work of each step."""
+BATCHES_PER_THREAD = 1
+"""Batches per worker thread of the cluster in each generation. More would balance uneven
+workers and lose less to a dying one, but a batch's rollouts share each step's numpy work: at
+population 400 on 2 workers, 2 batches each cost 76% more CPU time than 1 (tools/bench_dask.py)."""
 LOCAL_MAX = 256
 """Largest N of --dask local:N."""
 
@@ -187,11 +188,14 @@ class DaskEvaluator:
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             if where.local is not None:
-                # On this machine only: its HTTP server too, on any free port.
-                self.cluster = distributed.LocalCluster(
-                    n_workers=where.local, threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                    silence_logs=logging.CRITICAL)
+                # On this machine only (its HTTP server too, on any free port), and without the
+                # workers' sampling profiler, which costs CPU time and GIL switches per batch.
+                with importlib.import_module("dask").config.set(
+                        {"distributed.worker.profile.enabled": False}):
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=where.local, threads_per_worker=1, processes=True,
+                        host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                        silence_logs=logging.CRITICAL)
                 self.client = distributed.Client(self.cluster, timeout=where.timeout)
             else:
                 security = (distributed.Security(

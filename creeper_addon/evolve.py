@@ -563,32 +563,33 @@ def evolve(run: Run, out: str | None = None, workers: int | None = None, report=
            stop: StopSignal | None = None, evaluator=None) -> Run:
     """Run generations until settings.generations or target_fitness; `report(event)` receives
     the start and a dict per generation (as the --json lines). Raises Stopped when `stop`
-    fires. `evaluator(model, settings)` makes what evaluates the generations (default: an
-    Evaluator on `workers` local processes; dask_eval.DaskEvaluator for a cluster)."""
+    fires. `evaluator` evaluates the generations (a dask_eval.DaskEvaluator, say), the caller's
+    to close; by default an Evaluator on `workers` local processes, made and closed here."""
     s = run.settings
     stop = stop or StopSignal()
     report = report or (lambda event: None)
     files = None if out is None else runfiles.RunFiles(out)
-    if files is not None:
-        stop.writing = True
-        files.begin(run)
-        stop.writing = False
-        stop.check()
-    make = evaluator or (lambda model, settings: Evaluator(
-        model, settings, workers if workers is not None else settings.workers))
-    try:
-        with make(run.model, s) as evaluation:
-            # After the first write: a reader told of the start finds the run's settings in its
-            # folder, and the evaluation can begin.
-            report({"event": "start", "generation": run.generation, "generations": s.generations,
-                    "population": s.population, "out": out, "model": run.model.name,
-                    "evaluation": evaluation.where})
-            _generations(run, evaluation, files, report, stop)
-    finally:
+    with contextlib.ExitStack() as owned:
+        if evaluator is None:
+            evaluator = owned.enter_context(Evaluator(
+                run.model, s, workers if workers is not None else s.workers))
         if files is not None:
             stop.writing = True
-            files.end(run)
+            files.begin(run)
             stop.writing = False
+            stop.check()
+        # After the first write: a reader told of the start finds the run's settings in its
+        # folder, and the evaluation can begin.
+        report({"event": "start", "generation": run.generation, "generations": s.generations,
+                "population": s.population, "out": out, "model": run.model.name,
+                "evaluation": evaluator.where})
+        try:
+            _generations(run, evaluator, files, report, stop)
+        finally:
+            if files is not None:
+                stop.writing = True
+                files.end(run)
+                stop.writing = False
     return run
 
 

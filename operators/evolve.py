@@ -14,6 +14,7 @@ import os
 import bpy
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon import runlock
 from ..creeper_addon.evolve import (CHECKPOINT_FILE, CheckpointError, ResumeMismatch,
                                     SettingsError, check_ground, check_resume,
                                     settings_from_flags)
@@ -22,8 +23,8 @@ from ..creeper_addon.terrain import TerrainError
 from ..properties.presets import PRESETS, SETTINGS_FLAGS, apply_preset, settings_flags
 from . import mesh_model
 from .checks import active_mesh, creature_poll
-from .evolve_runs import (MODEL_FILE, end_run, new_run_dir, pump, redraw_all, run_of,
-                          start_run)
+from .evolve_runs import (MODEL_FILE, Evaluation, end_run, new_run_dir, pump, redraw_all,
+                          run_of, start_run)
 
 TIMER_SECONDS = 0.25
 
@@ -79,11 +80,16 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             except (SettingsError, TerrainError) as e:
                 self.report({'ERROR'}, f"{obj.name}: {e}")
                 return {'CANCELLED'}
+        try:
+            evaluation = Evaluation()
+        except ValueError as e:
+            self.report({'ERROR'}, f"{obj.name}: cannot evolve: {e}")
+            return {'CANCELLED'}
         run_dir = self._resume_dir(obj, model) if self.resume else self._new_dir(obj)
         if run_dir is None:
             return {'CANCELLED'}
         try:
-            self._run = start_run(obj, model, run_dir, self.resume)
+            self._run = start_run(obj, model, run_dir, self.resume, evaluation)
         except OSError as e:
             self.report({'ERROR'}, f"cannot start the evolution in {run_dir}: "
                                    f"{e.strerror or e}")
@@ -117,6 +123,11 @@ class CREEPER_OT_evolve(bpy.types.Operator):
             self.report({'ERROR'}, f"{obj.name} shares its run with {', '.join(others)} (one is a "
                                    "copy): a run goes on for one creature only; Evolve Gait on the "
                                    "copy gives it a run of its own, and then the other resumes")
+            return None
+        # Another Blender window, or a terminal, may be writing the folder.
+        refused = runlock.refusal(run_dir)
+        if refused:
+            self.report({'ERROR'}, f"{obj.name}: cannot resume: {refused}")
             return None
         try:
             previous, _ = engine_model.read_model(os.path.join(run_dir, MODEL_FILE))

@@ -34,13 +34,14 @@ class EvolveProcess:
     queue and keep the tail of stderr, so reading never blocks the caller.
     """
 
-    def __init__(self, args, engine_parent: str):
+    def __init__(self, args, engine_parent: str, python: str | None = None):
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (engine_parent, env.get("PYTHONPATH", "")) if p)
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONDONTWRITEBYTECODE"] = "1"  # nothing may be written inside the extension
-        self.args = [sys.executable, "-m", "creeper_addon", *args]
+        # The extension's own engine, run by Blender's Python or the one the user chose.
+        self.args = [python or sys.executable, "-m", "creeper_addon", *args]
         self.process = subprocess.Popen(
             self.args, cwd=engine_parent, env=env, stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8",

@@ -16,6 +16,7 @@ import secrets
 
 import bpy
 
+from ..creeper_addon import dask_eval
 from ..creeper_addon import model as engine_model
 from ..creeper_addon.cli import EXIT_STOPPED
 from ..creeper_addon.evolve import CHECKPOINT_FILE, CheckpointError, load_checkpoint
@@ -49,10 +50,57 @@ def runs_root() -> str:
                                        create=True)
 
 
+class Evaluation:
+    """Where runs are evaluated, from the add-on's preferences (never from a .blend): the
+    interpreter that runs the engine (None: Blender's) and the engine's options for a cluster."""
+
+    def __init__(self):
+        addon = bpy.context.preferences.addons.get(ADDON_PACKAGE)
+        prefs = addon.preferences if addon else None
+        self.python = self._python(prefs.evolution_python if prefs else "")
+        address = prefs.dask_scheduler.strip() if prefs else ""
+        self.flags, self.remote = [], False
+        self.destination = "this machine"
+        if not address:
+            return
+        tls = {f"tls_{k}": getattr(prefs, f"dask_tls_{k}") or None for k in ("ca", "cert", "key")}
+        try:
+            where = dask_eval.parse_address(address, **tls)
+        except dask_eval.DaskSetupError as e:
+            raise ValueError(f"the Dask Scheduler preference: {e}") from None
+        self.remote = where.local is None
+        if self.remote and not bpy.app.online_access:
+            raise ValueError(f"online access is off (Preferences > System), so the Dask "
+                             f"scheduler {address} is not used: allow it, or clear the Dask "
+                             "Scheduler preference")
+        self.flags = ["--dask", address]
+        for key, path in tls.items():
+            if path:
+                self.flags += [f"--dask-{key.replace('_', '-')}", path]
+        self.destination = where.describe()
+
+    @staticmethod
+    def _python(path: str) -> str | None:
+        if not path:
+            return None
+        if path.startswith("//"):
+            raise ValueError(f"the Evolution Python preference {path} serves every .blend, so it "
+                             "cannot be relative to one")
+        path = os.path.abspath(os.path.expanduser(path))
+        if not (os.path.isfile(path) and os.access(path, os.X_OK)):
+            raise ValueError(f"the Evolution Python preference {path} is not a program this "
+                             "machine can run")
+        return path
+
+
 class LiveRun:
     """A live evolution of one object, with the latest numbers for the status bar."""
 
-    def __init__(self, obj, process: EvolveProcess, run_dir: str):
+    def __init__(self, obj, process: EvolveProcess, run_dir: str, evaluation: Evaluation):
+        self.destination = evaluation.destination
+        self.remote = evaluation.remote
+        self.evaluation = ""
+        """Where the engine says the generations go, from its start event."""
         self.object_uid = obj.session_uid
         self.object_name = obj.name
         self.process = process
@@ -105,21 +153,28 @@ def new_run_dir(obj) -> str:
     return path
 
 
-def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -> list[str]:
+def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False,
+                evaluation: Evaluation | None = None) -> list[str]:
     """The engine command line for a run of `settings` (an Object.creeper)."""
     return ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
-            *settings_flags(settings, resume), *(["--resume"] if resume else [])]
+            *settings_flags(settings, resume), *(["--resume"] if resume else []),
+            *(evaluation.flags if evaluation else [])]
 
 
-def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
+def start_run(obj, model, run_dir: str, resume: bool = False,
+              evaluation: Evaluation | None = None) -> LiveRun:
     """Write the model into a new run's folder (a resumed run goes on with the one its folder
-    has) and start the engine on it; the object's state says RUNNING from here on. Raises OSError
-    if the file or the process cannot be made. The settings are the caller's to check."""
+    has) and start the engine on it, evaluated as `evaluation` says (default: the preferences');
+    the object's state says RUNNING from here on. Raises OSError if the file or the process
+    cannot be made, ValueError for preferences that cannot work. The settings are the caller's
+    to check."""
     settings = obj.creeper
+    evaluation = evaluation or Evaluation()
     model_path = os.path.join(run_dir, MODEL_FILE)
     if not resume:
         engine_model.write_model(model, model_path)
-    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
+    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume, evaluation),
+                            ENGINE_PARENT, evaluation.python)
     settings.run_dir = run_dir
     settings.status = 'RUNNING'
     settings.message = ""
@@ -130,7 +185,7 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
         settings.generation = 0
         settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
     settings.generations_total = settings.generations
-    run = _runs[obj.session_uid] = LiveRun(obj, process, run_dir)
+    run = _runs[obj.session_uid] = LiveRun(obj, process, run_dir, evaluation)
     _remember(obj)
     return run
 
@@ -174,6 +229,7 @@ def _apply(run: LiveRun, event: dict) -> None:
         # A resumed run starts where its checkpoint is, which may be ahead of the saved file.
         if kind == "start":
             settings.status = 'RUNNING'
+            run.evaluation = str(event.get("evaluation", ""))
         run.generation = settings.generation = int(event.get("generation", run.generation))
         run.generations = settings.generations_total = int(event.get("generations",
                                                                      run.generations))

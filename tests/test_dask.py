@@ -3,6 +3,7 @@ bit, a worker killed mid-generation costs time and not results, a scheduler that
 an address that answers nothing is a one-line error, and a worker with another engine version
 is refused. One LocalCluster serves the module: starting one takes seconds."""
 
+import json
 import logging
 import os
 import shutil
@@ -19,7 +20,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import creeper_addon
-from creeper_addon import dask_eval
+from creeper_addon import dask_eval, runfiles
 from creeper_addon import evolve as ev
 from creeper_addon.model import read_model
 
@@ -237,3 +238,87 @@ def test_a_tls_cluster_is_used_with_certificates_and_refuses_others(tmp_path, bi
         assert str(refused.value).startswith(f"cannot reach the Dask scheduler at "
                                              f"{tls.scheduler_address}")
         assert "\n" not in str(refused.value)
+
+
+# --- evolve --dask ---------------------------------------------------------------------------
+
+EVOLVE = [sys.executable, "-m", "creeper_addon", "evolve"]
+SMALL_RUN = ["--population", "6", "--seconds", "1.0", "--hidden", "3", "--seed", "5"]
+
+
+def evolve(*args, timeout=180):
+    return subprocess.run([*EVOLVE, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def run_files(folder) -> dict:
+    return {name: (folder / name).read_bytes() for name in runfiles.OUTPUTS}
+
+
+def test_evolve_on_a_cluster_writes_the_files_of_a_local_run(cluster, worm_file, tmp_path):
+    here, there, local = tmp_path / "here", tmp_path / "there", tmp_path / "local"
+    assert evolve(worm_file, "--out", here, "--generations", 3, "--workers", 1,
+                  *SMALL_RUN).returncode == 0
+    on_cluster = evolve(worm_file, "--out", there, "--generations", 3, *SMALL_RUN, "--json",
+                        "--dask", cluster.scheduler_address)
+    assert on_cluster.returncode == 0, on_cluster.stderr
+    start = json.loads(on_cluster.stdout.splitlines()[0])
+    assert start["evaluation"] == f"the Dask scheduler at {cluster.scheduler_address}"
+    assert run_files(there) == run_files(here)
+    on_one_machine = evolve(worm_file, "--out", local, "--generations", 3, *SMALL_RUN,
+                            "--dask", "local:2")
+    assert on_one_machine.returncode == 0, on_one_machine.stderr
+    assert "on a local Dask cluster of 2 worker processes" in on_one_machine.stdout
+    assert run_files(local) == run_files(here)
+
+
+def test_a_scheduler_that_goes_away_stops_the_run_in_one_line_and_resume_goes_on(
+        cluster, worm_file, tmp_path):
+    whole, broken = tmp_path / "whole", tmp_path / "broken"
+    assert evolve(worm_file, "--out", whole, "--generations", 4, "--workers", 1,
+                  *SMALL_RUN).returncode == 0
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                                  "--host", "127.0.0.1", "--port", str(port),
+                                  "--dashboard-address", LOOPBACK],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = start_worker(address)
+    try:
+        proc = subprocess.Popen([*EVOLVE, worm_file, "--out", str(broken), "--generations",
+                                 "100000", *SMALL_RUN, "--json", "--dask", address,
+                                 "--dask-timeout", "60"], cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        for line in proc.stdout:
+            if json.loads(line)["event"] == "generation":
+                break
+        scheduler.kill()
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        scheduler.kill()
+        worker.kill()
+        scheduler.wait()
+        worker.wait()
+    assert proc.returncode == 1
+    assert stderr.startswith(f"error: lost the Dask scheduler at {address}")
+    assert stderr.endswith("; the run can resume from its checkpoint\n") and stderr.count(
+        "\n") == 1, stderr
+    resumed = evolve(worm_file, "--out", broken, "--resume", "--generations", 4,
+                     "--dask", cluster.scheduler_address)
+    assert resumed.returncode == 0, resumed.stderr
+    assert run_files(broken) == run_files(whole)
+
+
+def test_an_address_that_cannot_work_is_one_line_and_changes_nothing(worm_file, tmp_path):
+    out = tmp_path / "run"
+    for args, code, message in (
+            (["--dask", "http://farm:8786"], 2, "expected tcp://HOST:PORT"),
+            (["--dask-tls-ca", "ca.pem"], 2, "--dask-tls-* options need --dask tls://"),
+            (["--dask", f"tcp://127.0.0.1:{free_port()}", "--dask-timeout", "2"], 1,
+             "cannot reach the Dask scheduler at tcp://127.0.0.1:")):
+        started = time.monotonic()
+        p = evolve(worm_file, "--out", out, "--generations", 2, *SMALL_RUN, *args)
+        assert time.monotonic() - started < 60
+        assert p.returncode == code, p.stderr
+        assert p.stderr.startswith("error: ") and message in p.stderr
+        assert p.stderr.count("\n") == 1, p.stderr

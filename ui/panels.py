@@ -83,6 +83,11 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
         col = box.column(align=True)
         col.label(text=f"{status}" + (f", ETA {clock(settings.eta)}" if run else ""),
                   icon='ERROR' if settings.status == 'ERROR' else 'TIME')
+        if run is not None:
+            # Where the generations go: this machine, or the farm the preferences name.
+            col.label(text=f"Evaluating on {run.evaluation}" if run.evaluation
+                      else f"Starting on {run.destination}",
+                      icon='NETWORK_DRIVE' if run.remote else 'DESKTOP')
         if settings.generation:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
         if settings.message and run is None:
