@@ -22,14 +22,16 @@ import json
 import logging
 import math
 import os
+import sys
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import __version__
-from .evolve import EvolveSettings, WorkerError, _answer, _Task
+from .evaluation import WorkerError, _answer, _Task
 from .model import format_model, parse_model
+from .settings import EvolveSettings
 from .simulate import fitness
 
 CONNECT_TIMEOUT = 10.0
@@ -133,9 +135,24 @@ once per run rather than per batch (a farm's worker serves several runs, hence a
 _TASKS_KEPT = 8
 
 
-def engine_version() -> str:
-    """The version of the engine this worker imports (Client.run calls it on every worker)."""
-    return __version__
+SLOW_MALLOC = "MALLOC_TRIM_THRESHOLD_"
+"""Set by a Dask nanny for its worker (distributed.nanny.pre-spawn-environ), it fixes glibc's
+mmap threshold at 128 KiB, so that every large temporary array of a rollout is mapped and
+zero-filled afresh: a batch of 800 bipeds took 3.7 times the CPU time."""
+
+
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    f"distributed.nanny.pre-spawn-environ.{SLOW_MALLOC}": None,
+}
+"""Dask's configuration for the workers of local:N: neither SLOW_MALLOC nor the workers'
+sampling profiler, which costs CPU time and GIL switches in every batch."""
+
+
+def worker_facts() -> tuple:
+    """(the version of the engine this worker imports, whether SLOW_MALLOC is set): Client.run
+    calls it on every worker."""
+    return __version__, SLOW_MALLOC in os.environ
 
 
 def evaluate_batch(model_text: str, settings: dict, genes: np.ndarray, generation: int,
@@ -185,13 +202,14 @@ class DaskEvaluator:
         distributed = _distributed()
         # The evaluator reports a failure in one line; distributed's logs would add tracebacks
         # (of its reconnection attempts, say) to the command's output.
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        # (Dask's configuration gives some of its loggers levels of their own.)
+        for name in ["distributed", *logging.root.manager.loggerDict]:
+            if name.split(".")[0] == "distributed":
+                logging.getLogger(name).setLevel(logging.CRITICAL)
         try:
             if where.local is not None:
-                # On this machine only (its HTTP server too, on any free port), and without the
-                # workers' sampling profiler, which costs CPU time and GIL switches per batch.
-                with importlib.import_module("dask").config.set(
-                        {"distributed.worker.profile.enabled": False}):
+                # On this machine only: its HTTP server too, on any free port.
+                with importlib.import_module("dask").config.set(LOCAL_WORKER_CONFIG):
                     self.cluster = distributed.LocalCluster(
                         n_workers=where.local, threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address="127.0.0.1:0",
@@ -214,9 +232,16 @@ class DaskEvaluator:
         self._check_versions()
 
     def _check_versions(self) -> None:
-        versions = self.client.run(engine_version, on_error="return")
-        for worker, version in sorted(versions.items()):
-            self._check_version(worker, version)
+        facts = self.client.run(worker_facts, on_error="return")
+        for worker, fact in sorted(facts.items()):
+            self._check_version(worker, fact if isinstance(fact, BaseException) else fact[0])
+        slow = sorted(w for w, fact in facts.items() if isinstance(fact, tuple) and fact[1])
+        if slow:
+            more = f" and {len(slow) - 1} more" if len(slow) > 1 else ""
+            print(f"warning: Dask worker {slow[0]}{more} runs with {SLOW_MALLOC} set, which "
+                  "makes rollouts 2-4 times slower: start workers with "
+                  f"DASK_DISTRIBUTED__NANNY__PRE_SPAWN_ENVIRON__{SLOW_MALLOC}=None",
+                  file=sys.stderr, flush=True)
 
     def _check_version(self, worker: str, version) -> None:
         if isinstance(version, BaseException):
@@ -232,23 +257,24 @@ class DaskEvaluator:
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,), as evolve.Evaluator.evaluate."""
         distributed = _distributed()
-        if self.client.status != "running":
-            raise WorkerError(f"lost {self.where}", died=True)
-        threads = max(1, sum(self.client.nthreads().values()))
-        batches = np.array_split(np.arange(len(genes)),
-                                 min(len(genes), BATCHES_PER_THREAD * threads))
-        futures = [self.client.submit(evaluate_batch, self._model_text, self._settings,
-                                      genes[b], generation, int(b[0]), pure=False,
-                                      key=f"creeper-{self._token}-g{generation}-i{int(b[0])}")
-                   for b in batches if len(b)]
+        futures = []
         try:
+            if self.client.status != "running":
+                raise distributed.CancelledError("the connection is closed")
+            threads = max(1, sum(self.client.nthreads().values()))
+            batches = np.array_split(np.arange(len(genes)),
+                                     min(len(genes), BATCHES_PER_THREAD * threads))
+            futures = [self.client.submit(
+                evaluate_batch, self._model_text, self._settings, genes[b], generation,
+                int(b[0]), pure=False, key=f"creeper-{self._token}-g{generation}-i{int(b[0])}")
+                for b in batches if len(b)]
             results = self.client.gather(futures)
-        except (distributed.CancelledError, OSError, TimeoutError) as e:
-            raise WorkerError(f"lost {self.where} ({_first_line(e)})",
-                              died=True) from None
         except distributed.KilledWorker as e:
             raise WorkerError(f"a batch of generation {generation} killed Dask workers "
                               f"repeatedly ({_first_line(e)})", died=True) from None
+        except (distributed.CancelledError, OSError, TimeoutError) as e:
+            # The scheduler went away (a reset connection, or the client gave up reconnecting).
+            raise WorkerError(f"lost {self.where} ({_first_line(e)})", died=True) from None
         finally:
             for future in futures:
                 future.release()

@@ -1,4 +1,5 @@
-"""Ground for the creatures: a polyline with increasing x (DESIGN.md §4), flat, loaded, or random.
+"""Ground for the creatures: a polyline with increasing x (docs/formats.md, A terrain file),
+flat, loaded, or random.
 
 Random terrain is smooth value noise drawn from a few named parameters and a seed (paper §5.2: "the
 shape of the terrain is parameterized and is randomly generated for each individual").
@@ -7,6 +8,7 @@ shape of the terrain is parameterized and is randomly generated for each individ
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,6 +189,11 @@ def load_terrain(path) -> Terrain:
     return Terrain(points, source=path)
 
 
+TERRAIN_KINDS = ("flat (level under the creature), rough (random, from the seed) or a FILE of "
+                 "terrain points")
+"""What the command line's --terrain may be."""
+
+
 def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParams(),
                       model=None) -> Terrain:
     """The command line's --terrain: "flat" (under `model` wherever it is drawn), "rough"
@@ -195,6 +202,9 @@ def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParam
         return flat_terrain(model)
     if spec == "rough":
         return random_terrain(params, seed)
+    if not os.path.exists(spec):
+        raise TerrainError(f"{spec}: cannot read terrain: there is no such file (a terrain is "
+                           f"{TERRAIN_KINDS})")
     return load_terrain(spec)
 
 

@@ -5,9 +5,8 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..creeper_addon.evolve import MAX_ENERGY_WEIGHT, EvolveSettings
-from ..creeper_addon.genome import MAX_HIDDEN
 from ..creeper_addon.physics import MAX_GRAVITY
+from ..creeper_addon.settings import MAX_ENERGY_WEIGHT, MAX_HIDDEN, EvolveSettings
 from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH, MAX_SLOPE
 
 _DEFAULT = EvolveSettings()

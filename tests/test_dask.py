@@ -18,10 +18,14 @@ import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
+import dask  # noqa: E402  (with distributed)
 
 import creeper_addon
 from creeper_addon import dask_eval, runfiles
 from creeper_addon import evolve as ev
+from creeper_addon.evaluation import Evaluator, WorkerError
+from creeper_addon.settings import EvolveSettings
+from creeper_addon.terrain import TerrainParams
 from creeper_addon.model import read_model
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -32,7 +36,7 @@ LOOPBACK = "127.0.0.1:0"
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with dask.config.set(dask_eval.LOCAL_WORKER_CONFIG), distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=LOOPBACK,
                                   silence_logs=logging.CRITICAL) as c:
         yield c
@@ -44,7 +48,7 @@ def biped():
 
 
 def local_fitnesses(model, settings, genes, generation):
-    with ev.Evaluator(model, settings, workers=1) as evaluator:
+    with Evaluator(model, settings, workers=1) as evaluator:
         return evaluator.evaluate(genes, generation)
 
 
@@ -55,9 +59,9 @@ def free_port() -> int:
 
 
 def test_a_cluster_gives_the_fitnesses_of_a_local_run_bit_for_bit(cluster, biped):
-    settings = ev.EvolveSettings(population=9, seconds=2.0, seed=11, terrain=ev.TerrainParams(
+    settings = EvolveSettings(population=9, seconds=2.0, seed=11, terrain=TerrainParams(
         bump_height=0.05))
-    run = ev.Run.start(biped, settings)
+    run = ev.Evolution.start(biped, settings)
     where = dask_eval.parse_address(cluster.scheduler_address)
     with dask_eval.DaskEvaluator(biped, settings, where) as evaluator:
         for generation in range(2):
@@ -69,8 +73,8 @@ def test_a_cluster_gives_the_fitnesses_of_a_local_run_bit_for_bit(cluster, biped
 
 
 def test_a_worker_killed_mid_generation_costs_time_not_results(cluster, biped):
-    settings = ev.EvolveSettings(population=8, seconds=8.0, seed=4)
-    run = ev.Run.start(biped, settings)
+    settings = EvolveSettings(population=8, seconds=8.0, seed=4)
+    run = ev.Evolution.start(biped, settings)
     undisturbed = local_fitnesses(biped, settings, run.genes, 0)
     client = distributed.Client(cluster, set_as_default=False)
     try:
@@ -98,10 +102,10 @@ def test_a_worker_killed_mid_generation_costs_time_not_results(cluster, biped):
 
 
 def test_an_address_that_answers_nothing_is_one_line_within_the_timeout(biped):
-    settings = ev.EvolveSettings(population=2, seconds=1.0)
+    settings = EvolveSettings(population=2, seconds=1.0)
     where = dask_eval.parse_address(f"tcp://127.0.0.1:{free_port()}", timeout=2)
     started = time.monotonic()
-    with pytest.raises(ev.WorkerError) as failed:
+    with pytest.raises(WorkerError) as failed:
         dask_eval.DaskEvaluator(biped, settings, where)
     assert time.monotonic() - started < 15
     message = str(failed.value)
@@ -144,14 +148,14 @@ def start_worker(address, *, pythonpath=None):
 
 
 def test_a_worker_with_another_engine_version_is_refused_naming_both(tmp_path, biped):
-    settings = ev.EvolveSettings(population=2, seconds=1.0)
+    settings = EvolveSettings(population=2, seconds=1.0)
     with distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1",
                                   dashboard_address=LOOPBACK,
                                   silence_logs=logging.CRITICAL) as empty:
         worker = start_worker(empty.scheduler_address,
                               pythonpath=_engine_of_version(tmp_path, "0.0.7"))
         try:
-            with pytest.raises(ev.WorkerError) as refused:
+            with pytest.raises(WorkerError) as refused:
                 dask_eval.DaskEvaluator(biped, settings, dask_eval.parse_address(
                     empty.scheduler_address, timeout=60))
         finally:
@@ -160,33 +164,6 @@ def test_a_worker_with_another_engine_version_is_refused_naming_both(tmp_path, b
     message = str(refused.value)
     assert "has Creeper 0.0.7, this process Creeper " + creeper_addon.__version__ in message
     assert "\n" not in message
-
-
-def test_a_scheduler_that_goes_away_ends_the_evaluation_in_one_line(biped):
-    port = free_port()
-    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
-                                  "--host", "127.0.0.1", "--port", str(port), "--dashboard-address",
-                                  LOOPBACK],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    worker = start_worker(f"tcp://127.0.0.1:{port}")
-    settings = ev.EvolveSettings(population=4, seconds=20.0, seed=2)
-    run = ev.Run.start(biped, settings)
-    try:
-        where = dask_eval.parse_address(f"tcp://127.0.0.1:{port}", timeout=60)
-        with dask_eval.DaskEvaluator(biped, settings, where) as evaluator:
-            threading.Timer(1.0, scheduler.kill).start()
-            started = time.monotonic()
-            with pytest.raises(ev.WorkerError) as lost:
-                evaluator.evaluate(run.genes, 0)
-            assert time.monotonic() - started < 30
-    finally:
-        scheduler.kill()
-        worker.kill()
-        scheduler.wait()
-        worker.wait()
-    assert lost.value.died, "the run can resume from its checkpoint"
-    assert str(lost.value).startswith(f"lost the Dask scheduler at tcp://127.0.0.1:{port}")
-    assert "\n" not in str(lost.value)
 
 
 def _certificates(folder, name: str) -> dict:
@@ -220,8 +197,8 @@ def test_a_tls_cluster_is_used_with_certificates_and_refuses_others(tmp_path, bi
         tls_scheduler_key=ours["tls_key"], tls_worker_cert=ours["tls_cert"],
         tls_worker_key=ours["tls_key"], tls_client_cert=ours["tls_cert"],
         tls_client_key=ours["tls_key"], require_encryption=True)
-    settings = ev.EvolveSettings(population=3, seconds=1.0, seed=8)
-    genes = ev.Run.start(biped, settings).genes
+    settings = EvolveSettings(population=3, seconds=1.0, seed=8)
+    genes = ev.Evolution.start(biped, settings).genes
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   protocol="tls://", host="127.0.0.1", security=security,
                                   dashboard_address=LOOPBACK,
@@ -232,7 +209,7 @@ def test_a_tls_cluster_is_used_with_certificates_and_refuses_others(tmp_path, bi
             on_cluster = evaluator.evaluate(genes, 0)
         for a, b in zip(on_cluster, local_fitnesses(biped, settings, genes, 0)):
             assert a.tobytes() == b.tobytes()
-        with pytest.raises(ev.WorkerError) as refused:
+        with pytest.raises(WorkerError) as refused:
             dask_eval.DaskEvaluator(biped, settings, dask_eval.parse_address(
                 tls.scheduler_address, timeout=3, **strangers))
         assert str(refused.value).startswith(f"cannot reach the Dask scheduler at "
@@ -257,8 +234,8 @@ def run_files(folder) -> dict:
 
 def test_evolve_on_a_cluster_writes_the_files_of_a_local_run(cluster, worm_file, tmp_path):
     here, there, local = tmp_path / "here", tmp_path / "there", tmp_path / "local"
-    assert evolve(worm_file, "--out", here, "--generations", 3, "--workers", 1,
-                  *SMALL_RUN).returncode == 0
+    # No --workers: the run's settings, in its files, are then those of a cluster's run.
+    assert evolve(worm_file, "--out", here, "--generations", 3, *SMALL_RUN).returncode == 0
     on_cluster = evolve(worm_file, "--out", there, "--generations", 3, *SMALL_RUN, "--json",
                         "--dask", cluster.scheduler_address)
     assert on_cluster.returncode == 0, on_cluster.stderr
@@ -275,8 +252,7 @@ def test_evolve_on_a_cluster_writes_the_files_of_a_local_run(cluster, worm_file,
 def test_a_scheduler_that_goes_away_stops_the_run_in_one_line_and_resume_goes_on(
         cluster, worm_file, tmp_path):
     whole, broken = tmp_path / "whole", tmp_path / "broken"
-    assert evolve(worm_file, "--out", whole, "--generations", 4, "--workers", 1,
-                  *SMALL_RUN).returncode == 0
+    assert evolve(worm_file, "--out", whole, "--generations", 4, *SMALL_RUN).returncode == 0
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
@@ -299,7 +275,7 @@ def test_a_scheduler_that_goes_away_stops_the_run_in_one_line_and_resume_goes_on
         worker.kill()
         scheduler.wait()
         worker.wait()
-    assert proc.returncode == 1
+    assert proc.returncode == 1, stderr
     assert stderr.startswith(f"error: lost the Dask scheduler at {address}")
     assert stderr.endswith("; the run can resume from its checkpoint\n") and stderr.count(
         "\n") == 1, stderr

@@ -25,8 +25,11 @@ import psutil
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from creeper_addon import dask_eval, evolve  # noqa: E402  (the checkout's engine)
+from creeper_addon import dask_eval  # noqa: E402  (the checkout's engine)
+from creeper_addon.evaluation import Evaluator  # noqa: E402
+from creeper_addon.evolve import Evolution  # noqa: E402
 from creeper_addon.model import read_model  # noqa: E402
+from creeper_addon.settings import EvolveSettings  # noqa: E402
 
 
 def cpu_seconds(pids) -> float:
@@ -52,11 +55,11 @@ def main() -> None:
     print(f"{'population':>10} {'local s':>9} {'dask s':>9} {'overhead':>9} "
           f"{'local cpu s':>12} {'dask cpu s':>11} {'overhead':>9}")
     for population in args.populations:
-        settings = evolve.EvolveSettings(population=population, seconds=args.seconds, seed=1)
-        genes = evolve.Run.start(model, settings).genes
+        settings = EvolveSettings(population=population, seconds=args.seconds, seed=1)
+        genes = Evolution.start(model, settings).genes
         started = time.perf_counter()
         # Local workers first: forked before the cluster's threads exist.
-        with evolve.Evaluator(model, settings, args.workers) as local, \
+        with Evaluator(model, settings, args.workers) as local, \
                 dask_eval.DaskEvaluator(model, settings, dask_eval.parse_address(
                     f"local:{args.workers}", timeout=120)) as cluster:
             start_cost = time.perf_counter() - started
