@@ -1,25 +1,15 @@
-"""What the engine tests share: a creature small enough that a generation takes milliseconds."""
+"""What the engine tests share."""
+
+import os
+import shutil
 
 import pytest
 
-# A four-point inchworm with two muscles.
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
+WORM = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worm.txt")
+"""A four-point inchworm with two muscles: small enough that a generation takes milliseconds."""
 
 
 @pytest.fixture
 def worm_file(tmp_path):
-    """The worm as a model file."""
-    path = tmp_path / "worm.txt"
-    path.write_text(WORM)
-    return str(path)
+    """A copy of the worm's model file of the test's own."""
+    return str(shutil.copy(WORM, tmp_path / "worm.txt"))

@@ -23,30 +23,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EVOLVE = [sys.executable, "-m", "creeper_addon", "evolve"]
 
 # A four-point inchworm with two muscles: small enough that a generation takes milliseconds.
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
+with open(os.path.join(ROOT, "tests", "worm.txt"), encoding="utf-8") as f:
+    WORM = f.read()
 
 
 @pytest.fixture(scope="module")
 def worm():
     return parse_model(WORM, "worm.txt")[0]
-
-
-@pytest.fixture
-def worm_file(tmp_path):
-    path = tmp_path / "worm.txt"
-    path.write_text(WORM)
-    return str(path)
 
 
 def small(**kw):
