@@ -38,8 +38,8 @@ CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler and find a worker there before giving up with a message."""
 BATCHES_PER_THREAD = 1
 """Batches per worker thread of the cluster in each generation. More would balance uneven
-workers and lose less to a dying one, but a batch's rollouts share each step's numpy work: at
-population 400 on 2 workers, 2 batches each cost 76% more CPU time than 1 (tools/bench_dask.py)."""
+workers and lose less to a dying one, but a batch's rollouts share each step's numpy work, so
+the local workers' one batch each is also the cheapest here (tools/bench_dask.py)."""
 LOCAL_MAX = 256
 """Largest N of --dask local:N."""
 
