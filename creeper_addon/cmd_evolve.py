@@ -5,12 +5,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
 import sys
 import threading
 
+from . import dask_eval, runlock
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
 from .evaluation import WorkerError
@@ -18,6 +20,7 @@ from .evolve import (BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, CheckpointError
                      Stopped, StopSignal, check_ground, evolve, load_checkpoint)
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
+from .runlock import RunLocked
 from .settings import EvolveSettings, SettingsError
 from .terrain import TerrainError
 
@@ -87,6 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print one JSON object per line on stdout")
     parser.add_argument("--watch-stdin", action="store_true",
                         help="stop (as on SIGTERM) when stdin closes: the parent has gone")
+    dask_eval.add_arguments(parser)
 
 
 def _given(args) -> tuple[dict, dict]:
@@ -196,7 +200,7 @@ class _Output:
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, "
                   f"{_generations_to_go(event['generation'], event['generations'])}, into "
-                  f"{event['out']}", flush=True)
+                  f"{event['out']}, on {event['evaluation']}", flush=True)
         elif event["event"] == "done" and event["best"] is None:
             print(f"done after {event['generation']} generations: nothing evolved yet",
                   flush=True)
@@ -244,9 +248,18 @@ def _watch_stdin() -> None:
     threading.Thread(target=watch, name="creeper-watch-stdin", daemon=True).start()
 
 
+def _lock(out: str) -> runlock.RunLock:
+    """The run folder's lock for this process (RunLocked naming the holder if another has it)."""
+    lock = runlock.take(out)
+    if lock.took_over:
+        print(f"{out}: taking over from {runlock.describe(lock.took_over)}, which ended "
+              "without letting go of it", file=sys.stderr, flush=True)
+    return lock
+
+
 def run(args) -> int:
     """`python -m creeper_addon evolve …`: EXIT_OK done, EXIT_BAD_INPUT bad input, EXIT_FAILED
-    a worker failed, EXIT_STOPPED stopped."""
+    a worker or the cluster failed, EXIT_STOPPED stopped."""
     output = _Output(bool(getattr(args, "json", False)))
     stop = StopSignal()
     stop.install()
@@ -254,29 +267,40 @@ def run(args) -> int:
     path = os.path.join(out, CHECKPOINT_FILE)
     run = None
     try:
+        where = dask_eval.address_from_args(args)
         model, warnings = read_model(args.model)
         for w in warnings:
             print(w, file=sys.stderr)
-        if args.resume:
-            if not os.path.exists(path):
-                raise SettingsError(f"{path} does not exist: nothing to resume")
-            run = load_checkpoint(path, model)
-            _resume_settings(run, args, path)
-        else:
-            if os.path.exists(path) and not args.overwrite:
-                raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
-                                    "or --overwrite to start afresh")
+        if args.resume and not os.path.exists(path):
+            raise SettingsError(f"{path} does not exist: nothing to resume")
+        if not args.resume:
+            _refuse_a_run_there(out, path, args)
             run = Evolution.start(model, _settings_from_args(args))
-        check_ground(model, run.settings)
+            check_ground(model, run.settings)
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")
         if args.watch_stdin:
             _watch_stdin()
-        evolve(run, out, report=output.event, stop=stop)
+        with contextlib.ExitStack() as held:
+            if args.resume:
+                held.enter_context(_lock(out))  # before the checkpoint: a writer may advance it
+                run = load_checkpoint(path, model)
+                _resume_settings(run, args, path)
+                check_ground(model, run.settings)
+            # Reached before a new run's folder is made: a cluster that cannot be had changes
+            # nothing.
+            evaluator = None if where is None else held.enter_context(
+                dask_eval.DaskEvaluator(run.model, run.settings, where))
+            if not args.resume:
+                os.makedirs(out, exist_ok=True)
+                held.enter_context(_lock(out))
+                _refuse_a_run_there(out, path, args)    # made meanwhile by another process
+            evolve(run, out, report=output.event, stop=stop, evaluator=evaluator)
     except Stopped:
         output.event({"event": "stopped", "generation": run.generation if run else 0})
         return EXIT_STOPPED
-    except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError) as e:
+    except (ModelError, SettingsError, CheckpointError, TerrainError, GenomeError, RunLocked,
+            dask_eval.DaskSetupError) as e:
         output.error(str(e))
         return EXIT_BAD_INPUT
     except BrokenPipeError:
@@ -294,3 +318,8 @@ def run(args) -> int:
                   "best_ever_generation": None if ever is None else ever.generation, "out": out})
     return EXIT_OK
 
+
+def _refuse_a_run_there(out: str, path: str, args) -> None:
+    if os.path.exists(path) and not args.overwrite:
+        raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
+                            "or --overwrite to start afresh")

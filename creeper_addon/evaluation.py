@@ -205,6 +205,9 @@ class Evaluator:
         self.workers = max(1, min(workers or default_workers(), settings.population))
         self.pool = (_Workers(self.workers, model, settings.to_dict()) if self.workers > 1
                      else None)
+        self.where = (f"{self.workers} worker processes on this machine" if self.pool
+                      else "this process")
+        """Where the generations go, for the start event."""
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""

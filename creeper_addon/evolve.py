@@ -6,10 +6,7 @@ run's seed, whose state is saved in the checkpoint; each individual's terrain co
 generation, index) alone. So the result does not depend on the number of workers, and a resumed run
 equals an uninterrupted one bit for bit.
 
-Files in the output folder, each written atomically after every generation:
-checkpoint.json (everything needed to resume), history.json (every individual's fitness in every
-generation), best.json (the champion of the latest generation, a genome file), best-ever.json (the
-champion of highest fitness in any generation), fitness.png.
+The files of the output folder are runfiles.py's.
 
 Generations are numbered from 1 in what users read (the console, events, genome files, the
 graph); inside the run and its checkpoint, `generation` indices count from 0, as the terrain seeds
@@ -18,29 +15,31 @@ use them.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
 
 import numpy as np
 
-from . import ga
+from . import ga, runfiles
 from .controller import genome_length, n_inputs, n_outputs, random_genes
 from .evaluation import Evaluator, terrain_seed
-from .fileio import (JsonFileError, read_json, remove_temporaries, write_bytes_atomic,
-                     write_json_atomic)
-from .genome import (GenomeError, check_made_for, genes_from_list, make_genome, model_info,
-                     save_genome)
+from .fileio import JsonFileError, read_json
+from .genome import GenomeError, check_made_for, genes_from_list, make_genome, model_info
 from .model import Model
 from .params import finite_number, finite_numbers, whole_number
-from .png import encode_png, render_fitness_graph
+from .runfiles import BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, OUTPUTS  # noqa: F401  (the run folder's, named here too)
 from .settings import EvolveSettings, SettingsError
 from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
 VERSION = 2
-"""Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
+"""Of history files; version 1 held genomes of genome version 1 (see genome.py)."""
+CHECKPOINT_VERSION = 3
+"""Version 3 names the generations of history.jsonl that are the run's (runfiles.py); version
+2, which holds the whole history itself, is still read."""
 
 def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
     """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
@@ -123,14 +122,15 @@ class Evolution:
                            None if index is None else
                            terrain_seed(s.seed, champion["generation"], index))
 
-    def checkpoint(self) -> dict:
+    def checkpoint(self, history: dict) -> dict:
+        """The checkpoint file's object; `history` says where the history is (runfiles.py)."""
         def plain(champion):
             return None if champion is None else {**champion, "genes": champion["genes"].tolist()}
 
-        return {"format": CHECKPOINT_FORMAT, "version": VERSION, "model": model_info(self.model),
-                "settings": self.settings.to_dict(), "generation": self.generation,
-                "population": self.genes.tolist(), "rng": self.rng.bit_generator.state,
-                "history": [h.tolist() for h in self.history], "best": plain(self.best),
+        return {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                "model": model_info(self.model), "settings": self.settings.to_dict(),
+                "generation": self.generation, "population": self.genes.tolist(),
+                "rng": self.rng.bit_generator.state, "history": history, "best": plain(self.best),
                 "best_ever": plain(self.best_ever)}
 
     def history_dict(self) -> dict:
@@ -148,8 +148,9 @@ class Evolution:
 
         need(isinstance(d, dict) and d.get("format") == CHECKPOINT_FORMAT,
              f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
-        need(d.get("version") == VERSION, f"checkpoint version {d.get('version')!r} is not "
-                                          f"supported (this Creeper reads {VERSION})")
+        need(d.get("version") in (2, CHECKPOINT_VERSION),
+             f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads 2 "
+             f"and {CHECKPOINT_VERSION})")
         info = d.get("model")
         need(isinstance(info, dict) and all(k in info for k in
                                             ("name", "points", "lines", "muscles", "hash")),
@@ -215,32 +216,17 @@ def _champion(d, key: str, where: str, length: int, generations: int, population
 
 
 def load_checkpoint(path, model) -> Evolution:
+    """The run in the checkpoint file at `path`, with its history from the folder's
+    history.jsonl (or, in a version 2 checkpoint, its own)."""
     try:
         d = read_json(path, "checkpoint")
-    except JsonFileError as e:
+        if d.get("version") == CHECKPOINT_VERSION and isinstance(d.get("settings"), dict):
+            d["history"] = runfiles.read_history(os.path.dirname(os.fspath(path)) or ".",
+                                                 d.get("history"),
+                                                 d["settings"].get("population"))
+    except (JsonFileError, runfiles.HistoryError) as e:
         raise CheckpointError(str(e)) from None
     return Evolution.from_checkpoint(d, model, where=os.fspath(path))
-
-
-CHECKPOINT_FILE = "checkpoint.json"
-"""The file of a run folder that Resume reads."""
-BEST_FILE = "best.json"
-BEST_EVER_FILE = "best-ever.json"
-OUTPUTS = ("history.json", BEST_FILE, BEST_EVER_FILE, "fitness.png", CHECKPOINT_FILE)
-"""The files write_outputs writes into a run folder, in that order."""
-
-
-def write_outputs(run: Evolution, out: str) -> None:
-    """The derived files first, the checkpoint last: a checkpoint on disk always has them."""
-    history, best, best_ever, graph, checkpoint = (os.path.join(out, name) for name in OUTPUTS)
-    write_json_atomic(history, run.history_dict())
-    for path, genome in ((best, run.best_genome()), (best_ever, run.best_ever_genome())):
-        if genome is not None:
-            save_genome(genome, path)
-        elif os.path.exists(path):
-            os.remove(path)     # an overwritten run's champion, not this run's: it has none yet
-    write_bytes_atomic(graph, encode_png(render_fitness_graph(run.history)))
-    write_json_atomic(checkpoint, run.checkpoint())
 
 
 # --- the loop --------------------------------------------------------------------------------
@@ -277,38 +263,54 @@ class StopSignal:
 
 
 def evolve(run: Evolution, out: str | None = None, workers: int | None = None, report=None,
-           stop: StopSignal | None = None) -> Evolution:
+           stop: StopSignal | None = None, evaluator=None) -> Evolution:
     """Run generations until settings.generations or target_fitness; `report(event)` receives
     the start and a dict per generation (as the --json lines). Raises Stopped when `stop`
-    fires."""
+    fires. `evaluator` evaluates the generations (a dask_eval.DaskEvaluator, say), the caller's
+    to close; by default an Evaluator on `workers` local processes, made and closed here."""
     s = run.settings
     stop = stop or StopSignal()
     report = report or (lambda event: None)
-    if out is not None:
-        os.makedirs(out, exist_ok=True)
-        remove_temporaries(out, OUTPUTS)    # of a run killed while it wrote
-        stop.writing = True
-        write_outputs(run, out)
-        stop.writing = False
-        stop.check()
-    # After the first write: a reader told of the start finds the run's settings in its folder.
-    report({"event": "start", "generation": run.generation, "generations": s.generations,
-            "population": s.population, "out": out, "model": run.model.name})
-    started, first = time.monotonic(), run.generation
-    with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
-        while not run.finished():
-            fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
+    files = None if out is None else runfiles.RunFiles(out)
+    with contextlib.ExitStack() as owned:
+        if evaluator is None:
+            evaluator = owned.enter_context(Evaluator(
+                run.model, s, workers if workers is not None else s.workers))
+        if files is not None:
             stop.writing = True
-            run.advance(fitness)
-            if out is not None:
-                write_outputs(run, out)
+            files.begin(run)
             stop.writing = False
-            elapsed = time.monotonic() - started
-            per_generation = elapsed / (run.generation - first)
-            report({"event": "generation", "generation": run.generation,
-                    "generations": s.generations, "best": float(fitness.max()),
-                    "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
-                    "eta": round(per_generation * (s.generations - run.generation), 3),
-                    "fitness": fitness.tolist()})
             stop.check()
+        # After the first write: a reader told of the start finds the run's settings in its
+        # folder, and the evaluation can begin.
+        report({"event": "start", "generation": run.generation, "generations": s.generations,
+                "population": s.population, "out": out, "model": run.model.name,
+                "evaluation": evaluator.where})
+        try:
+            _generations(run, evaluator, files, report, stop)
+        finally:
+            if files is not None:
+                stop.writing = True
+                files.end(run)
+                stop.writing = False
     return run
+
+
+def _generations(run: Evolution, evaluator, files, report, stop: StopSignal) -> None:
+    s = run.settings
+    started, first = time.monotonic(), run.generation
+    while not run.finished():
+        fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
+        stop.writing = True
+        run.advance(fitness)
+        if files is not None:
+            files.generation(run)
+        stop.writing = False
+        elapsed = time.monotonic() - started
+        per_generation = elapsed / (run.generation - first)
+        report({"event": "generation", "generation": run.generation,
+                "generations": s.generations, "best": float(fitness.max()),
+                "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
+                "eta": round(per_generation * (s.generations - run.generation), 3),
+                "fitness": fitness.tolist()})
+        stop.check()
