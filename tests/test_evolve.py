@@ -17,7 +17,7 @@ from creeper_addon import evolve as ev
 from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
 from creeper_addon.genome import load_genome
 from creeper_addon.model import parse_model
-from creeper_addon import png
+from creeper_addon import png, runfiles
 from creeper_addon.png import BEST, DOT, MEAN, encode_png, render_fitness_graph
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -193,7 +193,7 @@ def test_best_ever_keeps_the_highest_champion_beside_the_latest(worm, tmp_path):
     first = run.genes.copy()
     run.advance(np.array([0.1, 0.5, 0.2, 0.0, 0.3, 0.4]))
     run.advance(np.array([0.2, 0.1, 0.3, 0.25, 0.0, 0.1]))
-    ev.write_outputs(run, str(tmp_path))
+    runfiles.RunFiles(str(tmp_path)).begin(run)
     best_ever = load_genome(tmp_path / "best-ever.json", worm)
     assert (best_ever.fitness, best_ever.generation) == (0.5, 1)
     assert np.array_equal(best_ever.genes, first[1])
@@ -574,7 +574,7 @@ def test_generations_count_the_runs_total_and_a_resume_behind_it_is_refused(worm
             "--hidden", 3, "--workers", 1)
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[0] == (f"evolving worm: population 4, generations 1 to 3, "
-                                        f"into {out}")
+                                        f"into {out}, on this process")
     assert p.stdout.splitlines()[-2].startswith("generation 3/3 ")
     before = {name: (out / name).read_bytes() for name in os.listdir(out)}
     one_line_error(cli(worm_file, "--out", out, "--resume", "--generations", 2),

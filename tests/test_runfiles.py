@@ -31,7 +31,7 @@ def test_each_generation_appends_a_line_and_the_checkpoint_names_their_length(wo
                      .splitlines()]
     assert header == {"format": "creeper-history-lines", "version": 1, "model": "worm",
                       "population": 5}
-    assert [row["generation"] for row in rows] == [0, 1, 2]
+    assert [row["generation"] for row in rows] == [1, 2, 3]
     checkpoint = json.loads((out / "checkpoint.json").read_text())
     assert checkpoint["version"] == 3
     assert checkpoint["history"] == {"file": "history.jsonl", "generations": 3,
@@ -49,8 +49,8 @@ def test_what_a_kill_leaves_past_the_checkpoint_is_ignored_and_the_run_equals_a_
     # A kill after generation 3's line went out and before its checkpoint came, then one in the
     # middle of the next line.
     with open(broken / "history.jsonl", "ab") as f:
-        f.write(b'{"generation":3,"best":99.0,"mean":1.0,"fitness":[99.0,1,1,1,1]}\n')
-        f.write(b'{"generation":4,"best":7')
+        f.write(b'{"generation":4,"best":99.0,"mean":1.0,"fitness":[99.0,1,1,1,1]}\n')
+        f.write(b'{"generation":5,"best":7')
     resumed = evolve(worm_file, "--out", broken, "--resume", "--generations", 5, "--workers", 1)
     assert resumed.returncode == 0, resumed.stderr
     assert files(broken) == files(whole)

@@ -54,7 +54,9 @@ def test_a_second_evolve_on_a_folder_being_written_is_refused_naming_the_writer(
         first.kill()
         first.wait()
     # Once the writer has ended the folder is free again, with no message about a takeover.
-    after = cli(worm_file, "--out", out, "--resume", "--generations", "2", "--workers", "1")
+    done = json.loads((out / "checkpoint.json").read_text())["generation"]
+    after = cli(worm_file, "--out", out, "--resume", "--generations", str(done + 1),
+                "--workers", "1")
     assert after.returncode == 0, after.stderr
     assert "taking over" not in after.stderr
     assert runlock.refusal(str(out)) is None
