@@ -41,7 +41,7 @@ from .terrain import Terrain, TerrainError, TerrainParams, check_under, random_t
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
-VERSION = 2
+VERSION = 3
 """Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
 DEFAULT_ENERGY_WEIGHT = 0.001
 """w_e of eq. 14, metres per unit of Σ|Δ output|. The paper leaves it to the user; random networks

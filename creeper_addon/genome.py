@@ -2,7 +2,7 @@
 
 A genome file is JSON (never pickle):
 
-    {"format": "creeper-genome", "version": 2,
+    {"format": "creeper-genome", "version": 3,
      "model": {"name", "points", "lines", "muscles", "hash"},   # the model it was evolved for
      "hidden": H, "genes": [codes], "fitness": f, "generation": g,
      "settings": {"physics": {...}, "control": {...}, "terrain": {...},
@@ -25,9 +25,11 @@ from .params import finite_number, whole_number, whole_numbers
 
 CODE_MAX = (1 << 16) - 1
 FORMAT = "creeper-genome"
-VERSION = 2
-"""Version 1 genomes clocked eq. 13 three times slower (see controller.CLOCK_SCALE): they would
-drive their creature differently now, so they are refused, not misread."""
+VERSION = 3
+"""Version 1 genomes clocked eq. 13 three times slower (see controller.CLOCK_SCALE); version 2 ones
+were evolved while a line whose ends were both held on the ground could not pull either off it
+(see physics.line_share). They would drive their creature differently now, so they are refused,
+not misread."""
 MAX_HIDDEN = 4096
 
 
@@ -181,7 +183,8 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     _need(isinstance(d, dict) and d.get("format") == FORMAT, where,
           f"not a Creeper genome (expected \"format\": \"{FORMAT}\")")
     _need(d.get("version") == VERSION, where,
-          f"genome version {d.get('version')!r} is not supported (this Creeper reads {VERSION})")
+          f"genome version {d.get('version')!r} is not supported (this Creeper reads {VERSION}; "
+          "a gait evolved by another version would move differently: evolve it again)")
     info = d.get("model")
     _need(isinstance(info, dict), where, "\"model\" must be an object")
     _need(isinstance(info.get("name"), str) and isinstance(info.get("hash"), str), where,

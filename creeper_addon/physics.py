@@ -193,6 +193,10 @@ class StepPlan:
         """N s: gravity's pull on each movable point per step (0 for fixed points), x and y."""
         # Eq. 3's gain r / t² per line, times t: Δv = gain (d - v t).
         self.gain = np.broadcast_to(body.gain / params.dt, (n, n_lines)).ravel()
+        self.line_inv_mass = np.broadcast_to(body.inv_mass @ self.incidence_abs,
+                                              (n, n_lines)).ravel()
+        """1/kg: the sum of the inverse masses of each line's two ends, held or not (0 for a
+        line between fixed points); see line_share."""
         self.velocity_kept = np.array(1.0 - params.drag * params.dt)
         """share of its velocity a point keeps through drag in one step."""
         limit = MAX_ERROR * body.rest_length
@@ -235,8 +239,7 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
     along = dv * u
     rate = along[0] + along[1]
     w = (inv_mass.reshape(n, p) @ plan.incidence_abs).ravel()
-    # A line with both ends held or fixed moves nothing and pushes on nothing.
-    share = (w > _ZERO) / np.maximum(w, _NONZERO)
+    share = line_share(w, plan.line_inv_mass)
     error = np.minimum(np.maximum(state.target_length.ravel() - length, plan.error_low), plan.error_high)
     force = plan.gain * (error - rate * plan.dt) * share
     f = force * u
@@ -267,10 +270,8 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         released = stuck[~pressing]
         contact_line.ravel()[released] = -1
 
-    # §3.3: a held point lets go once the force on it (lines and gravity) pulls it off the ground.
     # A new array (flat, N·P), which the hits below may mark.
-    pull = impulse * state.contact_normal.reshape(2, -1)
-    contact = held & (pull[0] + pull[1] <= _ZERO)
+    contact = still_held(held, impulse, state.contact_normal.reshape(2, -1))
 
     # Eqs. 1–2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
     new_motion = np.empty_like(motion)
@@ -300,6 +301,30 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
                  contact_u=contact_u)
 
 
+def line_share(w_free, w_all):
+    """The factor 1 / Σ w by which eq. 3's relative acceleration of a line becomes the impulse
+    on its ends, Σ w the inverse masses of the ends that may move this step (`w_free`). A held
+    or fixed end does not move, so the free end takes the whole correction. A line with both
+    ends held (or one held, one fixed) moves nothing, but it still pulls on its ends as eq. 3
+    would if they were free (`w_all`, every end's own inverse mass): that force is part of the
+    net force on a held point that decides its release (see still_held), so that a flat foot or
+    a creature lying on the ground can lift off by its own muscles."""
+    w = np.where(w_free > _ZERO, w_free, w_all)
+    return (w > _ZERO) / np.maximum(w, _NONZERO)
+
+
+def still_held(held, impulse, normal):
+    """The §3.3 release rule: a contact lasts while the force between the point and the ground
+    is greater than zero. `impulse` (2, N·P) is the net force × dt on every point this step
+    (gravity, every line and muscle including those whose ends are all held, and the holding
+    forces of self-contacts), `normal` (2, N·P) the ground's unit normal at each contact. A held
+    point stays held (at rest, infinite friction: it never slides) while impulse · normal <= 0,
+    and is let go when the net force pulls it away from the ground; it moves from the next step
+    on. Returns the new (N·P,) contacts of the points that were `held`."""
+    pull = impulse * normal
+    return held & (pull[0] + pull[1] <= _ZERO)
+
+
 _EPS = 1e-9
 """Tolerance of the hit test in t and u, so that rounding never lets a point slip through the
 ground at its surface or between two segments."""
@@ -308,6 +333,9 @@ _TINY = np.array(1e-30)
 _LOW, _U_HIGH = np.array(-_EPS), np.array(1.0 + _EPS)
 """Bounds of a hit: t in [-ε, 1], u in [-ε, 1 + ε]."""
 _NAN, _INF = np.array(np.nan), np.array(np.inf)
+ON_SURFACE = 1e-9
+"""metres: a point this close below a ground segment's line starts its step on it."""
+_BELOW_SURFACE = np.array(-ON_SURFACE)
 
 
 def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
@@ -346,6 +374,11 @@ def _collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
     den = np.where(cross > _TINY, cross, _NAN)
     t = (ex * wy - ey * wx) / den
     u = (dx * wy - dy * wx) / den
+    # A start within ON_SURFACE below the segment's line is on it (a point let go where it was
+    # held lies a rounding below): moving nearly along the ground, its t falls far below -ε, and
+    # it would slip in.
+    on_surface = g[8] * wx + g[9] * wy >= _BELOW_SURFACE
+    t = np.where((t < _LOW) & on_surface, _ZERO, t)
     # min(t, u) >= -ε is t >= -ε and u >= -ε, NaN failing both.
     hit = (np.minimum(t, u) >= _LOW) & (t <= _ONE) & (u <= _U_HIGH)
     first_hit = np.where(hit, t, _INF).reshape(n_cand, n_scan).argmin(axis=1)

@@ -189,7 +189,7 @@ def test_genome_file_round_trips_and_drives_a_batch(stick, tmp_path):
     path = tmp_path / "best.json"
     save_genome(genome, path)
     d = json.loads(path.read_text())
-    assert d["format"] == "creeper-genome" and d["version"] == 2
+    assert d["format"] == "creeper-genome" and d["version"] == 3
     assert d["model"]["name"] == "stick" and d["model"]["muscles"] == 2
     back = load_genome(path, stick)
     assert back.to_dict() == genome.to_dict() and back.warnings == []

@@ -360,11 +360,15 @@ def test_a_point_thrown_at_50_to_300_m_s_along_rough_ground_never_ends_a_step_be
     assert np.all(np.abs(speed) * params.dt > ground.reach)
     state.vel[0] = speed[:, None]
     state.vel[1] = -np.random.default_rng(1).uniform(5, 40, n)[:, None]
+    landed = np.zeros_like(state.contact)
     for _ in range(60):
         state = step(state, plan, ground, params)
         depth = terrain.height_at(state.x) - state.y
         assert depth.max() <= 1e-9, "a point ended a step below the ground"
-    assert state.contact.all(), "every point landed and is held on the ground"
+        landed |= state.contact
+    # Not all still held: a stick that lands squeezed or stretched across two slopes pushes or
+    # pulls its ends, and the net force lets some of them go again (§3.3).
+    assert landed.all(), "every point landed and was held on the ground"
 
 
 def test_points_skimming_at_5_to_44_m_s_just_above_rough_ground_never_end_a_step_below_it():
