@@ -1,0 +1,71 @@
+"""Open-loop sine drives, the floor of issue 17: they swing each muscle's target length as a sine
+about its drawn length, moving it no faster than a network may."""
+
+from pathlib import Path
+
+import numpy as np
+
+from creeper_addon.model import read_model
+from creeper_addon.simulate import ControlParams, rollout
+from creeper_addon.sine import SineDrive, random_drives, sine_baseline
+from creeper_addon.terrain import flat_terrain
+
+MODELS = Path(__file__).parent.parent / "models"
+
+
+class Recorder:
+    """Wraps a drive and keeps the targets rollout sets from its outputs."""
+
+    def __init__(self, drive, rest, control):
+        self.drive, self.rest, self.control = drive, rest, control
+        self.target, self.times, self.targets = rest.copy(), [], []
+
+    def forward(self, inputs, time_s):
+        out = self.drive.forward(inputs, time_s)
+        c = self.control
+        self.target = np.clip(self.target + out * c.max_delta * self.rest,
+                              c.min_ratio * self.rest, c.max_ratio * self.rest)
+        self.times.append(time_s)
+        self.targets.append(self.target.copy())
+        return out
+
+
+def test_a_slow_sine_drive_sets_each_target_on_its_sine_and_a_fast_one_as_fast_as_allowed():
+    model = read_model(MODELS / "quadruped.txt")[0]
+    control = ControlParams(max_delta=0.1)
+    m = model.n_muscles
+    rest = model.rest_length[model.muscle]
+    amplitude = np.array([np.full(m, 0.2), np.full(m, 0.4)])
+    hz = np.array([0.5, 3.0])
+    phase = np.tile(np.linspace(0, 2 * np.pi, m, endpoint=False), (2, 1))
+    rec = Recorder(SineDrive(amplitude, hz, phase, control), rest, control)
+    rollout(model, rec, [flat_terrain()] * 2, 2.0, control=control)
+    t = np.array(rec.times)[:, None]
+    targets = np.array(rec.targets)             # (steps, 2, M)
+    wanted = rest * (1 + amplitude[0] * np.sin(2 * np.pi * hz[0] * t + phase[0]))
+    # 0.2 × 2π × 0.5 Hz / 20 Hz = 3% of a length per control step, within the 10% allowed:
+    # on the sine from the second control step (the first moves at most 10% towards it).
+    assert np.allclose(targets[2:, 0], wanted[2:], rtol=0, atol=1e-12 * rest.max())
+    # 0.4 × 2π × 3 Hz / 20 Hz = 38% per step: it moves the 10% allowed, never more, both ways.
+    steps = np.diff(targets[:, 1], axis=0) / rest
+    assert np.abs(steps).max() <= 0.1 + 1e-12 and steps.max() > 0.0999 and steps.min() < -0.0999
+    assert (targets[:, 1] >= 0.6 * rest - 1e-12).all() and (targets[:, 1] <= 1.4 * rest + 1e-12).all()
+
+
+def test_the_sine_baseline_is_the_same_for_the_same_seed_and_drives_differ_by_seed():
+    model = read_model(MODELS / "crawler.txt")[0]
+    a, b = (sine_baseline(model, n=6, seconds=1.0, seed=s) for s in (4, 4))
+    assert a.shape == (6,) and np.array_equal(a, b)
+    assert not np.array_equal(a, sine_baseline(model, n=6, seconds=1.0, seed=5))
+    drives = random_drives(np.random.default_rng(0), 1000, 3)
+    assert 0 <= drives.amplitude.min() and drives.amplitude.max() <= 0.4
+    assert 0.25 <= drives.omega.min() / (2 * np.pi) and drives.omega.max() / (2 * np.pi) <= 3.0
+
+
+def test_a_sine_drive_of_zero_amplitude_leaves_the_creature_standing_where_it_was():
+    model = read_model(MODELS / "quadruped.txt")[0]
+    m = model.n_muscles
+    still = SineDrive(np.zeros((1, m)), np.ones(1), np.zeros((1, m)))
+    moved = rollout(model, still, [flat_terrain()], 2.0)
+    held = rollout(model, None, [flat_terrain()], 2.0)
+    assert np.array_equal(moved.final.motion, held.final.motion)
