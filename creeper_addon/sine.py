@@ -65,3 +65,17 @@ def sine_baseline(model, n: int = 200, seconds: float = 20.0, seed: int = 0,
                      fall_angle=fall_angle)
     distance, _ = trial_score(model, result, seconds)
     return distance
+
+
+SINE_DRIVES = 200
+"""Drives the floor tries by default (bench --gait --sine N)."""
+
+
+def sine_floor(model, settings, n: int = SINE_DRIVES, seed: int = 0) -> dict:
+    """The floor of issue 17 for `model` under evolution `settings` (its trial seconds, physics,
+    control and fall rule): the best of `n` random sine drives on flat ground, in metres and
+    body lengths."""
+    distance = sine_baseline(model, n, settings.seconds, seed, settings.physics,
+                             settings.control, settings.fall_angle)
+    best = float(distance.max())
+    return {"drives": n, "distance": best, "body_lengths": best / model.body_length}

@@ -69,3 +69,15 @@ def test_a_sine_drive_of_zero_amplitude_leaves_the_creature_standing_where_it_wa
     moved = rollout(model, still, [flat_terrain()], 2.0)
     held = rollout(model, None, [flat_terrain()], 2.0)
     assert np.array_equal(moved.final.motion, held.final.motion)
+
+
+def test_the_floor_is_the_best_of_its_drives_in_body_lengths_under_the_run_settings():
+    from creeper_addon.evolve import EvolveSettings
+    from creeper_addon.sine import sine_floor
+    model = read_model(MODELS / "crawler.txt")[0]
+    settings = EvolveSettings(seconds=1.0)
+    floor = sine_floor(model, settings, n=5, seed=2)
+    scored = sine_baseline(model, 5, 1.0, 2, settings.physics, settings.control,
+                           settings.fall_angle)
+    assert floor == {"drives": 5, "distance": scored.max(),
+                     "body_lengths": scored.max() / model.body_length}
