@@ -1,5 +1,6 @@
 """Creatures in and out: the bundled ones (Add > Creeper), import and export of the model text
-format (DESIGN.md §3). Round trip exact through the engine's parse_model / format_model."""
+format (docs/formats.md, "The model text format"). Round trip exact through the engine's
+parse_model / format_model."""
 
 import os
 
@@ -7,22 +8,17 @@ import bpy
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon.bundled import MODELS_DIR, bundled_model_paths
 from . import mesh_model
-from .bake import creature_poll
+from .checks import creature_poll, value_or_report
 from .muscle_view import ensure_muscle_view
 
-MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 EXTENSION = ".txt"
 
 
 def bundled_models() -> list[tuple[str, str]]:
     """(stem, path) of every bundled creature, read from the folder each time it is asked."""
-    try:
-        names = sorted(os.listdir(MODELS_DIR))
-    except OSError:
-        return []
-    return [(n[:-len(EXTENSION)], os.path.join(MODELS_DIR, n)) for n in names
-            if n.endswith(EXTENSION)]
+    return [(os.path.basename(p)[:-len(EXTENSION)], p) for p in bundled_model_paths()]
 
 
 def add_creature(context, model, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
@@ -44,14 +40,7 @@ def add_creature(context, model, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
 
 
 def _read_or_report(operator, path):
-    try:
-        model, warnings = engine_model.read_model(path)
-    except engine_model.ModelError as e:
-        operator.report({'ERROR'}, str(e))
-        return None
-    for warning in warnings:
-        operator.report({'WARNING'}, warning)
-    return model
+    return value_or_report(operator, engine_model.ModelError, engine_model.read_model, path)
 
 
 # Blender keeps only the strings of a dynamic enum that Python keeps alive.

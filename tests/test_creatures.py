@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from creeper_addon.controller import genome_length, n_inputs, n_outputs, network_for, random_genes
-from creeper_addon.evolve import EvolveSettings
+from creeper_addon.settings import EvolveSettings
 from creeper_addon.model import read_model
-from creeper_addon.simulate import broken_free, rollout
+from creeper_addon.simulate import rollout, stayed_physical
 from creeper_addon.terrain import flat_terrain, random_terrain
 
 CREATURES = sorted((Path(__file__).parent / "creatures").glob("*.txt"))
@@ -32,7 +32,7 @@ def test_a_test_creature_validates_stands_and_survives_random_networks(path):
     s = EvolveSettings()
     still = rollout(model, None, [flat_terrain()], 5.0, s.physics, s.control,
                     fall_angle=s.fall_angle)
-    assert not still.fell[0] and broken_free(model, still, 5.0)[0]
+    assert not still.fell[0] and stayed_physical(model, still, 5.0)[0]
     assert abs(still.travel[0]) < 0.05 * model.body_length, "it stands where it was set down"
     n = 16
     genes = random_genes(np.random.default_rng(3), n,
@@ -41,4 +41,4 @@ def test_a_test_creature_validates_stands_and_survives_random_networks(path):
                      [random_terrain(s.terrain, k) for k in range(n)], 5.0, s.physics, s.control,
                      fall_angle=s.fall_angle)
     assert np.isfinite(driven.final.motion).all()
-    assert broken_free(model, driven, 5.0).mean() >= 0.75, "random networks rarely break it"
+    assert stayed_physical(model, driven, 5.0).mean() >= 0.75, "random networks rarely break it"

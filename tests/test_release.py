@@ -7,8 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from creeper_addon.evolve import CheckpointError, Evolution
+from creeper_addon.genome import GenomeError, genome_from_dict
 from creeper_addon.model import parse_model
 from creeper_addon.physics import Body, PhysicsParams, StepPlan, initial_state, step
+from creeper_addon.settings import EvolveSettings
 from creeper_addon.terrain import Terrain, TerrainBatch, flat_terrain
 
 
@@ -134,14 +137,12 @@ def test_a_held_point_under_a_line_to_a_held_point_still_feels_gravity_and_stays
 def test_a_run_or_gait_from_before_the_release_rule_is_refused_not_replayed():
     """Version 2 checkpoints and genomes were evolved under the old rule (a line between held
     points pulled on nothing): replayed now they would move differently."""
-    from creeper_addon.evolve import CheckpointError, EvolveSettings, Run
-    from creeper_addon.genome import GenomeError, genome_from_dict
     model, _ = parse_model(FOOT.replace("fixed", "0.5"))
-    run = Run.start(model, EvolveSettings(population=4, generations=1))
+    run = Evolution.start(model, EvolveSettings(population=4, generations=1))
     run.advance(np.arange(4.0))
     old_run = {**run.checkpoint(), "version": 2}
     with pytest.raises(CheckpointError, match="checkpoint version 2 is not supported"):
-        Run.from_checkpoint(old_run, model)
+        Evolution.from_checkpoint(old_run, model)
     old_gait = {**run.best_genome().to_dict(), "version": 2}
     with pytest.raises(GenomeError, match="genome version 2 is not supported .*evolve it again"):
         genome_from_dict(old_gait, model)
