@@ -1,11 +1,13 @@
 """`python -m creeper_addon bench --gait`: do the bundled creatures really learn to walk?
 
-For each creature in models/ and each seed, evolve with the default settings, then let the
-champion of the last generation walk on fresh random terrain (never used in training) and report
-the centre of mass distance in metres and in body lengths, credited as evolution credits it (a
-creature that falls counts the share of the trial before its fall; see EvolveSettings.fall_angle).
-Then time a paper-scale run (population 100, 30 s, 150 generations, the biped) and report
-generations per minute.
+For each creature in models/ (or given with --models, or every model in a --creatures folder) and
+each seed, evolve with the default settings, then let the champion of the last generation walk on
+fresh random terrain (never used in training) and report the centre of mass distance in metres
+and in body lengths, credited as evolution credits it (a creature that falls counts the share of
+the trial before its fall; see EvolveSettings.fall_angle). Beside it stands the creature's floor
+(issue 17): the best of --sine random open-loop sine drives (sine.py) on flat ground, trials as
+long and scored as evolution's. Then time a paper-scale run (population 100, 30 s, 150
+generations, the biped) and report generations per minute.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from .evaluation import Evaluator, WorkerError, default_workers
 from .evolve import CHECKPOINT_FILE, Evolution, evolve
 from .model import ModelError, read_model
 from .settings import EvolveSettings
+from .sine import SINE_DRIVES, sine_floor
+
 FRESH_GENERATION = 1 << 40
 """Terrains for the test walk come from this generation index, which no run reaches."""
 FRESH_TERRAINS = 5
@@ -43,6 +47,12 @@ def _parser():
     p = Parser(prog="python -m creeper_addon bench --gait", description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="*", metavar="MODEL",
                    help="model files (default: every bundled models/*.txt)")
+    p.add_argument("--creatures", metavar="DIR",
+                   help="also every model file (*.txt) in the folder DIR, such as the test "
+                   "creatures nobody tuned for in tests/creatures")
+    p.add_argument("--sine", type=int, default=SINE_DRIVES, metavar="N",
+                   help="the floor of each creature: the best of N random open-loop sine drives "
+                   "on flat ground (default %(default)s; 0: no floor)")
     p.add_argument("--seeds", type=int, default=5,
                    help="evolve with seeds 1..N per creature (default %(default)s)")
     p.add_argument("--generations", type=int, default=EvolveSettings.generations,
@@ -70,10 +80,10 @@ def main(argv=None) -> int:
     except BadInput as e:
         print(e, file=sys.stderr)
         return EXIT_BAD_INPUT
-    paths = args.models or bundled_model_paths()
     workers = args.workers or default_workers()
     try:
-        models = [read_model(p)[0] for p in paths]
+        paths = (args.models or []) + folder_models(args.creatures)
+        models = [read_model(p)[0] for p in paths or bundled_model_paths()]
         base = EvolveSettings(generations=args.generations, population=args.population,
                               seconds=args.seconds, workers=workers)
         _check_runs(args, models, base)
@@ -102,6 +112,7 @@ def _measure(args, models, base: EvolveSettings, workers: int):
     asked for)."""
     rows = []
     for model in models:
+        floor = sine_floor(model, base, args.sine) if args.sine else None
         for seed in range(1, args.seeds + 1):
             settings = replace(base, seed=seed)
             out = os.path.join(args.out, f"{model.name}-seed{seed}") if args.out else None
@@ -114,6 +125,7 @@ def _measure(args, models, base: EvolveSettings, workers: int):
                    "body_lengths": float(walked.mean() / model.body_length),
                    "best_first": float(history[0].max()), "mean_first": float(history[0].mean()),
                    "best_last": float(history[-1].max()), "mean_last": float(history[-1].mean()),
+                   "floor_body_lengths": floor["body_lengths"] if floor else None,
                    "minutes": (time.monotonic() - started) / 60}
             rows.append(row)
             print(_row_text(row), file=sys.stderr, flush=True)
@@ -138,6 +150,8 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
     if args.generations < 1 or args.seeds < 1 or args.timing_generations < 1:
         raise ValueError("--generations, --seeds and --timing-generations must be at least 1: "
                          "a champion needs a generation")
+    if args.sine < 0:
+        raise ValueError(f"--sine {args.sine}: the floor needs 0 (none) or more drives")
     for model in models:
         Evolution.start(model, settings)      # refuses what evolve would: a model without muscles
     if args.out is None:
@@ -151,25 +165,49 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
                 raise ValueError(f"{folder} already holds a run; choose another --out")
 
 
+def folder_models(folder: str | None) -> list[str]:
+    """The model files (*.txt) in `folder`, sorted by name; none for None."""
+    if folder is None:
+        return []
+    if not os.path.isdir(folder):
+        raise ValueError(f"--creatures {folder}: not a folder")
+    paths = [os.path.join(folder, n) for n in sorted(os.listdir(folder)) if n.endswith(".txt")]
+    if not paths:
+        raise ValueError(f"--creatures {folder}: the folder holds no model files (*.txt)")
+    return paths
+
+
 def _row_text(row) -> str:
     return (f"{row['model']:<10} seed {row['seed']}: {row['distance']:6.2f} m = "
             f"{row['body_lengths']:5.1f} body lengths (min {row['distance_min']:.2f} m); "
             f"best fitness {row['best_first']:.2f} -> {row['best_last']:.2f}, mean "
-            f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {row['minutes']:.1f} min")
+            f"{row['mean_first']:.2f} -> {row['mean_last']:.2f}; {row['minutes']:.1f} min"
+            + ("" if row["floor_body_lengths"] is None else
+               f"; sine floor {row['floor_body_lengths']:.1f} body lengths"))
 
 
 def _table(rows, generations, population, seconds) -> str:
     lines = [f"Centre-of-mass distance in {seconds:g} s on {FRESH_TERRAINS} fresh random terrains "
              f"(mean) by the champion after {generations} generations of {population}",
              f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
-             f"{'best fitness':>13} {'mean fitness':>13}  >= {TARGET_BODY_LENGTHS:g} BL"]
+             f"{'floor BL':>8} {'best fitness':>13} {'mean fitness':>13}  "
+             f">= {TARGET_BODY_LENGTHS:g} BL"]
     for r in rows:
+        floor = r["floor_body_lengths"]
         lines.append(f"{r['model']:<10} {r['seed']:>4} {r['distance']:7.2f} "
-                     f"{r['body_lengths']:12.1f} {r['best_last']:13.2f} {r['mean_last']:13.2f}  "
+                     f"{r['body_lengths']:12.1f} {'-' if floor is None else f'{floor:.1f}':>8} "
+                     f"{r['best_last']:13.2f} {r['mean_last']:13.2f}  "
                      f"{'yes' if r['body_lengths'] >= TARGET_BODY_LENGTHS else 'no'}")
     for name in dict.fromkeys(r["model"] for r in rows):
         mine = [r for r in rows if r["model"] == name]
         ok = sum(r["body_lengths"] >= TARGET_BODY_LENGTHS for r in mine)
+        floor = mine[0]["floor_body_lengths"]
+        beats = "" if floor is None else (
+            f"; {sum(r['body_lengths'] > floor for r in mine)} of {len(mine)} beat the floor "
+            f"({floor:.1f})")
         lines.append(f"{name}: {ok} of {len(mine)} seeds walk >= {TARGET_BODY_LENGTHS:g} body "
-                     f"lengths (body length {mine[0]['body_length']:.2f} m)")
+                     f"lengths (body length {mine[0]['body_length']:.2f} m){beats}")
+    if any(r["floor_body_lengths"] is not None for r in rows):
+        lines.append("floor: the best of the random open-loop sine drives on flat ground, in "
+                     f"{seconds:g} s trials scored as evolution scores them")
     return "\n".join(lines)

@@ -1,13 +1,17 @@
 """Open-loop sine drives, the floor of issue 17: they swing each muscle's target length as a sine
 about its drawn length, moving it no faster than a network may."""
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from creeper_addon import gaitbench
 from creeper_addon.model import read_model
+from creeper_addon.settings import EvolveSettings
 from creeper_addon.simulate import ControlParams, rollout
-from creeper_addon.sine import SineDrive, random_drives, sine_baseline
+from creeper_addon.sine import SineDrive, random_drives, sine_baseline, sine_floor
 from creeper_addon.terrain import flat_terrain
 
 MODELS = Path(__file__).parent.parent / "models"
@@ -72,8 +76,6 @@ def test_a_sine_drive_of_zero_amplitude_leaves_the_creature_standing_where_it_wa
 
 
 def test_the_floor_is_the_best_of_its_drives_in_body_lengths_under_the_run_settings():
-    from creeper_addon.evolve import EvolveSettings
-    from creeper_addon.sine import sine_floor
     model = read_model(MODELS / "crawler.txt")[0]
     settings = EvolveSettings(seconds=1.0)
     floor = sine_floor(model, settings, n=5, seed=2)
@@ -81,3 +83,49 @@ def test_the_floor_is_the_best_of_its_drives_in_body_lengths_under_the_run_setti
                            settings.fall_angle)
     assert floor == {"drives": 5, "distance": scored.max(),
                      "body_lengths": scored.max() / model.body_length}
+
+
+WORM_POINTS = ((0, 0), (0.3, 0.15), (0.6, 0), (0.3, 0.4))
+WORM_LINES = """line 0 1
+line 1 2
+line 1 3
+muscle 0 3
+muscle 2 3
+line 0 2 0.3
+"""
+QUICK = ["--seeds", "1", "--generations", "1", "--population", "4", "--seconds", "0.5",
+         "--workers", "1", "--no-timing"]
+
+
+def test_bench_gait_tabulates_a_folder_of_creatures_beside_their_sine_floor(tmp_path, capsys):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    for name, scale in (("worm", 1.0), ("big", 2.0)):
+        points = "".join(f"point {x * scale:g} {y * scale:g}\n" for x, y in WORM_POINTS)
+        (folder / f"{name}.txt").write_text(points + WORM_LINES)
+    (folder / "notes.md").write_text("not a model")
+    assert gaitbench.main(["--creatures", str(folder), "--sine", "3", "--json", *QUICK]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [r["model"] for r in runs] == ["big", "worm"]          # every *.txt, by name
+    settings = EvolveSettings(seconds=0.5)
+    for r in runs:
+        model = read_model(folder / f"{r['model']}.txt")[0]
+        assert r["floor_body_lengths"] == sine_floor(model, settings, 3)["body_lengths"]
+    assert gaitbench.main(["--creatures", str(folder), "--sine", "2", *QUICK]) == 0
+    table = capsys.readouterr().out
+    assert "floor BL" in table and "beat the floor" in table
+    assert gaitbench.main(["--creatures", str(folder), "--sine", "0", "--json", *QUICK]) == 0
+    assert all(r["floor_body_lengths"] is None
+               for r in json.loads(capsys.readouterr().out)["runs"])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--creatures", "{tmp}/missing"], "--creatures {tmp}/missing: not a folder"),
+    (["--creatures", "{tmp}"], "--creatures {tmp}: the folder holds no model files (*.txt)"),
+    (["--sine", "-1"], "--sine -1: the floor needs 0 (none) or more drives"),
+])
+def test_bench_gait_refuses_a_folder_without_models_and_a_negative_floor(tmp_path, capsys,
+                                                                        args, message):
+    args = [a.format(tmp=tmp_path) for a in args]
+    assert gaitbench.main([*args, *QUICK]) == 2
+    assert capsys.readouterr().err == f"error: {message.format(tmp=tmp_path)}\n"
