@@ -82,8 +82,11 @@ def main(argv=None) -> int:
         return EXIT_BAD_INPUT
     workers = args.workers or default_workers()
     try:
-        paths = (args.models or []) + folder_models(args.creatures)
-        models = [read_model(p)[0] for p in paths or bundled_model_paths()]
+        # A file given twice (by --models and in the --creatures folder) runs once.
+        given = {}
+        for path in (args.models or []) + folder_models(args.creatures):
+            given.setdefault(os.path.realpath(path), path)
+        models = [read_model(p)[0] for p in list(given.values()) or bundled_model_paths()]
         base = EvolveSettings(generations=args.generations, population=args.population,
                               seconds=args.seconds, workers=workers)
         _check_runs(args, models, base)
@@ -98,7 +101,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps({"runs": rows, "timing": timing}))
     else:
-        print(_table(rows, args.generations, args.population, args.seconds))
+        print(_table(rows, args.generations, args.population, args.seconds, args.sine))
         if timing:
             print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
                   f"{timing['generations']} generations, {workers} workers): "
@@ -186,7 +189,7 @@ def _row_text(row) -> str:
                f"; sine floor {row['floor_body_lengths']:.1f} body lengths"))
 
 
-def _table(rows, generations, population, seconds) -> str:
+def _table(rows, generations, population, seconds, drives) -> str:
     lines = [f"Centre-of-mass distance in {seconds:g} s on {FRESH_TERRAINS} fresh random terrains "
              f"(mean) by the champion after {generations} generations of {population}",
              f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
@@ -208,6 +211,6 @@ def _table(rows, generations, population, seconds) -> str:
         lines.append(f"{name}: {ok} of {len(mine)} seeds walk >= {TARGET_BODY_LENGTHS:g} body "
                      f"lengths (body length {mine[0]['body_length']:.2f} m){beats}")
     if any(r["floor_body_lengths"] is not None for r in rows):
-        lines.append("floor: the best of the random open-loop sine drives on flat ground, in "
-                     f"{seconds:g} s trials scored as evolution scores them")
+        lines.append(f"floor: the best of {drives} random open-loop sine drives on flat ground, "
+                     f"in {seconds:g} s trials scored as evolution scores them")
     return "\n".join(lines)

@@ -129,3 +129,13 @@ def test_bench_gait_refuses_a_folder_without_models_and_a_negative_floor(tmp_pat
     args = [a.format(tmp=tmp_path) for a in args]
     assert gaitbench.main([*args, *QUICK]) == 2
     assert capsys.readouterr().err == f"error: {message.format(tmp=tmp_path)}\n"
+
+
+def test_bench_gait_runs_a_model_given_twice_once(tmp_path, capsys):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    worm = folder / "worm.txt"
+    worm.write_text("".join(f"point {x:g} {y:g}\n" for x, y in WORM_POINTS) + WORM_LINES)
+    assert gaitbench.main(["--models", str(worm), "--creatures", str(folder), "--sine", "0",
+                           "--json", *QUICK]) == 0
+    assert [r["model"] for r in json.loads(capsys.readouterr().out)["runs"]] == ["worm"]
