@@ -364,8 +364,8 @@ def line_share(w_free, w_all):
     or fixed end does not move, so the free end takes the whole correction. A line with both
     ends held (or one held, one fixed) moves nothing, but it still pulls on its ends as eq. 3
     would if they were free (`w_all`, every end's own inverse mass): that force is part of the
-    net force on a held point that decides its release (see ground_contacts_kept), so that a flat foot or
-    a creature lying on the ground can lift off by its own muscles."""
+    net force on a held point that decides its release (see ground_contacts_kept), so that a
+    flat foot or a creature lying on the ground can lift off by its own muscles."""
     w = np.where(w_free > _ZERO, w_free, w_all)
     return (w > _ZERO) / np.maximum(w, _NONZERO)
 
