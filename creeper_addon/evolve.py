@@ -35,11 +35,13 @@ from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
-VERSION = 2
-"""Of history files; version 1 held genomes of genome version 1 (see genome.py)."""
-CHECKPOINT_VERSION = 3
-"""Version 3 names the generations of history.jsonl that are the run's (runfiles.py); version
-2, which holds the whole history itself, is still read."""
+VERSION = 3
+"""Of history files; version 1 held genomes of genome version 1 (see genome.py), version 2 runs
+of the contact physics before §3.3's release by net force."""
+CHECKPOINT_VERSION = 4
+"""Version 4 names the generations of history.jsonl that are the run's (runfiles.py). Older
+checkpoints ran the contact physics before §3.3's release by net force, so their genomes would
+move differently now: they are refused, not resumed."""
 
 def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
     """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
@@ -148,9 +150,9 @@ class Evolution:
 
         need(isinstance(d, dict) and d.get("format") == CHECKPOINT_FORMAT,
              f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
-        need(d.get("version") in (2, CHECKPOINT_VERSION),
-             f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads 2 "
-             f"and {CHECKPOINT_VERSION})")
+        need(d.get("version") == CHECKPOINT_VERSION,
+             f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads "
+             f"{CHECKPOINT_VERSION}; older runs moved by other contact physics: evolve again)")
         info = d.get("model")
         need(isinstance(info, dict) and all(k in info for k in
                                             ("name", "points", "lines", "muscles", "hash")),
@@ -217,7 +219,7 @@ def _champion(d, key: str, where: str, length: int, generations: int, population
 
 def load_checkpoint(path, model) -> Evolution:
     """The run in the checkpoint file at `path`, with its history from the folder's
-    history.jsonl (or, in a version 2 checkpoint, its own)."""
+    history.jsonl."""
     try:
         d = read_json(path, "checkpoint")
         if d.get("version") == CHECKPOINT_VERSION and isinstance(d.get("settings"), dict):

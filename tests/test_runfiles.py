@@ -33,7 +33,7 @@ def test_each_generation_appends_a_line_and_the_checkpoint_names_their_length(wo
                       "population": 5}
     assert [row["generation"] for row in rows] == [1, 2, 3]
     checkpoint = json.loads((out / "checkpoint.json").read_text())
-    assert checkpoint["version"] == 3
+    assert checkpoint["version"] == 4
     assert checkpoint["history"] == {"file": "history.jsonl", "generations": 3,
                                      "bytes": (out / "history.jsonl").stat().st_size}
     summary = json.loads((out / "history.json").read_text())
@@ -68,19 +68,19 @@ def test_a_history_shorter_than_its_checkpoint_says_is_refused_in_one_line(worm_
                               f"{size}: it was cut short or replaced\n")
 
 
-def test_a_version_2_checkpoint_with_its_history_inside_still_resumes(worm_file, tmp_path):
-    whole, old = tmp_path / "whole", tmp_path / "old"
-    assert evolve(worm_file, "--out", whole, "--generations", 4, *RUN).returncode == 0
-    assert evolve(worm_file, "--out", old, "--generations", 2, *RUN).returncode == 0
-    # What an earlier Creeper wrote: the whole history in the checkpoint, no history.jsonl.
-    checkpoint = json.loads((old / "checkpoint.json").read_text())
-    checkpoint.update(version=2, history=json.loads((old / "history.json").read_text())
-                      ["fitness"])
-    (old / "checkpoint.json").write_text(json.dumps(checkpoint))
-    (old / "history.jsonl").unlink()
-    resumed = evolve(worm_file, "--out", old, "--resume", "--generations", 4)
-    assert resumed.returncode == 0, resumed.stderr
-    assert files(old) == files(whole)
+def test_a_checkpoint_of_the_old_contact_physics_is_refused_in_one_line_and_left_alone(
+        worm_file, tmp_path):
+    out = tmp_path / "old"
+    assert evolve(worm_file, "--out", out, "--generations", 2, *RUN).returncode == 0
+    checkpoint = json.loads((out / "checkpoint.json").read_text())
+    (out / "checkpoint.json").write_text(json.dumps({**checkpoint, "version": 3}))
+    before = files(out)
+    refused = evolve(worm_file, "--out", out, "--resume", "--generations", 4)
+    assert refused.returncode == 2
+    assert refused.stderr.count("\n") == 1, refused.stderr
+    assert "checkpoint version 3 is not supported" in refused.stderr
+    assert "evolve again" in refused.stderr
+    assert files(out) == before
 
 
 def test_the_summaries_fall_behind_by_at_most_a_32nd_of_the_run():
