@@ -124,11 +124,11 @@ def test_the_gait_bench_tabulates_each_champions_walk_cycle(walking, tmp_path, c
                     "line 0 1\nline 1 2\nline 1 3\nmuscle 0 3\nmuscle 2 3\n")
     assert gaitbench.main(["--models", str(worm), "--seeds", "1", "--generations", "2",
                            "--population", "4", "--seconds", "4", "--workers", "1",
-                           "--no-timing", "--json"]) == 0
+                           "--sine", "0", "--no-timing", "--json"]) == 0
     row, = json.loads(capsys.readouterr().out)["runs"]
     assert row["period_s"] is None and "worm" in row["cycle_refused"]
     assert "\n" not in row["cycle_refused"]
-    table = gaitbench._table([{**row, **looped}, row], 2, 4, 4.0)
+    table = gaitbench._table([{**row, **looped}, row], 2, 4, 4.0, 0)
     assert "period s stride m    m/s closure %" in table
     assert (f"{looped['period_s']:7.3f} {looped['stride_m']:7.3f} {looped['speed_m_s']:6.3f} "
             f"{looped['closure_error_pct']:8.2f}") in table

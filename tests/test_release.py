@@ -135,14 +135,16 @@ def test_a_held_point_under_a_line_to_a_held_point_still_feels_gravity_and_stays
 
 
 def test_a_run_or_gait_from_before_the_release_rule_is_refused_not_replayed():
-    """Version 2 checkpoints and genomes were evolved under the old rule (a line between held
-    points pulled on nothing): replayed now they would move differently."""
+    """Checkpoints before version 4 and genomes before version 3 were evolved under the old rule
+    (a line between held points pulled on nothing): replayed now they would move differently."""
     model, _ = parse_model(FOOT.replace("fixed", "0.5"))
     run = Evolution.start(model, EvolveSettings(population=4, generations=1))
     run.advance(np.arange(4.0))
-    old_run = {**run.checkpoint(), "version": 2}
-    with pytest.raises(CheckpointError, match="checkpoint version 2 is not supported"):
-        Evolution.from_checkpoint(old_run, model)
+    for version in (2, 3):
+        old_run = {**run.checkpoint({}), "version": version}
+        with pytest.raises(CheckpointError,
+                           match=f"checkpoint version {version} is not supported.*evolve again"):
+            Evolution.from_checkpoint(old_run, model)
     old_gait = {**run.best_genome().to_dict(), "version": 2}
     with pytest.raises(GenomeError, match="genome version 2 is not supported .*evolve it again"):
         genome_from_dict(old_gait, model)
