@@ -19,6 +19,7 @@ from .evolve import (CHECKPOINT_FILE, CheckpointError, Evolution, Stopped, StopS
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .settings import EvolveSettings, SettingsError
+from .style import SPEED_UNITS
 from .terrain import TerrainError
 
 HELP = "the paper's training mode: evolve a gait"
@@ -61,6 +62,24 @@ _GROUP_OPTIONS = (
     ("--drag", "physics", "drag", float, f"1/s, 0 = off (default {_NEW.physics.drag:g})"),
     ("--self-collision", "physics", "self_collision", bool,
      "also collide points with the body's own lines (default off)"),
+    # The style terms (docs/equations.md, Style terms); the weights are in body lengths per
+    # second of speed traded for one unit of what they penalise.
+    ("--target-speed", "style", "target_speed", float,
+     "forward speed to match instead of going as far as possible, in --speed-unit; the "
+     "distance term becomes v T - |D - v T| (default 0 = off)"),
+    ("--speed-unit", "style", "speed_unit", SPEED_UNITS,
+     f"unit of --target-speed: metres (m/s) or bodies (body lengths per second) (default "
+     f"{_NEW.style.speed_unit})"),
+    ("--upright-weight", "style", "upright_weight", float,
+     "penalty per radian of the body's mean turn from its drawn pose, in body lengths per "
+     f"second (default {_NEW.style.upright_weight:g} = off)"),
+    ("--regularity-weight", "style", "regularity_weight", float,
+     "penalty per body length of the stride's closure error (the pose one stride later "
+     f"misses by it), in body lengths per second (default {_NEW.style.regularity_weight:g} = "
+     "off)"),
+    ("--smoothness-weight", "style", "smoothness_weight", float,
+     "penalty per unit of the centre of mass's rms jerk, in units of sqrt(g^3 / body length), "
+     f"in body lengths per second (default {_NEW.style.smoothness_weight:g} = off)"),
 )
 
 
@@ -77,6 +96,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         if kind is bool:
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
                                 default=None, help=text)
+        elif isinstance(kind, tuple):
+            parser.add_argument(flag, dest=dest, choices=kind, default=None, help=text)
         else:
             parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--resume", action="store_true",
@@ -172,17 +193,29 @@ def _resume_settings(run: Evolution, args, path) -> None:
     run.settings.check()
 
 
+def _percent(share) -> str:
+    return "-" if share is None else f"{100 * share:.0f}%"
+
+
 class _Output:
     def __init__(self, as_json: bool):
         self.as_json = as_json
+        self.diagnosis = None
 
     def event(self, event: dict) -> None:
+        if event["event"] == "generation":
+            self.warn(event)
         if self.as_json:
             print(json.dumps(event), flush=True)
         elif event["event"] == "generation":
+            champion = event["champion"]
             print(f"generation {event['generation']}/{event['generations']}  "
                   f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
-                  f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}", flush=True)
+                  f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}  "
+                  f"| champion {champion['speed'] or 0:.2f} m/s, tilt {champion['tilt'] or 0:.0f}°"
+                  f"  | fell {_percent(event['fell'])}, broke physics "
+                  f"{_percent(event['unphysical'])}, backwards {_percent(event['backwards'])}",
+                  flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, from generation "
                   f"{event['generation']} to {event['generations']}, into {event['out']}",
@@ -196,6 +229,14 @@ class _Output:
         elif event["event"] == "stopped":
             print(f"stopped after {event['generation']} generations; resume with --resume",
                   file=sys.stderr, flush=True)
+
+    def warn(self, event: dict) -> None:
+        """A generation in which no one scored above 0: why, on stderr, once per cause."""
+        diagnosis = event.get("diagnosis")
+        if diagnosis and diagnosis.split(";")[-1] != (self.diagnosis or "").split(";")[-1]:
+            print(f"warning: generation {event['generation']}: {diagnosis}", file=sys.stderr,
+                  flush=True)
+        self.diagnosis = diagnosis or self.diagnosis
 
     def error(self, message: str) -> None:
         print(f"error: {message}", file=sys.stderr, flush=True)

@@ -19,7 +19,8 @@ import numpy as np
 
 from .controller import network_for
 from .settings import EvolveSettings
-from .simulate import fitness, rollout, trial_score
+from .simulate import rollout, trial_measures, trial_score
+from .style import styled_fitness
 from .terrain import random_terrain
 
 
@@ -48,7 +49,8 @@ class _Task:
                     for k in range(len(genes))]
         result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
                          s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
-        return trial_score(self.model, result, s.seconds)
+        return (*trial_score(self.model, result, s.seconds),
+                trial_measures(self.model, result, s.seconds))
 
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
@@ -208,6 +210,11 @@ class Evaluator:
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""
+        return self.evaluate_trials(genes, generation)[:3]
+
+    def evaluate_trials(self, genes: np.ndarray, generation: int):
+        """(fitness, distance, energy, measures): each (N,), measures a dict of (N,) arrays
+        (simulate.trial_measures); the fitness is eq. 14 with the run's style terms."""
         chunks = np.array_split(np.arange(len(genes)), self.workers)
         jobs = [(genes[c], generation, int(c[0])) for c in chunks if len(c)]
         if self.pool is None:
@@ -221,7 +228,12 @@ class Evaluator:
         parts = [value for _, value in answers]
         distance = np.concatenate([p[0] for p in parts])
         energy = np.concatenate([p[1] for p in parts])
-        return fitness(distance, energy, self.task.settings.energy_weight), distance, energy
+        measures = {k: None if parts[0][2][k] is None else np.concatenate([p[2][k] for p in parts])
+                    for k in parts[0][2]}
+        s = self.task.settings
+        score = styled_fitness(distance, energy, measures, s.energy_weight, s.style, s.seconds,
+                               self.task.model.body_length)
+        return score, distance, energy, measures
 
     def close(self):
         if self.pool is not None:

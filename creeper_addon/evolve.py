@@ -30,6 +30,7 @@ from .model import Model
 from .params import finite_number, finite_numbers, whole_number
 from .png import encode_png, render_fitness_graph
 from .settings import EvolveSettings, SettingsError
+from .style import summarize
 from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
@@ -53,10 +54,13 @@ class CheckpointError(ValueError):
 
 class Evolution:
     """An evolution between generations: `genes` is the population of generation `generation`
-    (0-based, not yet evaluated), `history` the fitness of every generation before it."""
+    (0-based, not yet evaluated), `history` the fitness of every generation before it and
+    `summaries` their records (style.summarize; None for one not recorded)."""
 
-    def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best):
+    def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best,
+                 summaries=None):
         self.model = model
+        self.summaries = list(summaries) if summaries is not None else [None] * len(history)
         self.settings = settings
         self.generation = generation
         self.genes = genes
@@ -74,8 +78,10 @@ class Evolution:
         return cls(model, settings, 0, random_genes(rng, settings.population, length), rng, [],
                    None)
 
-    def advance(self, fitness: np.ndarray) -> None:
-        """Record the fitness of the current population and breed the next one."""
+    def advance(self, fitness: np.ndarray, summary: dict | None = None) -> None:
+        """Record the fitness of the current population (and its summary) and breed the next
+        one."""
+        self.summaries.append(summary)
         champion = int(ga.elite_indices(fitness, 1)[0])
         self.best = {"genes": self.genes[champion].copy(), "fitness": float(fitness[champion]),
                      "generation": self.generation}
@@ -103,14 +109,15 @@ class Evolution:
         return {"format": CHECKPOINT_FORMAT, "version": VERSION, "model": model_info(self.model),
                 "settings": self.settings.to_dict(), "generation": self.generation,
                 "population": self.genes.tolist(), "rng": self.rng.bit_generator.state,
-                "history": [h.tolist() for h in self.history], "best": best}
+                "history": [h.tolist() for h in self.history], "best": best,
+                "summary": self.summaries}
 
     def history_dict(self) -> dict:
         return {"format": HISTORY_FORMAT, "version": VERSION, "model": self.model.name,
                 "population": self.settings.population,
                 "fitness": [h.tolist() for h in self.history],
                 "best": [float(h.max()) for h in self.history],
-                "mean": [float(h.mean()) for h in self.history]}
+                "mean": [float(h.mean()) for h in self.history], "summary": self.summaries}
 
     @classmethod
     def from_checkpoint(cls, d, model, where: str = "checkpoint") -> "Evolution":
@@ -150,6 +157,10 @@ class Evolution:
         bad = next((k for k, h in enumerate(fitness) if h is None), None)
         need(bad is None,
              f"history of generation {bad} must list {settings.population} finite numbers")
+        summaries = d.get("summary", [None] * generation)     # absent before issue 17
+        need(isinstance(summaries, list) and len(summaries) == generation
+             and all(x is None or isinstance(x, dict) for x in summaries),
+             f"\"summary\" must hold one object (or null) per generation ({generation})")
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = d.get("rng")
@@ -168,7 +179,7 @@ class Evolution:
                 raise CheckpointError(f"{where}: bad \"best\" ({e})") from None
         else:
             best = None
-        return cls(model, settings, generation, genes, rng, fitness, best)
+        return cls(model, settings, generation, genes, rng, fitness, best, summaries)
 
 
 def load_checkpoint(path, model) -> Evolution:
@@ -252,9 +263,10 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
     started, first = time.monotonic(), run.generation
     with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
         while not run.finished():
-            fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
+            fitness, _, _, measures = evaluator.evaluate_trials(run.genes, run.generation)
+            summary = summarize(fitness, measures, s.seconds, run.model.body_length)
             stop.writing = True
-            run.advance(fitness)
+            run.advance(fitness, summary)
             if out is not None:
                 write_outputs(run, out)
             stop.writing = False
@@ -264,6 +276,6 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
                     "generations": s.generations, "best": float(fitness.max()),
                     "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
                     "eta": round(per_generation * (s.generations - run.generation), 3),
-                    "fitness": fitness.tolist()})
+                    "fitness": fitness.tolist(), **summary})
             stop.check()
     return run

@@ -12,6 +12,7 @@ from .controller import DEFAULT_HIDDEN
 from .params import finite_number, whole_number
 from .physics import PhysicsParams
 from .simulate import ControlParams
+from .style import StyleParams
 from .terrain import TerrainParams
 
 MAX_HIDDEN = 4096
@@ -40,6 +41,11 @@ MAX_ENERGY_WEIGHT = 1000.0
 fitness could overflow."""
 
 
+NESTED = {"terrain": TerrainParams, "physics": PhysicsParams, "control": ControlParams,
+          "style": StyleParams}
+"""The groups of settings, each a Params of its own."""
+
+
 class SettingsError(ValueError):
     """Settings that cannot run; str() names the setting."""
 
@@ -66,13 +72,15 @@ class EvolveSettings:
     physics: PhysicsParams = field(default_factory=PhysicsParams)
     control: ControlParams = field(
         default_factory=lambda: ControlParams(max_delta=MUSCLE_MAX_DELTA))
+    style: StyleParams = field(default_factory=StyleParams)
+    """the style terms of the fitness (style.py); all off by default: eq. 14."""
 
     # Settings a resumed run may change: they do not alter what any generation computes.
     RESUMABLE = ("generations", "target_fitness", "workers")
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
-        for k in ("terrain", "physics", "control"):
+        for k in NESTED:
             d[k] = d[k].to_dict()
         return d
 
@@ -80,7 +88,7 @@ class EvolveSettings:
     def from_dict(cls, d: dict) -> "EvolveSettings":
         if not isinstance(d, dict):
             raise SettingsError("settings must be an object")
-        nested = {"terrain": TerrainParams, "physics": PhysicsParams, "control": ControlParams}
+        nested = NESTED
         values = {}
         for f in fields(cls):
             if f.name not in d:
@@ -131,7 +139,7 @@ class EvolveSettings:
             number("target_fitness", -math.inf)
         if self.workers is not None:
             whole("workers", 1, 1024)
-        for params in (self.terrain, self.physics, self.control):
+        for params in (self.terrain, self.physics, self.control, self.style):
             try:
                 params.check()
             except (TypeError, ValueError) as e:

@@ -17,10 +17,11 @@ from .params import Params
 from .controller import sum_in_order
 from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
+from .style import StyleWatch, drawn_about_centre, tilt
 from .terrain import Terrain, TerrainBatch
 
 __all__ = ["ControlParams", "PhysicsParams", "Rollout", "fitness", "rollout",
-           "simulate_trajectory", "stayed_physical", "trial_score"]
+           "simulate_trajectory", "stayed_physical", "tilt", "trial_measures", "trial_score"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,8 @@ class Rollout:
     """(F, N, P) bool: touch sensors at each recorded frame."""
     fell: np.ndarray | None = None
     """(N,) bool: individuals that fell (see rollout's fall_angle); None if not watched."""
+    style: dict | None = None
+    """(N,) arrays of the style measures (style.StyleWatch.result), over the whole trial."""
 
 
 def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
@@ -97,12 +100,15 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     spent = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
     falls = FallWatch(body, n, fall_angle, start_x)
+    style = StyleWatch(body, n, control.rate_hz, seconds)
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
     for s in range(n_steps):
         control_step = s % steps_per_control == 0
         if falls.on and control_step:
             falls.look(state, s / n_steps)
+        if control_step:
+            style.look(state, s * dt)
         if controller is not None and muscles.count and control_step:
             out = controller.forward(muscles.inputs(state), s * dt)
             if previous_out is not None:
@@ -118,10 +124,8 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     travel = body.centre_of_mass_x(state.x) - start_x
     distance = np.where(falls.standing, travel, falls.fall_distance)
     fell = ~falls.standing if falls.on else None
-    if recorder:
-        frames, touch = recorder.result()
-        return Rollout(distance, travel, energy, spent, state, frames, touch, fell)
-    return Rollout(distance, travel, energy, spent, state, fell=fell)
+    frames, touch = recorder.result() if recorder else (None, None)
+    return Rollout(distance, travel, energy, spent, state, frames, touch, fell, style.result(n))
 
 
 class MuscleIO:
@@ -184,8 +188,7 @@ class FallWatch:
         self.fall_distance = np.zeros(n)
         if self.on:
             self.max_tilt = math.radians(fall_angle)
-            centre = (body.mass[:, None] * body.model.points).sum(axis=0) / body.mass.sum()
-            self.drawn = body.model.points - centre
+            self.drawn = drawn_about_centre(body)
             self.upper = upper_points(body.model)
 
     def look(self, state: State, stood: float) -> None:
@@ -227,23 +230,19 @@ def trial_score(model: Model, result: Rollout, seconds: float) -> tuple[np.ndarr
     return np.where(ok, result.distance, 0.0), np.where(ok, result.energy, 0.0)
 
 
+def trial_measures(model: Model, result: Rollout, seconds: float) -> dict:
+    """(N,) arrays that evolution reports a trial by and styles its fitness with (see style):
+    "unphysical" (not stayed_physical), "fell" (None without a fall rule), "travel" (metres, the
+    whole trial's) and the style measures of the rollout; numbers are 0 where it was unphysical."""
+    ok = stayed_physical(model, result, seconds)
+    numbers = {**result.style, "travel": result.travel}
+    return {**{k: np.where(ok, v, 0.0) for k, v in numbers.items()},
+            "unphysical": ~ok, "fell": result.fell}
+
+
 def fitness(distance, energy, energy_weight: float):
     """Eq. 14: distance walked minus w_e times the energy spent."""
     return distance - energy_weight * energy
-
-
-def tilt(state: State, mass, drawn) -> np.ndarray:
-    """(N,) radians: each body's turn from its drawn pose, the rotation that best maps the drawn
-    points (`drawn`, (P, 2) about their centre of mass) onto the present ones (2D Procrustes,
-    weighted by mass): a walker stays within a few tens of degrees, a creature on its face or
-    its back is near ±90° or 180°."""
-    # Row sums, not matrix products: their order of additions never depends on the batch.
-    total = mass.sum()
-    rx = state.x - ((state.x * mass).sum(axis=1) / total)[:, None]
-    ry = state.y - ((state.y * mass).sum(axis=1) / total)[:, None]
-    across = ((drawn[:, 0] * ry - drawn[:, 1] * rx) * mass).sum(axis=1)
-    along = ((drawn[:, 0] * rx + drawn[:, 1] * ry) * mass).sum(axis=1)
-    return np.arctan2(across, along)
 
 
 UPPER_SHARE = 0.5
