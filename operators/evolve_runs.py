@@ -72,8 +72,11 @@ class LiveRun:
 
 _runs: dict[int, LiveRun] = {}
 
+SUMMARY_STATE = ("champion_speed", "champion_body_speed", "champion_tilt", "fell_share",
+                 "unphysical_share", "backwards_share", "diagnosis")
+"""The Object.creeper properties of a generation's summary (see apply_summary)."""
 RUN_STATE = ("run_dir", "status", "message", "generation", "generations_total", "best", "mean",
-             "elapsed", "eta", "best_genome", "history")
+             "elapsed", "eta", "best_genome", "history", *SUMMARY_STATE)
 """The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
 undo steps, so an undo would put back older ones: see _on_undo_redo."""
 
@@ -129,6 +132,7 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
         # its start takes nothing away.
         settings.generation = 0
         settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
+        apply_summary(settings, None)
     settings.generations_total = settings.generations
     run = _runs[obj.session_uid] = LiveRun(obj, process, run_dir)
     _remember(obj)
@@ -180,6 +184,8 @@ def _apply(run: LiveRun, event: dict) -> None:
         settings.elapsed = float(event.get("elapsed", 0.0))
         run.eta = settings.eta = float(event.get("eta", 0.0))
         run.best = float(event.get("best", run.best))
+        if kind == "generation":
+            apply_summary(settings, event)
         if kind == "generation" and bpy.app.background:
             # blender -b: a line per generation, as `evolve` prints in a terminal.
             print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
@@ -215,8 +221,26 @@ def _load_results(obj, run_dir: str):
         settings.generation = len(fitness)
         settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
+        apply_summary(settings, checkpoint.summaries[-1])
     graph.update_graph(obj, fitness)
     return checkpoint
+
+
+def apply_summary(settings, summary: dict | None) -> None:
+    """A generation's summary (an event's or history.json's, docs/formats.md) into the object's
+    properties: the champion's speed and tilt, the shares that fell, broke the physics or went
+    backwards, and why no one scored (empty if someone did). None (a run from before the
+    summaries) clears them."""
+    summary = summary or {}
+    champion = summary.get("champion") or {}
+    settings.champion_speed = champion.get("speed") or 0.0
+    settings.champion_body_speed = champion.get("body_speed") or 0.0
+    settings.champion_tilt = champion.get("tilt") or 0.0
+    fell = summary.get("fell")
+    settings.fell_share = -1.0 if fell is None else fell
+    settings.unphysical_share = summary.get("unphysical") or 0.0
+    settings.backwards_share = summary.get("backwards") or 0.0
+    settings.diagnosis = summary.get("diagnosis") or ""
 
 
 def _done_message(settings) -> str:

@@ -7,11 +7,13 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
 
 from ..creeper_addon.physics import MAX_GRAVITY
 from ..creeper_addon.settings import MAX_ENERGY_WEIGHT, MAX_HIDDEN, EvolveSettings
+from ..creeper_addon.style import StyleParams
 from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH, MAX_SLOPE
 
 _DEFAULT = EvolveSettings()
 _TERRAIN = _DEFAULT.terrain
 _PHYSICS = _DEFAULT.physics
+_STYLE = _DEFAULT.style
 
 
 def _inside(limit: float) -> float:
@@ -105,6 +107,38 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         description="Processes evaluating the population (0: one per CPU core); the result "
                     "does not depend on it")
 
+    # The style terms (engine: style.py); each weight trades body lengths per second of speed
+    # for one unit of what it penalises, 0 = off (the paper's eq. 14).
+    target_speed: FloatProperty(
+        name="Target Speed", default=_STYLE.target_speed, min=0.0, max=StyleParams.MAX_SPEED,
+        soft_max=3.0, precision=2,
+        description="Forward speed to match, in the unit below, instead of walking as far as "
+                    "possible: a trial scores v T - |D - v T| for its distance D in T seconds, so "
+                    "going too far costs as much as falling short (0: off)")
+    speed_unit: EnumProperty(
+        name="Speed Unit", default=_STYLE.speed_unit.upper(),
+        items=[('METRES', "m/s", "Target speed in metres per second"),
+               ('BODIES', "Body Lengths/s", "Target speed in body lengths per second (the "
+                                            "drawn creature's larger extent)")],
+        description="Unit of the target speed")
+    upright_weight: FloatProperty(
+        name="Upright", default=_STYLE.upright_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
+        soft_max=2.0, precision=2,
+        description="Penalty for the body's mean turn from its drawn pose: each radian costs "
+                    "this many body lengths per second of speed (0: off)")
+    regularity_weight: FloatProperty(
+        name="Regularity", default=_STYLE.regularity_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
+        soft_max=2.0, precision=2,
+        description="Penalty for a stride that does not repeat: the closure error (how far, in "
+                    "body lengths, the pose one stride later misses) costs this many body "
+                    "lengths per second of speed (0: off)")
+    smoothness_weight: FloatProperty(
+        name="Smoothness", default=_STYLE.smoothness_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
+        soft_max=0.5, precision=3,
+        description="Penalty for the bob and lurch of the centre of mass: its rms jerk, in units "
+                    "of sqrt(g³ / body length), costs this many body lengths per second of "
+                    "speed (0: off)")
+
     status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")
     run_dir: _run_state(StringProperty, "Run Folder", "Where the run's checkpoint, history and "
@@ -121,6 +155,23 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     elapsed: _run_state(FloatProperty, "Elapsed", unit='TIME_ABSOLUTE')
     eta: _run_state(FloatProperty, "ETA", "Estimated time until the run's last generation",
                     unit='TIME_ABSOLUTE')
+    champion_speed: _run_state(FloatProperty, "Speed",
+                               "The latest champion's mean forward speed (m/s)")
+    champion_body_speed: _run_state(FloatProperty, "Body Lengths/s",
+                                    "The latest champion's mean forward speed in body lengths "
+                                    "per second")
+    champion_tilt: _run_state(FloatProperty, "Tilt",
+                              "The latest champion's mean turn from its drawn pose (degrees)")
+    fell_share: _run_state(FloatProperty, "Fell", "Share of the latest generation that fell "
+                           "(-1: no fall rule)")
+    unphysical_share: _run_state(FloatProperty, "Broke Physics",
+                                 "Share of the latest generation whose lines stretched past "
+                                 "twice their length or that moved faster than 10 m/s")
+    backwards_share: _run_state(FloatProperty, "Backwards",
+                                "Share of the latest generation that went backwards")
+    diagnosis: _run_state(StringProperty, "Why Nothing Scored",
+                          "When no one of the latest generation scored above 0: why, and what "
+                          "usually helps")
     graph: _run_state(PointerProperty, "Fitness Graph",
                       "The run's fitness graph (the paper's Figure 7)", type=bpy.types.Image)
 

@@ -3,6 +3,7 @@ presets that set them."""
 
 import numpy as np
 
+from ..creeper_addon import ga
 from ..creeper_addon.settings import EvolveSettings
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
@@ -14,10 +15,32 @@ SETTINGS_FLAGS = {
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
+    "target_speed": "--target-speed", "speed_unit": "--speed-unit",
+    "upright_weight": "--upright-weight", "regularity_weight": "--regularity-weight",
+    "smoothness_weight": "--smoothness-weight",
 }
 
+STYLE_OFF = {"target_speed": 0.0, "upright_weight": 0.0, "regularity_weight": 0.0,
+             "smoothness_weight": 0.0}
+
+# The style presets are starting points (see docs/equations.md, Style terms): an evolved biped's
+# champion has a mean tilt near 0.15 rad, a closure error near 0.12 body lengths and a jerk near
+# 2, so weights of 0.5, 0.5 and 0.02 each cost it a few hundredths to a tenth of a body length per
+# second, against the 0.2 body lengths per second it walks at.
 PRESETS = {
-    'PAPER': ("Paper", "The paper's settings: 50 individuals, 30 s per trial", {}),
+    'PAPER': ("Paper", "The paper's settings: eq. 14 (distance less energy), its 16-bit GA and "
+                       "rates, 50 individuals, 30 s per trial; no style terms",
+              {**STYLE_OFF, "mutation": ga.MU_MUT, "crossover": ga.MU_CROSS,
+               "elites": ga.ELITES}),
+    'WALK': ("Walk", "A walk: half a body length per second, kept upright and regular",
+             {"target_speed": 0.5, "speed_unit": 'BODIES', "upright_weight": 0.5,
+              "regularity_weight": 0.5, "smoothness_weight": 0.02}),
+    'RUN': ("Run", "A run: as fast as 1.5 body lengths per second, only a light upright term",
+            {"target_speed": 1.5, "speed_unit": 'BODIES', "upright_weight": 0.2}),
+    'CAREFUL': ("Careful", "Slow, upright and regular: a quarter body length per second, "
+                           "strong upright, regularity and smoothness terms",
+                {"target_speed": 0.25, "speed_unit": 'BODIES', "upright_weight": 1.0,
+                 "regularity_weight": 1.0, "smoothness_weight": 0.05}),
     'QUICK': ("Quick Look", "A small, short run to see whether a design can move at all",
               {"population": 20, "generations": 20, "seconds": 10.0}),
     'LONG': ("Long Run", "A large population over many generations, for a final gait",
@@ -37,6 +60,8 @@ def settings_flags(settings, resume=False) -> list[str]:
             continue
         if isinstance(value, bool):
             out.append(flag if value else flag.replace("--", "--no-", 1))
+        elif isinstance(value, str):
+            out += [flag, value.lower()]     # an enum: its identifiers are the engine's words
         else:
             # A float property holds 32 bits: pass the shortest decimal it reads back as, the
             # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).

@@ -85,6 +85,15 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
                   icon='ERROR' if settings.status == 'ERROR' else 'TIME')
         if settings.generation:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
+            col.label(text=f"Champion: {settings.champion_speed:.2f} m/s "
+                           f"({settings.champion_body_speed:.2f} body lengths/s), tilt "
+                           f"{settings.champion_tilt:.0f}°")
+            fell = "-" if settings.fell_share < 0 else f"{100 * settings.fell_share:.0f}%"
+            col.label(text=f"Fell {fell}, broke physics {100 * settings.unphysical_share:.0f}%, "
+                           f"backwards {100 * settings.backwards_share:.0f}%")
+        if settings.diagnosis:
+            for k, line in enumerate(_wrap(settings.diagnosis, 48)):
+                col.label(text=line, icon='ERROR' if k == 0 else 'BLANK1')
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)
@@ -126,6 +135,13 @@ class CREEPER_PT_evolve_physics(_SettingsPanel, bpy.types.Panel):
     settings = ("gravity", "drag", "self_collision")
 
 
+class CREEPER_PT_evolve_style(_SettingsPanel, bpy.types.Panel):
+    """The style terms of the fitness: each 0 is off (the paper's eq. 14)."""
+    bl_label = "Style"
+    settings = ("target_speed", "speed_unit", "upright_weight", "regularity_weight",
+                "smoothness_weight")
+
+
 class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
     bl_label = "Genetic Algorithm"
     settings = ("energy_weight", "fall_angle", "mutation", "crossover", "elites", "hidden", "seed",
@@ -141,8 +157,8 @@ def _draw_status(self, context):
                              text=text)
 
 
-CLASSES = (CREEPER_PT_creature, CREEPER_PT_evolve, CREEPER_PT_evolve_terrain,
-           CREEPER_PT_evolve_physics, CREEPER_PT_evolve_advanced)
+CLASSES = (CREEPER_PT_creature, CREEPER_PT_evolve, CREEPER_PT_evolve_style,
+           CREEPER_PT_evolve_terrain, CREEPER_PT_evolve_physics, CREEPER_PT_evolve_advanced)
 
 
 def register_properties():
