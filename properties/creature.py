@@ -31,6 +31,13 @@ STATUS_ITEMS = [
 ]
 
 
+def _style_weight(name: str, field: str, soft_max: float, description: str):
+    """A style term's weight (engine: style.StyleParams), 0 = off."""
+    return FloatProperty(name=name, default=getattr(_STYLE, field), min=0.0,
+                         max=StyleParams.MAX_WEIGHT, soft_max=soft_max, precision=3,
+                         description=description)
+
+
 def _run_state(kind, name: str, description: str = "", **settings):
     """A property of the last run's state: saved, shown read-only, not animatable."""
     return kind(name=name, description=description, options=set(), **settings)
@@ -121,23 +128,19 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                ('BODIES', "Body Lengths/s", "Target speed in body lengths per second (the "
                                             "drawn creature's larger extent)")],
         description="Unit of the target speed")
-    upright_weight: FloatProperty(
-        name="Upright", default=_STYLE.upright_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
-        soft_max=2.0, precision=2,
-        description="Penalty for the body's mean turn from its drawn pose: each radian costs "
-                    "this many body lengths per second of speed (0: off)")
-    regularity_weight: FloatProperty(
-        name="Regularity", default=_STYLE.regularity_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
-        soft_max=2.0, precision=2,
-        description="Penalty for a stride that does not repeat: the closure error (how far, in "
-                    "body lengths, the pose one stride later misses) costs this many body "
-                    "lengths per second of speed (0: off)")
-    smoothness_weight: FloatProperty(
-        name="Smoothness", default=_STYLE.smoothness_weight, min=0.0, max=StyleParams.MAX_WEIGHT,
-        soft_max=0.5, precision=3,
-        description="Penalty for the bob and lurch of the centre of mass: its rms jerk, in units "
-                    "of sqrt(g³ / body length), costs this many body lengths per second of "
-                    "speed (0: off)")
+    upright_weight: _style_weight(
+        "Upright", "upright_weight", 2.0,
+        "Penalty for the body's mean turn from its drawn pose: each radian costs this many body "
+        "lengths per second of speed (0: off)")
+    regularity_weight: _style_weight(
+        "Regularity", "regularity_weight", 2.0,
+        "Penalty for a stride that does not repeat: the closure error (how far, in body "
+        "lengths, the pose one stride later misses) costs this many body lengths per second of "
+        "speed (0: off)")
+    smoothness_weight: _style_weight(
+        "Smoothness", "smoothness_weight", 0.5,
+        "Penalty for the bob and lurch of the centre of mass: its rms jerk, in units of "
+        "sqrt(g³ / body length), costs this many body lengths per second of speed (0: off)")
 
     status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")

@@ -22,23 +22,10 @@ from creeper_addon.settings import EvolveSettings, SettingsError
 from creeper_addon.simulate import fitness, rollout, trial_score
 from creeper_addon.style import (STANDARD_GRAVITY, StyleParams, StyleWatch, styled_fitness)
 from creeper_addon.terrain import flat_terrain
+from tests.test_evolve import WORM
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EVOLVE = [sys.executable, "-m", "creeper_addon", "evolve"]
-
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
-
 
 def model_of(text):
     return parse_model(text, "model.txt")[0]
