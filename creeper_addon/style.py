@@ -154,11 +154,11 @@ class StyleWatch:
                 self.closure_sum[ready] += ((pose[None] - past) ** 2).sum(axis=(2, 3))
                 self.closure_count[ready] += 1
             self.poses[k % ring] = pose
-            self.centres = np.roll(self.centres, -1, axis=0)
-            self.centres[-1] = centre
+            c = self.centres
+            c[k % 4] = centre
             if k >= 3:
-                c = self.centres
-                jerk = (c[3] - 3 * c[2] + 3 * c[1] - c[0]) / self.h ** 3
+                jerk = (c[k % 4] - 3 * c[(k - 1) % 4] + 3 * c[(k - 2) % 4] - c[(k - 3) % 4]
+                        ) / self.h ** 3
                 self.jerk_sum += (jerk ** 2).sum(axis=1)
                 self.jerk_count += 1
         self.steady += 1
