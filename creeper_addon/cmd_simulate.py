@@ -78,7 +78,8 @@ def run(args) -> int:
         raise BadInput(f"--seconds {args.seconds:g} is shorter than one time step "
                        f"({physics.dt:.3g} s)")
     traj = simulate_trajectory(model, replay.controller, terrain, args.seconds, args.fps, physics,
-                               replay.control, replay.fall_angle, replay.energy_weight)
+                               replay.control, replay.fall_angle, replay.energy_weight,
+                               replay.style)
     if args.out:
         try:
             write_json_atomic(args.out, traj)

@@ -26,6 +26,7 @@ from .model import format_model
 from .params import finite_number, whole_number, whole_numbers
 from .settings import MAX_HIDDEN, EvolveSettings
 from .simulate import ControlParams, PhysicsParams
+from .style import StyleParams
 from .terrain import TerrainParams
 
 FORMAT = "creeper-genome"
@@ -114,6 +115,10 @@ class Genome:
     @property
     def terrain_params(self):
         return TerrainParams.from_dict(self.settings.get("terrain", {}))
+
+    @property
+    def style(self):
+        return StyleParams.from_dict(self.settings.get("style", {}))
 
     @property
     def energy_weight(self) -> float:

@@ -13,6 +13,7 @@ from .controller import (DEFAULT_HIDDEN, Network, genome_length, n_inputs, n_out
 from .genome import Genome
 from .physics import PhysicsParams
 from .simulate import ControlParams
+from .style import StyleParams
 from .terrain import TerrainParams
 
 
@@ -31,6 +32,8 @@ class Replay:
     """degrees of the fall rule it is scored with (0 or None: none)."""
     warnings: list[str] = field(default_factory=list)
     """about the genome and the model it drives (see genome.check_made_for)."""
+    style: StyleParams = field(default_factory=StyleParams)
+    """the style terms its fitness is scored with (style.py)."""
 
 
 def random_network(model, seed: int, hidden: int = DEFAULT_HIDDEN, n: int = 1) -> Network:
@@ -49,6 +52,6 @@ def replay_for(model, genome: Genome | None = None, seed: int = 0,
     if genome is not None:
         return Replay(genome.controller(1), genome.physics, genome.control,
                       genome.terrain_params, genome.energy_weight, genome.fall_angle,
-                      list(genome.warnings))
+                      list(genome.warnings), genome.style)
     controller = random_network(model, seed, DEFAULT_HIDDEN if hidden is None else hidden)
     return Replay(controller, PhysicsParams(), ControlParams(), TerrainParams(), 0.0, None)

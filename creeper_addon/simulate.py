@@ -17,7 +17,7 @@ from .params import Params
 from .controller import sum_in_order
 from .model import Model
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state, step
-from .style import StyleWatch, drawn_about_centre, tilt
+from .style import StyleParams, StyleWatch, drawn_about_centre, fitness, styled_fitness, tilt
 from .terrain import Terrain, TerrainBatch
 
 __all__ = ["ControlParams", "PhysicsParams", "Rollout", "fitness", "rollout",
@@ -240,11 +240,6 @@ def trial_measures(model: Model, result: Rollout, seconds: float) -> dict:
             "unphysical": ~ok, "fell": result.fell}
 
 
-def fitness(distance, energy, energy_weight: float):
-    """Eq. 14: distance walked minus w_e times the energy spent."""
-    return distance - energy_weight * energy
-
-
 UPPER_SHARE = 0.5
 """Points drawn higher than this share of a model's height above its lowest point are its body:
 a biped's hip and body, a quadruped's back, a crawler's hips. Feet, and knees drawn low, may."""
@@ -298,19 +293,23 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                         physics: PhysicsParams = PhysicsParams(),
                         control: ControlParams = ControlParams(),
                         fall_angle: float | None = None,
-                        energy_weight: float | None = None) -> dict:
+                        energy_weight: float | None = None,
+                        style: StyleParams = StyleParams()) -> dict:
     """The paper's simulation mode for one individual, as a TRAJ.json dict (docs/formats.md,
     TRAJ.json).
 
     "distance" is how far the centre of mass went and "energy" what the network spent, both over
     the whole trial; "fitness" is what evolution would score it with this fall angle and energy
-    weight (see trial_score: after a fall neither counts), None without a weight; "fell" says
+    weight and style terms (see trial_score: after a fall neither counts), None without a
+    weight; "fell" says
     whether the fall rule saw a fall, None without one."""
     result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
                      fall_angle=fall_angle)
     score = None
     if energy_weight is not None:
-        score = float(fitness(*trial_score(model, result, seconds), energy_weight)[0])
+        score = float(styled_fitness(*trial_score(model, result, seconds),
+                                     trial_measures(model, result, seconds), energy_weight,
+                                     style, seconds, model.body_length)[0])
     frames = result.frames[:, 0].reshape(len(result.frames), -1)
     return {
         "fps": float(fps),

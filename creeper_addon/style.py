@@ -184,6 +184,11 @@ class StyleWatch:
                 "closure": closure, "jerk": jerk}
 
 
+def fitness(distance, energy, energy_weight: float):
+    """Eq. 14: distance walked minus w_e times the energy spent."""
+    return distance - energy_weight * energy
+
+
 def styled_fitness(distance, energy, measures: dict, energy_weight: float, style: StyleParams,
                    seconds: float, body_length: float):
     """Eq. 14 with the style terms (docs/equations.md, "Style terms"):
@@ -192,12 +197,12 @@ def styled_fitness(distance, energy, measures: dict, energy_weight: float, style
 
     D_v = v T − |D − v T| with a target speed v (m/s), else D; T the trial's seconds, L the body
     length, θ̄ the mean |tilt|, R the closure error, J the rms jerk (`measures`, zero where the
-    rollout left the physics). With every term off this is simulate.fitness, bit for bit."""
+    rollout left the physics). With every term off this is eq. 14 (fitness), bit for bit."""
     score = distance
     if style.target_speed:
         goal = style.target_m_s(body_length) * seconds
         score = goal - np.abs(distance - goal)
-    score = score - energy_weight * energy
+    score = fitness(score, energy, energy_weight)
     scale = seconds * body_length
     for weight, measure in ((style.upright_weight, "tilt"), (style.regularity_weight, "closure"),
                             (style.smoothness_weight, "jerk")):

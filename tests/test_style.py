@@ -315,3 +315,24 @@ def test_every_generation_reports_shares_and_the_champion(worm, tmp_path):
         np.mean(~measures["unphysical"] & (measures["travel"] < 0)))
     resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
     assert resumed.summaries == history["summary"]
+
+
+def test_a_replay_scores_the_trajectory_with_the_genomes_style_terms(worm, tmp_path):
+    """`simulate --genome` of a genome from a styled run: TRAJ.json's fitness has its terms."""
+    from creeper_addon.genome import load_genome, make_genome, save_genome
+    from creeper_addon.simulate import simulate_trajectory
+    model, best, traj = tmp_path / "worm.txt", tmp_path / "best.json", tmp_path / "traj.json"
+    model.write_text(WORM)
+    styled = small(seconds=2.0, style=StyleParams(target_speed=0.01, upright_weight=3.0))
+    save_genome(make_genome(worm, genes_for(worm, 1, seed=4)[0], 4, 0.0, 0, styled.to_dict()),
+                best)
+    replayed = subprocess.run([sys.executable, "-m", "creeper_addon", "simulate", model,
+                               "--genome", best, "--seconds", "2", "--out", traj],
+                              cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert replayed.returncode == 0, replayed.stderr
+    genome = load_genome(best, worm)
+    assert genome.style == styled.style
+    plain = simulate_trajectory(worm, genome.controller(), flat_terrain(), 2.0, 10.0,
+                                genome.physics, genome.control, genome.fall_angle,
+                                genome.energy_weight)
+    assert json.loads(traj.read_text())["fitness"] < plain["fitness"] - 0.01
