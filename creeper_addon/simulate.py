@@ -233,9 +233,11 @@ def trial_score(model: Model, result: Rollout, seconds: float) -> tuple[np.ndarr
 def trial_measures(model: Model, result: Rollout, seconds: float) -> dict:
     """(N,) arrays that evolution reports a trial by and styles its fitness with (see style):
     "unphysical" (not stayed_physical), "fell" (None without a fall rule), "travel" (metres, the
-    whole trial's) and the style measures of the rollout; numbers are 0 where it was unphysical."""
+    whole trial's) and the style measures of the rollout (NaN if it took none); numbers are 0
+    where it was unphysical."""
     ok = stayed_physical(model, result, seconds)
-    numbers = {**result.style, "travel": result.travel}
+    style = result.style or {k: np.full(len(ok), np.nan) for k in StyleWatch.MEASURES}
+    numbers = {**style, "travel": result.travel}
     return {**{k: np.where(ok, v, 0.0) for k, v in numbers.items()},
             "unphysical": ~ok, "fell": result.fell}
 

@@ -108,6 +108,8 @@ class StyleWatch:
     closure error and the centre of mass's rms jerk. `look` on every control step; `result`
     at the end."""
 
+    MEASURES = ("tilt", "worst_tilt", "closure", "jerk")
+
     def __init__(self, body: Body, n: int, control_hz: float, seconds: float):
         self.on = body.mass.sum() > 0
         self.every = max(1, int(round(control_hz / SAMPLE_HZ)))
@@ -168,7 +170,7 @@ class StyleWatch:
         of sqrt(g³/L)); 0 where nothing could be measured (a trial too short, no mass)."""
         zeros = np.zeros(n)
         if not self.on or not self.count:
-            return {"tilt": zeros, "worst_tilt": zeros, "closure": zeros, "jerk": zeros}
+            return dict.fromkeys(self.MEASURES, zeros)
         with np.errstate(all="ignore"):
             measured = self.closure_count > 0
             closure = zeros
