@@ -220,6 +220,19 @@ def test_flags_are_in_the_help_with_their_defaults():
     assert "default 0 = off" in text
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--speed-unit", "knots"], "invalid choice: 'knots'"),
+    (["--upright-weight", "-1"], "upright_weight -1.0 must be from 0 to 1000"),
+    (["--target-speed", "nan"], "target_speed must be a number"),
+])
+def test_bad_style_flags_are_named_and_write_nothing(tmp_path, flags, message):
+    model = tmp_path / "worm.txt"
+    model.write_text(WORM)
+    done = cli(model, "--out", tmp_path / "run", *flags)
+    assert done.returncode == 2 and message in done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "run").exists()
+
+
 def test_a_resume_keeps_the_style_terms_and_refuses_other_ones(tmp_path):
     model = tmp_path / "worm.txt"
     model.write_text(WORM)
