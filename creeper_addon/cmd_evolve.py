@@ -62,8 +62,8 @@ _GROUP_OPTIONS = (
     ("--drag", "physics", "drag", float, f"1/s, 0 = off (default {_NEW.physics.drag:g})"),
     ("--self-collision", "physics", "self_collision", bool,
      "also collide points with the body's own lines (default off)"),
-    # The style terms (docs/equations.md, Style terms); the weights are in body lengths per
-    # second of speed traded for one unit of what they penalise.
+    # The style terms (docs/equations.md, Style terms): each weight w divides the distance term
+    # by e for every 1/w units of what it penalises.
     ("--target-speed", "style", "target_speed", float,
      "forward speed to match instead of going as far as possible, in --speed-unit; the "
      "distance term becomes v T - |D - v T| (default 0 = off)"),
@@ -71,15 +71,16 @@ _GROUP_OPTIONS = (
      f"unit of --target-speed: metres (m/s) or bodies (body lengths per second) (default "
      f"{_NEW.style.speed_unit})"),
     ("--upright-weight", "style", "upright_weight", float,
-     "penalty per radian of the body's mean turn from its drawn pose, in body lengths per "
-     f"second (default {_NEW.style.upright_weight:g} = off)"),
+     "penalise the body's mean turn from its drawn pose: the distance term is divided by e per "
+     f"1/W radians (default {_NEW.style.upright_weight:g} = off)"),
     ("--regularity-weight", "style", "regularity_weight", float,
-     "penalty per body length of the stride's closure error (the pose one stride later "
-     f"misses by it), in body lengths per second (default {_NEW.style.regularity_weight:g} = "
-     "off)"),
+     "penalise a stride that does not repeat: the distance term is divided by e per 1/W body "
+     "lengths of closure error (how far the pose one stride later misses) (default "
+     f"{_NEW.style.regularity_weight:g} = off)"),
     ("--smoothness-weight", "style", "smoothness_weight", float,
-     "penalty per unit of the centre of mass's rms jerk, in units of sqrt(g^3 / body length), "
-     f"in body lengths per second (default {_NEW.style.smoothness_weight:g} = off)"),
+     "penalise the bob and lurch of the centre of mass: the distance term is divided by e per "
+     f"1/W units of rms jerk, in sqrt(g^3 / body length) (default "
+     f"{_NEW.style.smoothness_weight:g} = off)"),
 )
 
 

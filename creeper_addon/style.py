@@ -30,6 +30,7 @@ at a multiple of its period."""
 STANDARD_GRAVITY = 9.81
 """m/s²: jerk is measured in units of sqrt(g³ / L), the jerk scale of a body of length L under
 this gravity (whatever the run's gravity), so the same weight suits small and large creatures."""
+MAX_EXPONENT = 50.0
 SPEED_UNITS = ("metres", "bodies")
 """target_speed in m/s, or in body lengths (model.body_length) per second."""
 
@@ -41,13 +42,13 @@ class StyleParams(Params):
     speed_unit: str = "metres"
     """"metres" (m/s) or "bodies" (body lengths per second)."""
     upright_weight: float = 0.0
-    """w_u: body lengths per second of speed traded for 1 radian of mean tilt."""
+    """w_u: the distance term is divided by e per 1/w_u radians of mean tilt."""
     regularity_weight: float = 0.0
-    """w_r: body lengths per second traded for a closure error of 1 body length."""
+    """w_r: ... per 1/w_r body lengths of closure error."""
     smoothness_weight: float = 0.0
-    """w_s: body lengths per second traded for an rms jerk of 1 sqrt(g³/L)."""
+    """w_s: ... per 1/w_s units (sqrt(g³/L)) of rms jerk."""
 
-    MAX_WEIGHT = 1000.0
+    MAX_WEIGHT = 100.0
     MAX_SPEED = 100.0
 
     @classmethod
@@ -195,22 +196,27 @@ def styled_fitness(distance, energy, measures: dict, energy_weight: float, style
                    seconds: float, body_length: float):
     """Eq. 14 with the style terms (docs/equations.md, "Style terms"):
 
-        σ = D_v − w_e E − T L (w_u θ̄ + w_r R + w_s J),
+        σ = D_v f − w_e E  (D_v ≥ 0),  D_v / f − w_e E  (D_v < 0),
+        f = exp(−(w_u θ̄ + w_r R + w_s J)),
 
-    D_v = v T − |D − v T| with a target speed v (m/s), else D; T the trial's seconds, L the body
-    length, θ̄ the mean |tilt|, R the closure error, J the rms jerk (`measures`, zero where the
-    rollout left the physics). With every term off this is eq. 14 (fitness), bit for bit."""
+    D_v = v T − |D − v T| with a target speed v (m/s), else D; T the trial's seconds, θ̄ the mean
+    |tilt|, R the closure error, J the rms jerk (`measures`, zero where the rollout left the
+    physics). A factor, not a sum: a gait that walks forward keeps a score above 0, so above
+    every trial that left the physics (0), however poor its style. With every term off this is
+    eq. 14 (fitness), bit for bit."""
     score = distance
     if style.target_speed:
         goal = style.target_m_s(body_length) * seconds
         score = goal - np.abs(distance - goal)
-    score = fitness(score, energy, energy_weight)
-    scale = seconds * body_length
-    for weight, measure in ((style.upright_weight, "tilt"), (style.regularity_weight, "closure"),
-                            (style.smoothness_weight, "jerk")):
-        if weight:
-            score = score - weight * scale * measures[measure]
-    return score
+    terms = [(weight, measures[name]) for weight, name in (
+        (style.upright_weight, "tilt"), (style.regularity_weight, "closure"),
+        (style.smoothness_weight, "jerk")) if weight]
+    if terms:
+        # At most e^50 either way: a score stays finite whatever the weights and measures.
+        factor = np.exp(-np.minimum(sum(weight * measure for weight, measure in terms),
+                                    MAX_EXPONENT))
+        score = np.where(score >= 0, score * factor, score / factor)
+    return fitness(score, energy, energy_weight)
 
 
 # --- what a generation did, and why nothing scored -------------------------------------------

@@ -114,8 +114,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         description="Processes evaluating the population (0: one per CPU core); the result "
                     "does not depend on it")
 
-    # The style terms (engine: style.py); each weight trades body lengths per second of speed
-    # for one unit of what it penalises, 0 = off (the paper's eq. 14).
+    # The style terms (engine: style.py); each weight w divides the distance term by e for every
+    # 1/w units of what it penalises, 0 = off (the paper's eq. 14).
     target_speed: FloatProperty(
         name="Target Speed", default=_STYLE.target_speed, min=0.0, max=StyleParams.MAX_SPEED,
         soft_max=3.0, precision=2,
@@ -129,18 +129,18 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
                                             "drawn creature's larger extent)")],
         description="Unit of the target speed")
     upright_weight: _style_weight(
-        "Upright", "upright_weight", 2.0,
-        "Penalty for the body's mean turn from its drawn pose: each radian costs this many body "
-        "lengths per second of speed (0: off)")
+        "Upright", "upright_weight", 5.0,
+        "Penalty for the body's mean turn from its drawn pose: the distance scored is divided "
+        "by e for every 1/weight radians (weight 2: a mean tilt of 0.1 rad, 6°, keeps 82%; 0: "
+        "off)")
     regularity_weight: _style_weight(
-        "Regularity", "regularity_weight", 2.0,
-        "Penalty for a stride that does not repeat: the closure error (how far, in body "
-        "lengths, the pose one stride later misses) costs this many body lengths per second of "
-        "speed (0: off)")
+        "Regularity", "regularity_weight", 5.0,
+        "Penalty for a stride that does not repeat: the distance scored is divided by e for "
+        "every 1/weight body lengths by which the pose one stride later misses (0: off)")
     smoothness_weight: _style_weight(
         "Smoothness", "smoothness_weight", 0.5,
-        "Penalty for the bob and lurch of the centre of mass: its rms jerk, in units of "
-        "sqrt(g³ / body length), costs this many body lengths per second of speed (0: off)")
+        "Penalty for the bob and lurch of the centre of mass: the distance scored is divided by "
+        "e for every 1/weight units of its rms jerk, in sqrt(g³ / body length) (0: off)")
 
     status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")

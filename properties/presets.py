@@ -23,24 +23,24 @@ SETTINGS_FLAGS = {
 STYLE_OFF = {"target_speed": 0.0, "upright_weight": 0.0, "regularity_weight": 0.0,
              "smoothness_weight": 0.0}
 
-# The style presets are starting points (see docs/equations.md, Style terms): an evolved biped's
-# champion has a mean tilt near 0.15 rad, a closure error near 0.12 body lengths and a jerk near
-# 2, so weights of 0.5, 0.5 and 0.02 each cost it a few hundredths to a tenth of a body length per
-# second, against the 0.2 body lengths per second it walks at.
+# The style presets are starting points (see docs/equations.md, Style terms): evolved champions
+# of the biped and a tripod have a mean tilt of 0.15-0.35 rad, a closure error of 0.05-0.15 body
+# lengths and a jerk of 1.7-3, so Walk's weights (2, 2, 0.1) keep about 0.5-0.8 of a champion's
+# distance for each term, and an upright, regular, smooth gait gains on it.
 PRESETS = {
     'PAPER': ("Paper", "The paper's settings: eq. 14 (distance less energy), its 16-bit GA and "
                        "rates, 50 individuals, 30 s per trial; no style terms",
               {**STYLE_OFF, "mutation": ga.MU_MUT, "crossover": ga.MU_CROSS,
                "elites": ga.ELITES}),
     'WALK': ("Walk", "A walk: half a body length per second, kept upright and regular",
-             {"target_speed": 0.5, "speed_unit": 'BODIES', "upright_weight": 0.5,
-              "regularity_weight": 0.5, "smoothness_weight": 0.02}),
+             {"target_speed": 0.5, "speed_unit": 'BODIES', "upright_weight": 2.0,
+              "regularity_weight": 2.0, "smoothness_weight": 0.1}),
     'RUN': ("Run", "A run: as fast as 1.5 body lengths per second, only a light upright term",
-            {"target_speed": 1.5, "speed_unit": 'BODIES', "upright_weight": 0.2}),
+            {"target_speed": 1.5, "speed_unit": 'BODIES', "upright_weight": 1.0}),
     'CAREFUL': ("Careful", "Slow, upright and regular: a quarter body length per second, "
                            "strong upright, regularity and smoothness terms",
-                {"target_speed": 0.25, "speed_unit": 'BODIES', "upright_weight": 1.0,
-                 "regularity_weight": 1.0, "smoothness_weight": 0.05}),
+                {"target_speed": 0.25, "speed_unit": 'BODIES', "upright_weight": 4.0,
+                 "regularity_weight": 4.0, "smoothness_weight": 0.2}),
     'QUICK': ("Quick Look", "A small, short run to see whether a design can move at all",
               {"population": 20, "generations": 20, "seconds": 10.0}),
     'LONG': ("Long Run", "A large population over many generations, for a final gait",

@@ -91,7 +91,18 @@ def test_upright_measures_the_turn_from_the_drawn_pose_and_penalises_it(worm):
     scores = [styled_fitness(np.array([2.0]), np.array([0.0]), {"tilt": np.array([m["tilt"]])},
                              0.0, style, 10.0, worm.body_length)[0] for m in (upright, leaning)]
     assert scores[0] == 2.0
-    assert scores[1] == pytest.approx(2.0 - 0.5 * 10.0 * worm.body_length * math.radians(30))
+    assert scores[1] == pytest.approx(2.0 * math.exp(-0.5 * math.radians(30)))
+
+
+def test_a_forward_walker_in_poor_style_still_beats_a_trial_that_left_the_physics():
+    """The terms scale the distance: one that walks forward stays above 0 (what a blow-up
+    scores), one that walks backwards is pushed further below it, and nothing overflows."""
+    style = StyleParams(upright_weight=100.0, regularity_weight=100.0, smoothness_weight=100.0)
+    measures = {k: np.array([3.0, 3.0, 0.0]) for k in ("tilt", "closure", "jerk")}
+    score = styled_fitness(np.array([0.5, -0.5, 0.0]), np.zeros(3), measures, 0.0, style, 30.0,
+                           1.0)
+    assert np.isfinite(score).all()
+    assert score[0] > 0 == score[2] and score[1] < -0.5
 
 
 def test_a_stick_that_falls_over_is_tilted_and_a_triangle_that_stands_is_not():
@@ -177,9 +188,12 @@ def test_each_penalty_lowers_the_score_by_its_weight_times_its_measure(worm, sty
     plain = evaluation.Evaluator(worm, small(seconds=3.0), 1).evaluate_trials(genes, 0)
     styled = evaluation.Evaluator(worm, small(seconds=3.0, style=style), 1).evaluate_trials(
         genes, 0)
-    measured = plain[3][measure]
-    assert (measured > 0).all()
-    assert np.allclose(styled[0], plain[0] - 2.0 * 3.0 * worm.body_length * measured)
+    measured, distance, energy = plain[3][measure], plain[1], plain[2]
+    assert (measured > 0).all() and (distance > 0).any() and (distance < 0).any()
+    factor = np.exp(-2.0 * measured)
+    kept = np.where(distance >= 0, distance * factor, distance / factor)
+    assert np.allclose(styled[0], kept - small().energy_weight * energy)
+    assert (styled[0] <= plain[0]).all()
 
 
 def test_a_target_speed_changes_which_individual_is_champion(worm):
@@ -222,7 +236,7 @@ def test_flags_are_in_the_help_with_their_defaults():
 
 @pytest.mark.parametrize("flags, message", [
     (["--speed-unit", "knots"], "invalid choice: 'knots'"),
-    (["--upright-weight", "-1"], "upright_weight -1.0 must be from 0 to 1000"),
+    (["--upright-weight", "-1"], "upright_weight -1.0 must be from 0 to 100"),
     (["--target-speed", "nan"], "target_speed must be a number"),
 ])
 def test_bad_style_flags_are_named_and_write_nothing(tmp_path, flags, message):
