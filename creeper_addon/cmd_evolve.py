@@ -22,6 +22,7 @@ from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .runlock import RunLocked
 from .settings import EvolveSettings, SettingsError
+from .style import SPEED_UNITS
 from .terrain import TerrainError
 
 HELP = "the paper's training mode: evolve a gait"
@@ -64,6 +65,25 @@ _GROUP_OPTIONS = (
     ("--drag", "physics", "drag", float, f"1/s, 0 = off (default {_NEW.physics.drag:g})"),
     ("--self-collision", "physics", "self_collision", bool,
      "also collide points with the body's own lines (default off)"),
+    # The style terms (docs/equations.md, Style terms): each weight w divides the distance term
+    # by e for every 1/w units of what it penalises.
+    ("--target-speed", "style", "target_speed", float,
+     "forward speed to match instead of going as far as possible, in --speed-unit; the "
+     "distance term becomes v T - |D - v T| (default 0 = off)"),
+    ("--speed-unit", "style", "speed_unit", SPEED_UNITS,
+     f"unit of --target-speed: metres (m/s) or bodies (body lengths per second) (default "
+     f"{_NEW.style.speed_unit})"),
+    ("--upright-weight", "style", "upright_weight", float,
+     "penalise the body's mean turn from its drawn pose: the distance term is divided by e per "
+     f"1/W radians (default {_NEW.style.upright_weight:g} = off)"),
+    ("--regularity-weight", "style", "regularity_weight", float,
+     "penalise a stride that does not repeat: the distance term is divided by e per 1/W body "
+     "lengths of closure error (how far the pose one stride later misses) (default "
+     f"{_NEW.style.regularity_weight:g} = off)"),
+    ("--smoothness-weight", "style", "smoothness_weight", float,
+     "penalise the bob and lurch of the centre of mass: the distance term is divided by e per "
+     f"1/W units of rms jerk, in sqrt(g^3 / body length) (default "
+     f"{_NEW.style.smoothness_weight:g} = off)"),
 )
 
 
@@ -80,6 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         if kind is bool:
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
                                 default=None, help=text)
+        elif isinstance(kind, tuple):
+            parser.add_argument(flag, dest=dest, choices=kind, default=None, help=text)
         else:
             parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--resume", action="store_true",
@@ -186,17 +208,29 @@ def behind_message(done: int, asked: int) -> str:
             f"count the run's total, so ask for more than {done} to go on")
 
 
+def _percent(share) -> str:
+    return "-" if share is None else f"{100 * share:.0f}%"
+
+
 class _Output:
     def __init__(self, as_json: bool):
         self.as_json = as_json
+        self.diagnosis = None
 
     def event(self, event: dict) -> None:
+        if event["event"] == "generation":
+            self.warn(event)
         if self.as_json:
             print(json.dumps(event), flush=True)
         elif event["event"] == "generation":
+            champion = event["champion"]
             print(f"generation {event['generation']}/{event['generations']}  "
                   f"best {event['best']:.3f}  mean {event['mean']:.3f}  "
-                  f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}", flush=True)
+                  f"elapsed {format_clock(event['elapsed'])}  eta {format_clock(event['eta'])}  "
+                  f"| champion {champion['speed'] or 0:.2f} m/s, tilt {champion['tilt'] or 0:.0f}°"
+                  f"  | fell {_percent(event['fell'])}, broke physics "
+                  f"{_percent(event['unphysical'])}, backwards {_percent(event['backwards'])}",
+                  flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, "
                   f"{_generations_to_go(event['generation'], event['generations'])}, into "
@@ -216,6 +250,14 @@ class _Output:
         elif event["event"] == "stopped":
             print(f"stopped after {event['generation']} generations; resume with --resume",
                   file=sys.stderr, flush=True)
+
+    def warn(self, event: dict) -> None:
+        """A generation in which no one scored above 0: why, on stderr, once per cause."""
+        diagnosis = event.get("diagnosis")
+        if diagnosis and diagnosis.split(";")[-1] != (self.diagnosis or "").split(";")[-1]:
+            print(f"warning: generation {event['generation']}: {diagnosis}", file=sys.stderr,
+                  flush=True)
+        self.diagnosis = diagnosis or self.diagnosis
 
     def error(self, message: str) -> None:
         print(f"error: {message}", file=sys.stderr, flush=True)

@@ -29,10 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import __version__
-from .evaluation import WorkerError, _answer, _Task
+from .evaluation import WorkerError, _answer, _Task, scored
 from .model import format_model, parse_model
 from .settings import EvolveSettings
-from .simulate import fitness
 
 CONNECT_TIMEOUT = 10.0
 """Seconds to reach a scheduler and find a worker there before giving up with a message."""
@@ -195,6 +194,8 @@ class DaskEvaluator:
         self.where = where.describe()
         """Where the generations go, for the start event and the user."""
         self.settings = settings
+        self._task = _Task(model, settings)
+        """Scores the batches' answers as a local evaluation does."""
         self._model_text = format_model(model)
         self._settings = settings.to_dict()
         self._token = os.urandom(4).hex()
@@ -255,7 +256,11 @@ class DaskEvaluator:
                               "worker")
 
     def evaluate(self, genes: np.ndarray, generation: int):
-        """(fitness, distance, energy), each (N,), as evolve.Evaluator.evaluate."""
+        """(fitness, distance, energy), each (N,), as evaluation.Evaluator.evaluate."""
+        return self.evaluate_trials(genes, generation)[:3]
+
+    def evaluate_trials(self, genes: np.ndarray, generation: int):
+        """(fitness, distance, energy, measures), as evaluation.Evaluator.evaluate_trials."""
         distributed = _distributed()
         futures = []
         try:
@@ -285,9 +290,7 @@ class DaskEvaluator:
             if outcome == "failed":
                 raise WorkerError(f"an evaluation on a Dask worker failed: {value}")
             parts.append(value)
-        distance = np.concatenate([p[0] for p in parts])
-        energy = np.concatenate([p[1] for p in parts])
-        return fitness(distance, energy, self.settings.energy_weight), distance, energy
+        return scored(self._task, parts)
 
     def close(self) -> None:
         if self.client is not None:

@@ -31,6 +31,7 @@ from .model import Model
 from .params import finite_number, finite_numbers, whole_number
 from .runfiles import BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, OUTPUTS  # noqa: F401  (the run folder's, named here too)
 from .settings import EvolveSettings, SettingsError
+from .style import summarize
 from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
@@ -59,11 +60,13 @@ class CheckpointError(ValueError):
 
 class Evolution:
     """An evolution between generations: `genes` is the population of generation `generation`
-    (0-based, not yet evaluated), `history` the fitness of every generation before it."""
+    (0-based, not yet evaluated), `history` the fitness of every generation before it and
+    `summaries` their records (style.summarize; None for one not recorded)."""
 
     def __init__(self, model, settings: EvolveSettings, generation, genes, rng, history, best,
-                 best_ever=None):
+                 best_ever=None, summaries=None):
         self.model = model
+        self.summaries = list(summaries) if summaries is not None else [None] * len(history)
         self.settings = settings
         self.generation = generation
         self.genes = genes
@@ -86,8 +89,10 @@ class Evolution:
         return cls(model, settings, 0, random_genes(rng, settings.population, length), rng, [],
                    None)
 
-    def advance(self, fitness: np.ndarray) -> None:
-        """Record the fitness of the current population and breed the next one."""
+    def advance(self, fitness: np.ndarray, summary: dict | None = None) -> None:
+        """Record the fitness of the current population (and its summary) and breed the next
+        one."""
+        self.summaries.append(summary)
         champion = int(ga.elite_indices(fitness, 1)[0])
         self.best = {"genes": self.genes[champion].copy(), "fitness": float(fitness[champion]),
                      "generation": self.generation, "index": champion}
@@ -140,7 +145,7 @@ class Evolution:
                 "population": self.settings.population,
                 "fitness": [h.tolist() for h in self.history],
                 "best": [float(h.max()) for h in self.history],
-                "mean": [float(h.mean()) for h in self.history]}
+                "mean": [float(h.mean()) for h in self.history], "summary": self.summaries}
 
     @classmethod
     def from_checkpoint(cls, d, model, where: str = "checkpoint") -> "Evolution":
@@ -181,6 +186,10 @@ class Evolution:
         bad = next((k for k, h in enumerate(fitness) if h is None), None)
         need(bad is None,
              f"history of generation {bad} must list {settings.population} finite numbers")
+        summaries = d.get("summary", [None] * generation)
+        need(isinstance(summaries, list) and len(summaries) == generation
+             and all(x is None or isinstance(x, dict) for x in summaries),
+             f"\"summary\" must hold one object (or null) per generation ({generation})")
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = d.get("rng")
@@ -193,7 +202,8 @@ class Evolution:
             if d.get("best_ever") is not None:       # older checkpoints know the latest only
                 best_ever = _champion(d["best_ever"], "best_ever", where, length, generation,
                                       settings.population)
-        return cls(model, settings, generation, genes, rng, fitness, best, best_ever)
+        return cls(model, settings, generation, genes, rng, fitness, best, best_ever,
+                   summaries)
 
 
 def _champion(d, key: str, where: str, length: int, generations: int, population: int) -> dict:
@@ -223,9 +233,9 @@ def load_checkpoint(path, model) -> Evolution:
     try:
         d = read_json(path, "checkpoint")
         if d.get("version") == CHECKPOINT_VERSION and isinstance(d.get("settings"), dict):
-            d["history"] = runfiles.read_history(os.path.dirname(os.fspath(path)) or ".",
-                                                 d.get("history"),
-                                                 d["settings"].get("population"))
+            d["history"], d["summary"] = runfiles.read_history(
+                os.path.dirname(os.fspath(path)) or ".", d.get("history"),
+                d["settings"].get("population"))
     except (JsonFileError, runfiles.HistoryError) as e:
         raise CheckpointError(str(e)) from None
     return Evolution.from_checkpoint(d, model, where=os.fspath(path))
@@ -302,9 +312,10 @@ def _generations(run: Evolution, evaluator, files, report, stop: StopSignal) -> 
     s = run.settings
     started, first = time.monotonic(), run.generation
     while not run.finished():
-        fitness, _, _ = evaluator.evaluate(run.genes, run.generation)
+        fitness, _, _, measures = evaluator.evaluate_trials(run.genes, run.generation)
+        summary = summarize(fitness, measures, s.seconds, run.model.body_length)
         stop.writing = True
-        run.advance(fitness)
+        run.advance(fitness, summary)
         if files is not None:
             files.generation(run)
         stop.writing = False
@@ -314,5 +325,5 @@ def _generations(run: Evolution, evaluator, files, report, stop: StopSignal) -> 
                 "generations": s.generations, "best": float(fitness.max()),
                 "mean": float(fitness.mean()), "elapsed": round(elapsed, 3),
                 "eta": round(per_generation * (s.generations - run.generation), 3),
-                "fitness": fitness.tolist()})
+                "fitness": fitness.tolist(), **summary})
         stop.check()

@@ -55,9 +55,10 @@ def _header(run) -> bytes:
                   "population": run.settings.population})
 
 
-def _generation_line(generation: int, fitness: np.ndarray) -> bytes:
+def _generation_line(generation: int, fitness: np.ndarray, summary: dict | None) -> bytes:
     return _line({"generation": generation, "best": float(fitness.max()),
-                  "mean": float(fitness.mean()), "fitness": fitness.tolist()})
+                  "mean": float(fitness.mean()), "fitness": fitness.tolist(),
+                  "summary": summary})
 
 
 def _line(obj) -> bytes:
@@ -82,7 +83,8 @@ class RunFiles:
         """Write every file anew from `run`: history.jsonl holds exactly its generations."""
         os.makedirs(self.out, exist_ok=True)
         remove_temporaries(self.out, OUTPUTS)       # of a run killed while it wrote
-        data = _header(run) + b"".join(_generation_line(g, h) for g, h in enumerate(run.history, 1))
+        data = _header(run) + b"".join(_generation_line(g, h, summary) for g, (h, summary)
+                                        in enumerate(zip(run.history, run.summaries), 1))
         write_bytes_atomic(self._path(HISTORY_LINES), data)
         self.size = len(data)
         self._summaries(run)
@@ -90,7 +92,7 @@ class RunFiles:
 
     def generation(self, run) -> None:
         """Record the generation `run` has just finished (its last in run.history)."""
-        line = _generation_line(len(run.history), run.history[-1])
+        line = _generation_line(len(run.history), run.history[-1], run.summaries[-1])
         fd = os.open(self._path(HISTORY_LINES), os.O_WRONLY | getattr(os, "O_BINARY", 0))
         try:
             # At the run's length, not the file's end: past it may lie the torn line of a write
@@ -126,9 +128,10 @@ class RunFiles:
         write_json_atomic(self._path(CHECKPOINT_FILE), run.checkpoint(history))
 
 
-def read_history(folder: str, ref, population: int) -> list[list]:
-    """The fitness lists of the generations a checkpoint's `history` reference names: the first
-    ref["bytes"] bytes of the history.jsonl in `folder` (what lies beyond is not the run's)."""
+def read_history(folder: str, ref, population: int) -> tuple[list, list]:
+    """The fitness lists and summaries (style.summarize) of the generations a checkpoint's
+    `history` reference names: the first ref["bytes"] bytes of the history.jsonl in `folder`
+    (what lies beyond is not the run's)."""
     if not (isinstance(ref, dict) and ref.get("file") == HISTORY_LINES
             and isinstance(ref.get("generations"), int) and isinstance(ref.get("bytes"), int)
             and ref["generations"] >= 0 and ref["bytes"] >= 0):
@@ -161,4 +164,4 @@ def read_history(folder: str, ref, population: int) -> list[list]:
     for generation, row in enumerate(rows, 1):
         if not (isinstance(row, dict) and row.get("generation") == generation):
             raise HistoryError(f"{path}:{generation + 1}: expected generation {generation}")
-    return [row.get("fitness") for row in rows]
+    return [row.get("fitness") for row in rows], [row.get("summary") for row in rows]

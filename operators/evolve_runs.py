@@ -121,9 +121,12 @@ class LiveRun:
 
 _runs: dict[int, LiveRun] = {}
 
+SUMMARY_STATE = ("champion_speed", "champion_body_speed", "champion_tilt", "fell_share",
+                 "unphysical_share", "backwards_share", "diagnosis")
+"""The Object.creeper properties of a generation's summary (see apply_summary)."""
 RUN_STATE = ("run_dir", "loaded_from", "status", "message", "generation", "generations_total",
              "best", "mean", "elapsed", "eta", "best_genome", "history", "best_ever",
-             "best_ever_generation", "best_ever_genome")
+             "best_ever_generation", "best_ever_genome", *SUMMARY_STATE)
 """The Object.creeper properties a run writes. It writes them from a timer, outside Blender's
 undo steps, so an undo would put back older ones: see _on_undo_redo."""
 
@@ -187,6 +190,7 @@ def start_run(obj, model, run_dir: str, resume: bool = False,
         # its start takes nothing away.
         settings.generation = 0
         settings.best = settings.mean = settings.elapsed = settings.eta = 0.0
+        apply_summary(settings, None)
     settings.generations_total = settings.generations
     run = _runs[obj.session_uid] = LiveRun(obj, process, run_dir, evaluation)
     _remember(obj)
@@ -239,6 +243,8 @@ def _apply(run: LiveRun, event: dict) -> None:
         settings.elapsed = float(event.get("elapsed", 0.0))
         run.eta = settings.eta = float(event.get("eta", 0.0))
         run.best = float(event.get("best", run.best))
+        if kind == "generation":
+            apply_summary(settings, event)
         if kind == "generation" and bpy.app.background:
             # blender -b: a line per generation, as `evolve` prints in a terminal.
             print(f"Creeper {run.object_name}: generation {run.generation}/{run.generations}, "
@@ -279,6 +285,7 @@ def show_results(obj, results) -> None:
         settings.best = float(fitness[-1].max())
         settings.mean = float(fitness[-1].mean())
         graph.update_graph(obj, fitness)
+        apply_summary(settings, (results.history.get("summary") or [None])[-1])
     else:
         settings.best = results.genome.fitness or 0.0
         settings.mean = 0.0
@@ -293,6 +300,23 @@ def forget(obj) -> None:
     """Forget what a run last wrote into `obj`: a user's edit has replaced it (Load Run), and
     undoing that edit may put back what was there before."""
     _written.pop(obj.session_uid, None)
+
+
+def apply_summary(settings, summary: dict | None) -> None:
+    """A generation's summary (an event's or history.json's, docs/formats.md) into the object's
+    properties: the champion's speed and tilt, the shares that fell, broke the physics or went
+    backwards, and why no one scored (empty if someone did). None (a run from before the
+    summaries) clears them."""
+    summary = summary or {}
+    champion = summary.get("champion") or {}
+    settings.champion_speed = champion.get("speed") or 0.0
+    settings.champion_body_speed = champion.get("body_speed") or 0.0
+    settings.champion_tilt = champion.get("tilt") or 0.0
+    fell = summary.get("fell")
+    settings.fell_share = -1.0 if fell is None else fell
+    settings.unphysical_share = summary.get("unphysical") or 0.0
+    settings.backwards_share = summary.get("backwards") or 0.0
+    settings.diagnosis = summary.get("diagnosis") or ""
 
 
 def _done_message(settings) -> str:

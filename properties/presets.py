@@ -4,6 +4,7 @@ presets that set them."""
 import numpy as np
 
 from ..creeper_addon.cmd_evolve import settings_from_flags
+from ..creeper_addon import ga
 from ..creeper_addon.settings import EvolveSettings
 
 # Settings passed to `evolve` as flags, in panel order: property name -> command-line flag.
@@ -15,6 +16,9 @@ SETTINGS_FLAGS = {
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
+    "target_speed": "--target-speed", "speed_unit": "--speed-unit",
+    "upright_weight": "--upright-weight", "regularity_weight": "--regularity-weight",
+    "smoothness_weight": "--smoothness-weight",
 }
 
 # The same settings as EvolveSettings fields: property name -> (group of settings or None, field).
@@ -27,10 +31,32 @@ SETTINGS_FIELDS = {
     "drag": ("physics", "drag"), "self_collision": ("physics", "self_collision"),
     "mutation": (None, "mu_mut"), "crossover": (None, "mu_cross"), "elites": (None, "elites"),
     "hidden": (None, "hidden"), "seed": (None, "seed"),
+    "target_speed": ("style", "target_speed"), "upright_weight": ("style", "upright_weight"),
+    "regularity_weight": ("style", "regularity_weight"),
+    "smoothness_weight": ("style", "smoothness_weight"),
 }
 
+STYLE_OFF = {"target_speed": 0.0, "upright_weight": 0.0, "regularity_weight": 0.0,
+             "smoothness_weight": 0.0}
+
+# The style presets are starting points (see docs/equations.md, Style terms): evolved champions
+# of the biped and a tripod have a mean tilt of 0.15-0.35 rad, a closure error of 0.05-0.15 body
+# lengths and a jerk of 1.7-3, so Walk's weights (2, 2, 0.1) keep about 0.5-0.8 of a champion's
+# distance for each term, and an upright, regular, smooth gait gains on it.
 PRESETS = {
-    'PAPER': ("Paper", "The paper's settings: 50 individuals, 30 s per trial", {}),
+    'PAPER': ("Paper", "The paper's settings: eq. 14 (distance less energy), its 16-bit GA and "
+                       "rates, 50 individuals, 30 s per trial; no style terms",
+              {**STYLE_OFF, "mutation": ga.MU_MUT, "crossover": ga.MU_CROSS,
+               "elites": ga.ELITES}),
+    'WALK': ("Walk", "A walk: half a body length per second, kept upright and regular",
+             {"target_speed": 0.5, "speed_unit": 'BODIES', "upright_weight": 2.0,
+              "regularity_weight": 2.0, "smoothness_weight": 0.1}),
+    'RUN': ("Run", "A run: as fast as 1.5 body lengths per second, only a light upright term",
+            {"target_speed": 1.5, "speed_unit": 'BODIES', "upright_weight": 1.0}),
+    'CAREFUL': ("Careful", "Slow, upright and regular: a quarter body length per second, "
+                           "strong upright, regularity and smoothness terms",
+                {"target_speed": 0.25, "speed_unit": 'BODIES', "upright_weight": 4.0,
+                 "regularity_weight": 4.0, "smoothness_weight": 0.2}),
     'QUICK': ("Quick Look", "A small, short run to see whether a design can move at all",
               {"population": 20, "generations": 20, "seconds": 10.0}),
     'LONG': ("Long Run", "A large population over many generations, for a final gait",
@@ -50,6 +76,8 @@ def settings_flags(settings, resume=False) -> list[str]:
             continue
         if isinstance(value, bool):
             out.append(flag if value else flag.replace("--", "--no-", 1))
+        elif isinstance(value, str):
+            out += [flag, value.lower()]     # an enum: its identifiers are the engine's words
         else:
             # A float property holds 32 bits: pass the shortest decimal it reads back as, the
             # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).
@@ -68,6 +96,7 @@ def apply_settings(panel, settings: EvolveSettings) -> list[str]:
     had them (beyond a property's range, say), which it shows otherwise."""
     for name in SETTINGS_FIELDS:
         setattr(panel, name, _field(settings, name))
+    panel.speed_unit = settings.style.speed_unit.upper()
     shown = settings_from_flags(settings_flags(panel))
     return [panel.bl_rna.properties[name].name for name in SETTINGS_FIELDS
             if _field(shown, name) != _field(settings, name)]
