@@ -173,9 +173,10 @@ def test_with_every_term_off_the_fitness_is_eq_14_bit_for_bit(worm):
     assert np.array_equal(got, expected)
     zero = StyleParams(target_speed=0.0, upright_weight=0.0, regularity_weight=0.0,
                        smoothness_weight=0.0, speed_unit="bodies")
-    plain = ev.evolve(ev.Evolution.start(worm, small()), workers=1).checkpoint()
-    styled = ev.evolve(ev.Evolution.start(worm, small(style=zero)), workers=1).checkpoint()
-    assert plain["history"] == styled["history"] and plain["population"] == styled["population"]
+    plain = ev.evolve(ev.Evolution.start(worm, small()), workers=1)
+    styled = ev.evolve(ev.Evolution.start(worm, small(style=zero)), workers=1)
+    assert all(np.array_equal(a, b) for a, b in zip(plain.history, styled.history, strict=True))
+    assert np.array_equal(plain.genes, styled.genes)
 
 
 @pytest.mark.parametrize("style, measure", [
