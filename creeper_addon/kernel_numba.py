@@ -1,0 +1,309 @@
+"""The compiled backend (issue 18): simulate.rollout as numba-compiled loops, no Python per step.
+
+`rollout` takes and returns what simulate.rollout does. The plan's constants (physics.Body, StepPlan,
+TerrainBatch, the network's decoded genes) are made by the numpy code, once per rollout, so both
+backends start from the same numbers; then one compiled call runs every individual, one after the
+other, through all its steps: the fall watch and the controller (eqs. 6-13) at each control step,
+the physics step (kernel_numba_step) at every step, and the recording of frames when asked.
+
+Same equations in the same order as the numpy backend, so the two agree to rounding: numpy's tanh
+(its own SIMD code on most x86 machines) and libm's differ in the last bit for some inputs, and that
+difference is what remains. Importing this module imports numba; see backend for when that happens.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import kernel_numba_step as kstep
+from .controller import Network
+from .kernel_numba_math import jit, maximum, minimum, pairwise_sum, uncounted
+from .physics import Body, PhysicsParams, State, StepPlan, initial_state
+from .simulate import ControlParams, Rollout, upper_points
+from .terrain import Terrain, TerrainBatch
+
+
+def rollout(model, controller, terrains: list[Terrain], seconds: float,
+            physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
+            record_fps: float | None = None, fall_angle: float | None = None) -> Rollout:
+    """simulate.rollout, compiled; `controller` is a controller.Network or None."""
+    if controller is not None and not isinstance(controller, Network):
+        raise TypeError("the numba backend runs controller.Network controllers only, not "
+                        f"{type(controller).__name__}")
+    body = Body(model)
+    ground = TerrainBatch(terrains)
+    n = ground.n
+    plan = StepPlan(body, 1, physics)
+    state = initial_state(body, ground, physics)
+    dt = physics.dt
+    n_steps = int(round(seconds / dt))
+    steps_per_control = max(1, int(round(1.0 / (control.rate_hz * dt))))
+    motion = np.ascontiguousarray(state.motion)
+    target = state.target_length.copy()
+    contact, normal = state.contact.copy(), np.ascontiguousarray(state.contact_normal)
+    contact_line, contact_u = state.contact_line.astype(np.int64), state.contact_u.copy()
+    n_frames = int(np.floor(n_steps * dt * float(record_fps) + 1e-9)) + 1 if record_fps else 1
+    frames = np.zeros((n_frames, n, body.n_points, 2))
+    touch = np.zeros((n_frames, n, body.n_points), dtype=np.bool_)
+    results = np.zeros((5, n))      # distance, travel, energy, spent, fell (1.0)
+    recorded = _run(motion, target, contact, normal, contact_line, contact_u,
+                    _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
+                    _network(controller, n), _control(body, controller, control),
+                    _fall(body, fall_angle), n_steps, steps_per_control,
+                    (float(record_fps or 0.0), frames, touch), results)
+    final = State(motion=motion, target_length=target, contact=contact, contact_normal=normal,
+                  contact_line=contact_line.astype(np.intp), contact_u=contact_u)
+    distance, travel, energy, spent, fell = results
+    watched = bool(fall_angle) and body.mass.sum() > 0
+    fell = fell > 0 if watched else None
+    if record_fps:
+        return Rollout(distance, travel, energy, spent, final, frames[:recorded],
+                       touch[:recorded], fell)
+    return Rollout(distance, travel, energy, spent, final, fell=fell)
+
+
+def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
+    # physics.step's share of a line whose two ends are free, the same division, made once.
+    w = body.inv_mass[body.line_i] + body.inv_mass[body.line_j]
+    share_free = (w > 0) / np.maximum(w, 1e-300)
+    return (body.line_i.astype(np.int64), body.line_j.astype(np.int64), body.movable.copy(),
+            body.inv_mass.astype(np.float64), share_free, plan.gravity_impulse[1].copy(),
+            plan.gain.copy(),
+            plan.error_high.copy(), plan.brake_gain.astype(np.float64),
+            float(plan.velocity_kept), float(plan.dt), float(plan.half_dt),
+            float(plan.turn_limit2), bool(params.self_collision))
+
+
+def _ground(g: TerrainBatch) -> tuple:
+    return (g.xs, g.ys, g.first_segment.astype(np.int64), g.cell_top_near,
+            np.ascontiguousarray(g.segments), float(g.x0), float(g.inv_cell), int(g.n_cells),
+            float(g.reach), int(g.segments_per_cell))
+
+
+def _self_pairs(plan: StepPlan) -> tuple:
+    if plan.self_contact is None:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return plan.self_contact.pair_p.astype(np.int64), plan.self_contact.pair_line.astype(np.int64)
+
+
+def _layer(layer, n: int) -> tuple:
+    """A controller layer as (weights (N, K, J), kind (N, K), constants (N, K, 4)): each neuron's
+    transfer function (0-4: eqs. 9-13) and the constants the layer computed for it."""
+    n_in, k, _ = layer.weights.shape
+    kind = np.zeros(k * n, dtype=np.int64)
+    constants = np.zeros((k * n, 4))
+    for eq, (chosen, *values) in enumerate((layer.eq9, layer.eq10, layer.eq11, layer.eq12,
+                                           layer.eq13)):
+        kind[chosen] = eq
+        for c, v in enumerate(values):
+            constants[chosen, c] = v
+    return (np.ascontiguousarray(layer.weights.transpose(2, 1, 0)),
+            np.ascontiguousarray(kind.reshape(k, n).T),
+            np.ascontiguousarray(constants.reshape(k, n, 4).transpose(1, 0, 2)))
+
+
+def _network(controller, n: int) -> tuple:
+    if controller is None:
+        empty = (np.zeros((n, 0, 0)), np.zeros((n, 0), dtype=np.int64), np.zeros((n, 0, 4)))
+        return empty + empty
+    if controller.n != n:
+        raise ValueError(f"the network drives {controller.n} individuals, the terrains {n}")
+    return _layer(controller.hidden, n) + _layer(controller.output, n)
+
+
+def _control(body: Body, controller, control: ControlParams) -> tuple:
+    muscles = body.muscle_lines
+    rest = body.rest_length[muscles]
+    return (controller is not None and len(muscles) > 0, body.line_i[muscles].astype(np.int64),
+            body.line_j[muscles].astype(np.int64), muscles.astype(np.int64), rest,
+            control.min_ratio * rest, control.max_ratio * rest,
+            (control.max_ratio - 1.0) * rest, control.max_delta * rest,
+            float(control.length_filter))
+
+
+def _fall(body: Body, fall_angle) -> tuple:
+    total = body.mass.sum()
+    watch = bool(fall_angle) and total > 0
+    centre = (body.mass[:, None] * body.model.points).sum(axis=0) / total if watch else 0.0
+    return (watch, math.radians(fall_angle) if watch else 0.0, body.mass.astype(np.float64),
+            float(total), np.ascontiguousarray(body.model.points - centre, dtype=np.float64),
+            upper_points(body.model).astype(np.int64))
+
+
+@jit
+def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground, self_pairs,
+         net, ctrl, fall, n_steps, steps_per_control, record, results):
+    """Every individual's whole rollout; the number of frames recorded."""
+    n_points, n_lines = motion.shape[2], target.shape[1]
+    # The step's working arrays (kernel_numba_step.step), and the self-contact's.
+    contact_scratch = (np.empty((3, 2, n_points)), np.empty((2, n_points)),
+                       np.empty((2, n_points)), np.empty((4, n_points)))
+    scratch = (np.empty((4, n_points)), np.empty((2, n_points)), np.empty(n_points),
+               np.empty(n_points, dtype=np.bool_), np.empty((2, n_lines)),
+               np.full(n_points, -1), contact_scratch)
+    recorded = 1
+    for n in range(motion.shape[1]):
+        recorded = _rollout_one(n, motion, target, contact, normal, contact_line, contact_u,
+                                phys, ground, self_pairs, scratch, net, ctrl, fall, n_steps,
+                                steps_per_control, record, results)
+    return recorded
+
+
+@jit
+def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, phys, ground,
+                 self_pairs, scratch, net, ctrl, fall, n_steps, steps_per_control, record,
+                 results):
+    """simulate.rollout's loop for individual n; results[:, n] = distance, travel, energy,
+    spent, fell."""
+    (driven, first_end, second_end, muscles, rest, low, high, length_scale, delta_scale,
+     length_filter) = ctrl
+    watch, max_tilt, mass, mass_total, drawn, upper = fall
+    fps, frames, touch = record
+    dt = phys[10]
+    n_points, n_muscles = motion.shape[2], muscles.size
+    weighted = np.empty(n_points)
+    filtered = np.empty(n_muscles)
+    _muscle_lengths(n, motion, first_end, second_end, filtered)
+    measured = np.empty(n_muscles)
+    inputs = np.empty(2 * n_muscles + n_points)
+    hidden = np.empty(net[0].shape[1])
+    out, previous_out = np.empty(n_muscles), np.empty(n_muscles)
+    have_previous = False
+    energy = spent = fall_distance = 0.0
+    start_x = _centre_of_mass_x(n, motion, mass, mass_total, weighted)
+    standing = True
+    touch_before = np.empty(n_points, dtype=np.bool_)
+    if fps > 0:
+        for p in range(n_points):
+            frames[0, n, p, 0], frames[0, n, p, 1] = motion[0, n, p], motion[1, n, p]
+            touch[0, n, p] = contact[n, p] or contact_line[n, p] >= 0
+    next_frame = 1
+    for s in range(n_steps):
+        control_step = s % steps_per_control == 0
+        if watch and control_step and standing:
+            fell = abs(_tilt(n, motion, mass, mass_total, drawn, weighted)) > max_tilt
+            for k in range(upper.size):
+                fell = fell or contact[n, upper[k]]
+            if fell:
+                stood = s / n_steps
+                fall_distance = (_centre_of_mass_x(n, motion, mass, mass_total, weighted)
+                                 - start_x) * stood
+                standing = False
+        if driven and control_step:
+            _muscle_lengths(n, motion, first_end, second_end, measured)
+            for m in range(n_muscles):
+                new_filtered = filtered[m] + length_filter * (measured[m] - filtered[m])
+                inputs[m] = (new_filtered - rest[m]) / length_scale[m]
+                inputs[n_muscles + m] = (new_filtered - filtered[m]) / delta_scale[m]
+                filtered[m] = new_filtered
+            for p in range(n_points):
+                on = contact[n, p] or contact_line[n, p] >= 0
+                inputs[2 * n_muscles + p] = 1.0 if on else 0.0
+            time_s = s * dt
+            _neurons(net[0], net[1], net[2], n, inputs, time_s, hidden)
+            _neurons(net[3], net[4], net[5], n, hidden, time_s, out)
+            if have_previous:
+                # Summed over the muscles in their order, as simulate.rollout's sum_in_order.
+                step_energy = abs(out[0] - previous_out[0])
+                for m in range(1, n_muscles):
+                    step_energy += abs(out[m] - previous_out[m])
+                spent += step_energy
+                energy += step_energy * (1.0 if standing else 0.0)
+            have_previous = True
+            for m in range(n_muscles):
+                previous_out[m] = out[m]
+                moved = target[n, muscles[m]] + out[m] * delta_scale[m]
+                target[n, muscles[m]] = minimum(maximum(moved, low[m]), high[m])
+        if fps > 0:
+            for p in range(n_points):
+                touch_before[p] = contact[n, p] or contact_line[n, p] >= 0
+        kstep.step(n, motion, target, contact, normal, contact_line, contact_u, phys, ground,
+                   self_pairs, scratch)
+        if fps > 0:
+            next_frame = _record(n, s, dt, fps, scratch[0], motion, contact, contact_line,
+                                 touch_before, frames, touch, next_frame)
+    travel = _centre_of_mass_x(n, motion, mass, mass_total, weighted) - start_x
+    results[0, n] = travel if standing else fall_distance
+    results[1, n] = travel
+    results[2, n] = energy
+    results[3, n] = spent
+    results[4, n] = 0.0 if standing else 1.0
+    return next_frame
+
+
+@uncounted
+def _neurons(weights, kind, constants, n, x, time_s, out):
+    """controller._Layer for individual n: the normalised weighted sum (in input order), the
+    transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6)."""
+    for k in range(weights.shape[1]):
+        u = weights[n, k, 0] * x[0]
+        for j in range(1, weights.shape[2]):
+            u += weights[n, k, j] * x[j]
+        eq = kind[n, k]
+        c0, c1, c2, c3 = constants[n, k, 0], constants[n, k, 1], constants[n, k, 2], constants[n, k, 3]
+        if eq == 0:
+            v = u * c0 + c1
+        elif eq == 1:
+            v = 1.0 - math.exp(minimum(maximum(u * c0, -30.0), 30.0))
+        elif eq == 2:
+            v = 1.0 if u > c0 else (-1.0 if u < c1 else -0.0)
+        elif eq == 3:
+            v = c0 * math.tanh(u * c1 + c2)
+        else:
+            v = c0 * math.cos(c1 * time_s + c2) + c3
+        out[k] = minimum(maximum(v, -1.0), 1.0)
+
+
+@uncounted
+def _muscle_lengths(n, motion, first_end, second_end, out):
+    for m in range(first_end.size):
+        dx = motion[0, n, second_end[m]] - motion[0, n, first_end[m]]
+        dy = motion[1, n, second_end[m]] - motion[1, n, first_end[m]]
+        out[m] = math.sqrt(dx * dx + dy * dy)
+
+
+@jit
+def _centre_of_mass_x(n, motion, mass, mass_total, weighted):
+    for p in range(mass.size):
+        weighted[p] = motion[0, n, p] * mass[p]
+    return pairwise_sum(weighted, 0, mass.size) / mass_total
+
+
+@jit
+def _tilt(n, motion, mass, mass_total, drawn, weighted):
+    """simulate.tilt for individual n, its row sums added as numpy adds them."""
+    n_points = mass.size
+    mean_x = _centre_of_mass_x(n, motion, mass, mass_total, weighted)
+    for p in range(n_points):
+        weighted[p] = motion[1, n, p] * mass[p]
+    mean_y = pairwise_sum(weighted, 0, n_points) / mass_total
+    for p in range(n_points):
+        rx, ry = motion[0, n, p] - mean_x, motion[1, n, p] - mean_y
+        weighted[p] = (drawn[p, 0] * ry - drawn[p, 1] * rx) * mass[p]
+    across = pairwise_sum(weighted, 0, n_points)
+    for p in range(n_points):
+        rx, ry = motion[0, n, p] - mean_x, motion[1, n, p] - mean_y
+        weighted[p] = (drawn[p, 0] * rx + drawn[p, 1] * ry) * mass[p]
+    along = pairwise_sum(weighted, 0, n_points)
+    return math.atan2(across, along)
+
+
+@uncounted
+def _record(n, s, dt, fps, before, motion, contact, contact_line, touch_before, frames, touch,
+            next_frame):
+    """simulate._Recorder.add: the frames at k / fps up to this step's end, blended linearly."""
+    t1 = (s + 1) * dt
+    while next_frame < frames.shape[0]:
+        t = next_frame / fps
+        if t > t1 + 1e-9:
+            break
+        w = min(max((t - s * dt) / dt, 0.0), 1.0)
+        for p in range(motion.shape[2]):
+            for c in range(2):
+                frames[next_frame, n, p, c] = before[c, p] + w * (motion[c, n, p] - before[c, p])
+            touch[next_frame, n, p] = ((contact[n, p] or contact_line[n, p] >= 0) if w > 0.5
+                                       else touch_before[p])
+        next_frame += 1
+    return next_frame

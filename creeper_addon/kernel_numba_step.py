@@ -1,0 +1,160 @@
+"""One physics step of one individual, compiled with numba: physics.step's equations in its order.
+
+Every function here mirrors a part of physics.py (or selfcontact.py) operation for operation, so that
+the compiled backend's trajectories equal the numpy reference's: the same products and sums in the
+same order, line forces added into points in line order (as np.add.at does), numpy's NaN rules for
+min and max. Nothing is fused or reordered (no fastmath: LLVM contracts no multiply-add without it).
+
+The arrays of one individual `n` are rows of the batch's arrays (see kernel_numba.rollout):
+motion (4, N, P) x, y, vx, vy; target (N, L); contact (N, P); normal (2, N, P); contact_line (N, P);
+contact_u (N, P). `phys` and `ground` are tuples of the plan's constants (see kernel_numba).
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import kernel_numba_selfcontact as selfcontact
+from .kernel_numba_math import inline, maximum, minimum, uncounted
+
+_NONZERO = 1e-300
+_EPS = 1e-9
+_TINY = 1e-30
+_INF = math.inf
+
+
+@inline
+def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
+    """§3.3 contact release (physics.step): a held point lets go once the impulse on it (lines,
+    gravity and body contacts) pulls it off the ground, along the ground's normal."""
+    return held and impulse_x * normal_x + impulse_y * normal_y <= 0.0
+
+
+@uncounted
+def step(n, motion, target, contact, normal, contact_line, contact_u, phys, ground, self_pairs,
+         scratch):
+    """Advance individual n by one time step in place: eqs. 1-3, then collisions and contacts."""
+    (line_i, line_j, movable, body_inv_mass, share_free, gravity_y, gain, error_high, brake_gain,
+     velocity_kept, dt, half_dt, turn_limit2, self_collision) = phys
+    old, impulse, inv_mass, free, f, released_from, contact_scratch = scratch
+    n_points, n_lines = movable.size, line_i.size
+    for p in range(n_points):
+        for c in range(4):
+            old[c, p] = motion[c, n, p]
+        free[p] = movable[p] and not contact[n, p]
+        inv_mass[p] = body_inv_mass[p] * (1.0 if free[p] else 0.0)
+        impulse[0, p] = 0.0
+        impulse[1, p] = gravity_y[p]
+    # Eq. 3 per line, as impulses (force × dt), and the turn brake.
+    for k in range(n_lines):
+        i, j = line_i[k], line_j[k]
+        dx, dy = old[0, j] - old[0, i], old[1, j] - old[1, i]
+        dvx, dvy = old[2, j] - old[2, i], old[3, j] - old[3, i]
+        length2 = dx * dx + dy * dy
+        spin2 = dvx * dvx + dvy * dvy
+        length = math.sqrt(length2)
+        ux, uy = dx / (length + _NONZERO), dy / (length + _NONZERO)
+        rate = dvx * ux + dvy * uy
+        if free[i] and free[j]:
+            share = share_free[k]
+        else:
+            w = inv_mass[i] + inv_mass[j]
+            share = 1.0 / w if w > 0.0 else 0.0
+        error = minimum(maximum(target[n, k] - length, -error_high[k]), error_high[k])
+        force = gain[k] * (error - rate * dt) * share
+        fx, fy = force * ux, force * uy
+        limit2 = turn_limit2 * length2
+        if spin2 > limit2:
+            brake = maximum(1.0 - math.sqrt(limit2 / maximum(spin2, _NONZERO)), 0.0)
+            scale = brake * brake_gain[k] * share
+            fx -= dvx * scale
+            fy -= dvy * scale
+        f[0, k], f[1, k] = fx, fy
+    # A line pulls its first end towards the second (-f) and the second towards the first (+f).
+    for k in range(n_lines):
+        impulse[0, line_i[k]] -= f[0, k]
+        impulse[1, line_i[k]] -= f[1, k]
+    for k in range(n_lines):
+        impulse[0, line_j[k]] += f[0, k]
+        impulse[1, line_j[k]] += f[1, k]
+    if self_collision:
+        selfcontact.hold(n, old, impulse, inv_mass, normal, contact_line, contact_u, line_i,
+                         line_j, dt, released_from, contact_scratch)
+    for p in range(n_points):
+        contact[n, p] = still_held(contact[n, p], impulse[0, p], impulse[1, p],
+                                   normal[0, n, p], normal[1, n, p])
+        # Eqs. 1-2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
+        for c in range(2):
+            v = old[2 + c, p] * velocity_kept + impulse[c, p] * inv_mass[p]
+            motion[2 + c, n, p] = v
+            motion[c, n, p] = old[c, p] + (old[2 + c, p] + v) * half_dt
+    if self_collision:
+        selfcontact.let_go_and_collide(n, old, motion, inv_mass, free, normal, contact_line,
+                                       contact_u, line_i, line_j, self_pairs, released_from,
+                                       contact_scratch)
+    for p in range(n_points):
+        if free[p]:
+            collide_terrain(n, p, old, motion, contact, normal, contact_line, ground)
+
+
+@inline
+def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground):
+    """physics._collide_terrain for point p of individual n: its first hit on the scanned
+    segments (eq. 4 with the line at rest) puts it there at rest; a point that moved past them
+    and ends below the ground is put back on it, straight up."""
+    (xs, ys, first_segment, cell_top_near, segments, x0, inv_cell, n_cells, reach,
+     per_cell) = ground
+    ox, oy = old[0, p], old[1, p]
+    nx, ny = motion[0, n, p], motion[1, n, p]
+    lo_x, lo_y = minimum(ox, nx), minimum(oy, ny)
+    # TerrainBatch.flat_cell_of_points: the same sum as there, whose rounding depends on n.
+    first = float(n * n_cells)
+    s = lo_x * inv_cell + (first - x0 * inv_cell)
+    s = s if s >= first else first          # fmax, fmin: a NaN lands in the row's first cell
+    last = first + (n_cells - 1)
+    s = s if s <= last else last
+    cell = int(s)
+    dx, dy = nx - ox, ny - oy
+    far = abs(dx) >= reach
+    if not (far or lo_y <= cell_top_near[cell]):
+        return
+    best_t, best_u, best_seg = _INF, 0.0, -1
+    for k in range(per_cell + 1):
+        seg = first_segment[cell] + k
+        wx, wy = ox - segments[0, seg], oy - segments[1, seg]
+        ex, ey = segments[4, seg], segments[5, seg]
+        cross = dx * ey - ex * dy
+        if cross > _TINY:
+            # t = a / cross and u = b / cross. Where a or b is beyond ±2 cross, so is the
+            # quotient beyond ±1 however it rounds: no hit, without the two divisions.
+            a, b = ex * wy - ey * wx, dx * wy - dy * wx
+            if a > 2.0 * cross or a < -cross or b > 2.0 * cross or b < -cross:
+                continue
+            t, u = a / cross, b / cross
+            if t >= -_EPS and u >= -_EPS and t <= 1.0 and u <= 1.0 + _EPS and t < best_t:
+                best_t, best_u, best_seg = t, u, seg
+    if best_seg >= 0:
+        u = minimum(maximum(best_u, 0.0), 1.0)
+        _put_on_ground(n, p, motion, contact, normal, contact_line, segments, best_seg,
+                       segments[0, best_seg] + segments[4, best_seg] * u,
+                       segments[1, best_seg] + segments[5, best_seg] * u)
+    elif far:
+        c = minimum(maximum((nx - x0) * inv_cell, 0.0), float(n_cells - 1))
+        seg = first_segment[int(c) + n * n_cells]
+        for _ in range(per_cell - 1):
+            if xs[seg + 1] < nx:
+                seg += 1
+        ax, ay, bx, by = xs[seg], ys[seg], xs[seg + 1], ys[seg + 1]
+        ground_y = ay + (by - ay) * (nx - ax) / (bx - ax)
+        if ny < ground_y:
+            _put_on_ground(n, p, motion, contact, normal, contact_line, segments, seg, nx,
+                           ground_y)
+
+
+@inline
+def _put_on_ground(n, p, motion, contact, normal, contact_line, segments, seg, x, y):
+    motion[0, n, p], motion[1, n, p] = x, y
+    motion[2, n, p], motion[3, n, p] = 0.0, 0.0
+    contact[n, p] = True
+    normal[0, n, p], normal[1, n, p] = segments[8, seg], segments[9, seg]
+    contact_line[n, p] = -1         # on the ground now, not on a line
