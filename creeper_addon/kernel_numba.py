@@ -19,10 +19,16 @@ import numpy as np
 
 from . import kernel_numba_step as kstep
 from .controller import Network
-from .kernel_numba_math import jit, maximum, minimum, pairwise_sum, uncounted
+from .kernel_numba_math import (jit, maximum, minimum, numpy_tanh_loop, pairwise_sum,
+                                tanh_in_place, uncounted)
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state
 from .simulate import ControlParams, Rollout, upper_points
 from .terrain import Terrain, TerrainBatch
+
+
+_TANH_LOOP = numpy_tanh_loop()
+EXACT_TANH = bool(_TANH_LOOP[0])
+"""Whether the compiled controller found numpy's tanh (then the backends agree bit for bit)."""
 
 
 def rollout(model, controller, terrains: list[Terrain], seconds: float,
@@ -107,10 +113,10 @@ def _layer(layer, n: int) -> tuple:
 def _network(controller, n: int) -> tuple:
     if controller is None:
         empty = (np.zeros((n, 0, 0)), np.zeros((n, 0), dtype=np.int64), np.zeros((n, 0, 4)))
-        return empty + empty
+        return empty + empty + (_TANH_LOOP,)
     if controller.n != n:
         raise ValueError(f"the network drives {controller.n} individuals, the terrains {n}")
-    return _layer(controller.hidden, n) + _layer(controller.output, n)
+    return _layer(controller.hidden, n) + _layer(controller.output, n) + (_TANH_LOOP,)
 
 
 def _control(body: Body, controller, control: ControlParams) -> tuple:
@@ -175,6 +181,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     start_x = _centre_of_mass_x(n, motion, mass, mass_total, weighted)
     standing = True
     touch_before = np.empty(n_points, dtype=np.bool_)
+    widest = max(hidden.size, n_muscles)
+    tanh = (np.empty(widest), np.empty(widest, dtype=np.int64), net[6], np.empty(5, dtype=np.int64))
     if fps > 0:
         for p in range(n_points):
             frames[0, n, p, 0], frames[0, n, p, 1] = motion[0, n, p], motion[1, n, p]
@@ -202,8 +210,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
                 on = contact[n, p] or contact_line[n, p] >= 0
                 inputs[2 * n_muscles + p] = 1.0 if on else 0.0
             time_s = s * dt
-            _neurons(net[0], net[1], net[2], n, inputs, time_s, hidden)
-            _neurons(net[3], net[4], net[5], n, hidden, time_s, out)
+            _neurons(net[0], net[1], net[2], n, inputs, time_s, hidden, tanh)
+            _neurons(net[3], net[4], net[5], n, hidden, time_s, out, tanh)
             if have_previous:
                 # Summed over the muscles in their order, as simulate.rollout's sum_in_order.
                 step_energy = abs(out[0] - previous_out[0])
@@ -234,15 +242,18 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
 
 
 @uncounted
-def _neurons(weights, kind, constants, n, x, time_s, out):
+def _neurons(weights, kind, constants, n, x, time_s, out, tanh):
     """controller._Layer for individual n: the normalised weighted sum (in input order), the
-    transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6)."""
+    transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6). The tanh of
+    eq. 12 is numpy's own (see kernel_numba_math.numpy_tanh_loop), on all such neurons at once."""
+    values, which, loop, frame = tanh
+    count = 0
     for k in range(weights.shape[1]):
         u = weights[n, k, 0] * x[0]
         for j in range(1, weights.shape[2]):
             u += weights[n, k, j] * x[j]
         eq = kind[n, k]
-        c0, c1, c2, c3 = constants[n, k, 0], constants[n, k, 1], constants[n, k, 2], constants[n, k, 3]
+        c0, c1, c2 = constants[n, k, 0], constants[n, k, 1], constants[n, k, 2]
         if eq == 0:
             v = u * c0 + c1
         elif eq == 1:
@@ -250,10 +261,16 @@ def _neurons(weights, kind, constants, n, x, time_s, out):
         elif eq == 2:
             v = 1.0 if u > c0 else (-1.0 if u < c1 else -0.0)
         elif eq == 3:
-            v = c0 * math.tanh(u * c1 + c2)
+            values[count], which[count] = u * c1 + c2, k
+            count += 1
+            continue
         else:
-            v = c0 * math.cos(c1 * time_s + c2) + c3
+            v = c0 * math.cos(c1 * time_s + c2) + constants[n, k, 3]
         out[k] = minimum(maximum(v, -1.0), 1.0)
+    tanh_in_place(values, count, loop, frame)
+    for m in range(count):
+        k = which[m]
+        out[k] = minimum(maximum(constants[n, k, 0] * values[m], -1.0), 1.0)
 
 
 @uncounted

@@ -3,8 +3,15 @@ rules for min, max and sums, so that compiled loops give numpy's results."""
 
 from __future__ import annotations
 
+import ctypes
+import math
+import sys
+
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
 """Compiled once and cached (NUMBA_CACHE_DIR, see backend.set_cache_dir). No fastmath: LLVM then
@@ -98,3 +105,88 @@ def _block_sum(a, start, n):
         total += a[start + k]
         k += 1
     return total
+
+
+class _UFuncHead(ctypes.Structure):
+    """The head of numpy's PyUFuncObject (numpy/ufuncobject.h, the same in numpy 1.x and 2.x)."""
+    _fields_ = [("ob_refcnt", ctypes.c_ssize_t), ("ob_type", ctypes.c_void_p),
+                ("nin", ctypes.c_int), ("nout", ctypes.c_int), ("nargs", ctypes.c_int),
+                ("identity", ctypes.c_int), ("functions", ctypes.POINTER(ctypes.c_void_p)),
+                ("data", ctypes.POINTER(ctypes.c_void_p)), ("ntypes", ctypes.c_int),
+                ("reserved1", ctypes.c_int), ("name", ctypes.c_char_p),
+                ("types", ctypes.POINTER(ctypes.c_char))]
+
+
+_LOOP = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_ssize_t),
+                         ctypes.POINTER(ctypes.c_ssize_t), ctypes.c_void_p)
+
+
+def numpy_tanh_loop() -> np.ndarray:
+    """numpy's own float64 tanh loop as [function address, its data], or [0, 0] where it cannot
+    be found or does not give np.tanh's results (see tanh_in_place).
+
+    numpy computes tanh with its own SIMD code on most x86 and ARM machines, which rounds some
+    inputs one bit differently from the C library's tanh that numba calls; through this loop the
+    compiled controller rounds as the numpy one does, and the two backends agree bit for bit."""
+    if sys.implementation.name != "cpython" or not getattr(sys, "_is_gil_enabled", _true)():
+        return np.zeros(2, dtype=np.int64)      # another object head than _UFuncHead's
+    head = _UFuncHead.from_address(id(np.tanh))
+    double = np.dtype(np.float64).num
+    if head.name != b"tanh" or (head.nin, head.nout, head.nargs) != (1, 1, 2):
+        return np.zeros(2, dtype=np.int64)
+    for k in range(head.ntypes):
+        if ord(head.types[2 * k]) == double and ord(head.types[2 * k + 1]) == double:
+            loop = np.array([head.functions[k] or 0, head.data[k] or 0], dtype=np.int64)
+            if loop[0] and _same_as_numpy(loop):
+                return loop
+    return np.zeros(2, dtype=np.int64)
+
+
+def _true() -> bool:
+    return True
+
+
+def _same_as_numpy(loop) -> bool:
+    """Whether the loop gives np.tanh's results, bit for bit, on a spread of inputs."""
+    x = np.concatenate([np.linspace(-25.0, 25.0, 20001), [0.0, -0.0, 1e-300, -1e-20, 710.0,
+                                                         -710.0, np.inf, -np.inf]])
+    out = np.empty_like(x)
+    args = (ctypes.c_void_p * 2)(x.ctypes.data, out.ctypes.data)
+    dims = (ctypes.c_ssize_t * 1)(x.size)
+    steps = (ctypes.c_ssize_t * 2)(8, 8)
+    _LOOP(int(loop[0]))(args, dims, steps, ctypes.c_void_p(int(loop[1])))
+    return bool(np.array_equal(out, np.tanh(x)))
+
+
+@intrinsic
+def _call_loop(typingctx, loop, args, dims, steps, data):
+    """Call a numpy inner loop at address `loop` with the addresses of its arguments."""
+    sig = types.void(types.int64, types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, values):
+        pointer = ir.IntType(8).as_pointer()
+        function = ir.FunctionType(ir.VoidType(), [pointer] * 4)
+        call = builder.inttoptr(values[0], function.as_pointer())
+        builder.call(call, [builder.inttoptr(v, pointer) for v in values[1:]])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@uncounted
+def tanh_in_place(values, count, loop, frame):
+    """values[:count] = tanh(values[:count]), with numpy's loop (see numpy_tanh_loop) or, where
+    it was not found (loop[0] == 0), the C library's. `frame` (int64, 5) holds the loop's
+    argument block."""
+    if count == 0:
+        return
+    if loop[0] == 0:
+        for k in range(count):
+            values[k] = math.tanh(values[k])
+        return
+    frame[0] = values.ctypes.data       # char *args[2]: in place, in and out the same
+    frame[1] = values.ctypes.data
+    frame[2] = count                    # dimensions[1]
+    frame[3] = 8                        # steps[2]
+    frame[4] = 8
+    base = frame.ctypes.data
+    _call_loop(loop[0], base, base + 16, base + 24, loop[1])
