@@ -1,0 +1,171 @@
+"""The compiled backend against the numpy reference: the same trajectories, fitness and falls for every
+bundled creature on rough terrain; results that never depend on the batch; and an engine that runs
+where numba is absent."""
+
+import glob
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from creeper_addon import backend
+from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, network_for, \
+    random_genes
+from creeper_addon.model import read_model
+from creeper_addon.physics import PhysicsParams
+from creeper_addon.simulate import ControlParams, fitness, trial_score
+from creeper_addon.terrain import TerrainParams, flat_terrain, random_terrain
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MODELS = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt")))
+needs_numba = pytest.mark.skipif(not backend.numba_available(),
+                                 reason=f"numba backend unavailable: {backend.why_not_numba()}")
+AGREE_M = 1e-9
+"""Largest difference between the backends' positions the issue allows (they agree bit for bit
+where numpy's tanh loop was found, see kernel_numba.EXACT_TANH)."""
+
+
+def population(model, n, seed):
+    genes = random_genes(np.random.default_rng(seed), n,
+                         genome_length(n_inputs(model), DEFAULT_HIDDEN, model.n_muscles))
+    terrains = [random_terrain(TerrainParams(bump_height=0.1), seed * 100 + k) for k in range(n)]
+    return genes, terrains
+
+
+def both(model, genes, terrains, seconds, physics=PhysicsParams(), **kw):
+    control = ControlParams(max_delta=0.1)
+    return [backend.rollout(model, network_for(model, genes), terrains, seconds, physics, control,
+                            backend=name, **kw) for name in ("numpy", "numba")]
+
+
+@needs_numba
+@pytest.mark.parametrize("model_file", MODELS, ids=os.path.basename)
+@pytest.mark.parametrize("self_collision", [False, True], ids=["", "self-collision"])
+def test_every_bundled_creature_walks_the_same_10_s_on_rough_terrain_on_both_backends(
+        model_file, self_collision):
+    model, _ = read_model(model_file)
+    n = 12 if not self_collision else 4
+    genes, terrains = population(model, n, seed=3)
+    reference, compiled = both(model, genes, terrains, 10.0,
+                               PhysicsParams(self_collision=self_collision), record_fps=180,
+                               fall_angle=60.0)
+    assert compiled.frames.shape == reference.frames.shape == (1801, n, model.n_points, 2)
+    assert np.all(np.isfinite(reference.frames))
+    assert np.max(np.abs(compiled.frames - reference.frames)) <= AGREE_M
+    np.testing.assert_array_equal(compiled.touch, reference.touch)
+    np.testing.assert_array_equal(compiled.fell, reference.fell)
+    for field in ("distance", "travel", "energy", "spent"):
+        np.testing.assert_allclose(getattr(compiled, field), getattr(reference, field),
+                                   rtol=0, atol=AGREE_M, err_msg=field)
+    scores = [fitness(*trial_score(model, r, 10.0), 0.001) for r in (reference, compiled)]
+    np.testing.assert_allclose(scores[1], scores[0], rtol=0, atol=AGREE_M)
+    np.testing.assert_allclose(compiled.final.motion, reference.final.motion, rtol=0, atol=AGREE_M)
+    np.testing.assert_array_equal(compiled.final.contact, reference.final.contact)
+    np.testing.assert_array_equal(compiled.final.contact_line, reference.final.contact_line)
+
+
+@needs_numba
+def test_the_compiled_controller_uses_numpys_tanh_so_the_backends_agree_bit_for_bit():
+    """Where numpy's own tanh loop was found (CPython with a GIL), nothing rounds differently."""
+    from creeper_addon import kernel_numba
+    if not kernel_numba.EXACT_TANH:
+        pytest.skip("numpy's tanh loop is not reachable here; the backends agree to rounding")
+    model, _ = read_model(os.path.join(ROOT, "models", "quadruped.txt"))
+    genes, terrains = population(model, 8, seed=5)
+    reference, compiled = both(model, genes, terrains, 10.0, record_fps=60, fall_angle=60.0)
+    np.testing.assert_array_equal(compiled.frames, reference.frames)
+    np.testing.assert_array_equal(compiled.energy, reference.energy)
+
+
+@needs_numba
+@pytest.mark.parametrize("self_collision", [False, True], ids=["", "self-collision"])
+def test_a_compiled_individual_walks_the_same_whatever_the_batch_it_is_in(self_collision):
+    model, _ = read_model(os.path.join(ROOT, "models", "crawler.txt"))
+    genes, terrains = population(model, 6, seed=7)
+    physics = PhysicsParams(self_collision=self_collision)
+
+    def run(rows):
+        return backend.rollout(model, network_for(model, genes[rows]), [terrains[k] for k in rows],
+                               4.0, physics, fall_angle=60.0, backend="numba")
+    whole = run(list(range(6)))
+    for rows in ([0, 1], [2, 3, 4, 5], [5], [3, 1]):
+        part = run(rows)
+        np.testing.assert_array_equal(part.final.motion, whole.final.motion[:, rows])
+        np.testing.assert_array_equal(part.distance, whole.distance[rows])
+        np.testing.assert_array_equal(part.energy, whole.energy[rows])
+
+
+@needs_numba
+def test_the_backends_agree_when_muscles_hold_still_and_when_the_body_has_fixed_points():
+    from creeper_addon.model import parse_model
+    pendulum, _ = parse_model("point 0 3 fixed\npoint 0.4 2.2 1\npoint 0.9 2.0 1\n"
+                              "line 0 1\nmuscle 1 2\n")
+    for model, controller in ((pendulum, None), (read_model(MODELS[0])[0], None)):
+        runs = [backend.rollout(model, controller, [flat_terrain(model)] * 2, 3.0, record_fps=30,
+                                fall_angle=60.0, backend=name) for name in ("numpy", "numba")]
+        assert np.max(np.abs(runs[0].frames - runs[1].frames)) <= AGREE_M
+        np.testing.assert_array_equal(runs[0].fell, runs[1].fell)
+
+
+def test_auto_is_numba_exactly_when_numba_runs_here():
+    assert backend.resolve("auto") == ("numba" if backend.numba_available() else "numpy")
+    assert backend.resolve("numpy") == "numpy"
+    with pytest.raises(backend.BackendError, match="not one of"):
+        backend.resolve("cuda")
+
+
+def test_a_controller_the_kernel_cannot_run_goes_to_numpy_on_auto_and_is_refused_on_numba():
+    model, _ = read_model(MODELS[0])
+
+    class Still:
+        def forward(self, inputs, time_s):
+            return np.zeros((len(inputs), model.n_muscles))
+    result = backend.rollout(model, Still(), [flat_terrain()], 0.5, backend="auto")
+    assert np.all(np.isfinite(result.final.motion))
+    if backend.numba_available():
+        with pytest.raises(backend.BackendError, match="network controllers only"):
+            backend.rollout(model, Still(), [flat_terrain()], 0.5, backend="numba")
+
+
+_WITHOUT_NUMBA = """
+import importlib.abc, sys
+class NoNumba(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "numba" or name.startswith(("numba.", "llvmlite")):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, NoNumba())
+"""
+
+
+def test_the_engine_runs_without_numba_on_numpy_and_says_why_numba_cannot():
+    """numba made unimportable: every engine module imports, auto runs on numpy, and asking for
+    numba names the problem and the fix."""
+    script = _WITHOUT_NUMBA + """
+import glob, os, importlib
+import numpy as np
+os.chdir(sys.argv[1])
+sys.path.insert(0, sys.argv[1])
+for path in sorted(glob.glob("creeper_addon/*.py")):
+    name = os.path.basename(path)[:-3]
+    if not name.startswith("kernel_numba") and name != "__main__":
+        importlib.import_module("creeper_addon." + name)
+assert not any(m.startswith("numba") for m in sys.modules), "an engine module imported numba"
+from creeper_addon import backend
+from creeper_addon.model import read_model
+from creeper_addon.terrain import flat_terrain
+model, _ = read_model("models/biped.txt")
+assert backend.resolve("auto") == "numpy"
+r = backend.rollout(model, None, [flat_terrain()], 1.0, backend="auto")
+assert np.isfinite(r.final.motion).all()
+try:
+    backend.resolve("numba")
+except backend.BackendError as e:
+    print(e)
+"""
+    done = subprocess.run([sys.executable, "-c", script, ROOT], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "numba backend cannot run here" in done.stdout
+    assert "pip install numba==" in done.stdout and "--backend numpy" in done.stdout
