@@ -24,6 +24,16 @@ _INF = math.inf
 
 
 @inline
+def line_share(share_free, both_free, w):
+    """physics.step's share of eq. 3's correction per unit inverse mass, 1 / Σ w over the ends
+    that may move (`w`); a line with both ends held or fixed moves nothing and pushes on nothing.
+    `share_free`, the share with both ends free, is the same division made once."""
+    if both_free:
+        return share_free
+    return 1.0 / w if w > 0.0 else 0.0
+
+
+@inline
 def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
     """§3.3 contact release (physics.step): a held point lets go once the impulse on it (lines,
     gravity and body contacts) pulls it off the ground, along the ground's normal."""
@@ -55,11 +65,7 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
         length = math.sqrt(length2)
         ux, uy = dx / (length + _NONZERO), dy / (length + _NONZERO)
         rate = dvx * ux + dvy * uy
-        if free[i] and free[j]:
-            share = share_free[k]
-        else:
-            w = inv_mass[i] + inv_mass[j]
-            share = 1.0 / w if w > 0.0 else 0.0
+        share = line_share(share_free[k], free[i] and free[j], inv_mass[i] + inv_mass[j])
         error = minimum(maximum(target[n, k] - length, -error_high[k]), error_high[k])
         force = gain[k] * (error - rate * dt) * share
         fx, fy = force * ux, force * uy
