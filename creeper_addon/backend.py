@@ -16,10 +16,8 @@ import sys
 from . import simulate
 from .controller import Network
 from .physics import PhysicsParams
+from .settings import BACKENDS
 from .simulate import ControlParams, Rollout
-
-BACKENDS = ("auto", "numpy", "numba")
-"""--backend choices: auto is numba when it imports, else numpy."""
 NUMBA_PIN = "numba==0.68.1"
 """The numba the requirements files pin (with llvmlite 0.50.0): for numpy 1.22 to 2.5."""
 
@@ -81,6 +79,14 @@ def resolve(choice: str) -> str:
         return "numpy"
     raise BackendError(f"the numba backend cannot run here: {_numba_error}; install it with "
                        f"`pip install {NUMBA_PIN}`, or choose --backend numpy")
+
+
+def add_argument(parser, default: str | None = "auto") -> None:
+    """The --backend option of a command that simulates."""
+    parser.add_argument("--backend", choices=BACKENDS, default=default,
+                        help="what simulates: numpy, numba (compiled; pip install "
+                        f"{NUMBA_PIN}) or auto, numba where it runs (default: "
+                        f"{default or 'auto, or the run being resumed'})")
 
 
 def rollout(model, controller, terrains, seconds: float,

@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 
+from . import backend
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
 from .evaluation import WorkerError
@@ -73,6 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: every core); never changes the result")
+    backend.add_argument(parser, default=None)
     for flag, _, dest, kind, text in _GROUP_OPTIONS:
         if kind is bool:
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
@@ -94,8 +96,9 @@ def _given(args) -> tuple[dict, dict]:
     ("terrain", "physics") the fields of that group."""
     given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
              if getattr(args, dest, None) is not None}
-    if getattr(args, "workers", None) is not None:
-        given["workers"] = args.workers
+    for name in ("workers", "backend"):
+        if getattr(args, name, None) is not None:
+            given[name] = getattr(args, name)
     groups = {}
     for _, group, dest, _, _ in _GROUP_OPTIONS:
         if getattr(args, dest, None) is not None:
@@ -172,6 +175,27 @@ def _resume_settings(run: Evolution, args, path) -> None:
     run.settings.check()
 
 
+def _backend_for(choice: str, made_on: str | None, given: str | None, path: str) -> str:
+    """The backend a run goes on with, which its checkpoint records. A resume goes on with the
+    backend its checkpoint names unless --backend says otherwise; on another backend than the
+    one it was evolved on it goes on, with a warning: the backends agree bit for bit where the
+    compiled controller reaches numpy's tanh (kernel_numba.EXACT_TANH), to rounding elsewhere,
+    so the continuation may differ from an uninterrupted run in the last bits. A run evolved on
+    numba, resumed where numba cannot run, goes on with numpy, with the same warning."""
+    try:
+        name = backend.resolve(choice)
+    except backend.BackendError as e:
+        if given is not None or made_on is None:
+            raise SettingsError(str(e)) from None
+        name = "numpy"
+        print(f"warning: numba cannot run here ({backend.why_not_numba()})", file=sys.stderr)
+    if made_on in ("numpy", "numba") and name != made_on:
+        print(f"warning: {path} was evolved on the {made_on} backend and goes on on {name}: "
+              "the backends agree to rounding, so the continuation may differ in the last bits "
+              "from a run that never changed backend", file=sys.stderr)
+    return name
+
+
 class _Output:
     def __init__(self, as_json: bool):
         self.as_json = as_json
@@ -232,16 +256,19 @@ def run(args) -> int:
         model, warnings = read_model(args.model)
         for w in warnings:
             print(w, file=sys.stderr)
+        made_on = None
         if args.resume:
             if not os.path.exists(path):
                 raise SettingsError(f"{path} does not exist: nothing to resume")
             run = load_checkpoint(path, model)
+            made_on = run.settings.backend
             _resume_settings(run, args, path)
         else:
             if os.path.exists(path) and not args.overwrite:
                 raise SettingsError(f"{out} already holds a run; pass --resume to continue it "
                                     "or --overwrite to start afresh")
             run = Evolution.start(model, _settings_from_args(args))
+        run.settings.backend = _backend_for(run.settings.backend, made_on, args.backend, path)
         check_ground(model, run.settings)
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")

@@ -5,8 +5,10 @@ TRAJ.json (docs/formats.md, TRAJ.json)."""
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
+from . import backend
 from .cli_common import EXIT_OK, BadInput, check_writable, finite, load_model, whole
 from .controller import DEFAULT_HIDDEN
 from .fileio import write_json_atomic
@@ -48,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"hidden neurons of a random network (default {DEFAULT_HIDDEN})")
     parser.add_argument("--out", metavar="TRAJ.json",
                         help="write the trajectory here (default: only print a summary)")
+    backend.add_argument(parser)
 
 
 def run(args) -> int:
@@ -77,8 +80,13 @@ def run(args) -> int:
     if round(args.seconds / physics.dt) < 1:
         raise BadInput(f"--seconds {args.seconds:g} is shorter than one time step "
                        f"({physics.dt:.3g} s)")
+    try:
+        backend.resolve(args.backend)
+    except backend.BackendError as e:
+        raise BadInput(str(e)) from None
     traj = simulate_trajectory(model, replay.controller, terrain, args.seconds, args.fps, physics,
-                               replay.control, replay.fall_angle, replay.energy_weight)
+                               replay.control, replay.fall_angle, replay.energy_weight,
+                               run=functools.partial(backend.rollout, backend=args.backend))
     if args.out:
         try:
             write_json_atomic(args.out, traj)

@@ -17,9 +17,10 @@ import time
 
 import numpy as np
 
+from . import backend
 from .controller import network_for
 from .settings import EvolveSettings
-from .simulate import fitness, rollout, trial_score
+from .simulate import fitness, trial_score
 from .terrain import random_terrain
 
 
@@ -46,8 +47,9 @@ class _Task:
         s = self.settings
         terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
                     for k in range(len(genes))]
-        result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
-                         s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
+        result = backend.rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
+                                 s.seconds, s.physics, s.control, fall_angle=s.fall_angle,
+                                 backend=s.backend)
         return trial_score(self.model, result, s.seconds)
 
 

@@ -18,12 +18,15 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import backend
 from .bundled import bundled_model_path, bundled_model_paths
 from .cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, Parser
 from .evaluation import Evaluator, WorkerError, default_workers
 from .evolve import CHECKPOINT_FILE, Evolution, evolve
 from .model import ModelError, read_model
 from .settings import EvolveSettings
+from .terrain import flat_terrain
+
 FRESH_GENERATION = 1 << 40
 """Terrains for the test walk come from this generation index, which no run reaches."""
 FRESH_TERRAINS = 5
@@ -59,6 +62,7 @@ def _parser():
     p.add_argument("--timing-generations", type=int, default=150,
                    help="generations of the paper-scale timing (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    backend.add_argument(p)
     return p
 
 
@@ -75,7 +79,8 @@ def main(argv=None) -> int:
     try:
         models = [read_model(p)[0] for p in paths]
         base = EvolveSettings(generations=args.generations, population=args.population,
-                              seconds=args.seconds, workers=workers)
+                              seconds=args.seconds, workers=workers,
+                              backend=backend.resolve(args.backend))
         _check_runs(args, models, base)
     except (ModelError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -91,7 +96,8 @@ def main(argv=None) -> int:
         print(_table(rows, args.generations, args.population, args.seconds))
         if timing:
             print(f"\npaper scale ({timing['model']}, population 100, 30 s, "
-                  f"{timing['generations']} generations, {workers} workers): "
+                  f"{timing['generations']} generations, {workers} workers, "
+                  f"{timing['backend']} backend): "
                   f"{timing['minutes']:.2f} min, {timing['generations_per_minute']:.1f} "
                   "generations/minute")
     return EXIT_OK
@@ -123,12 +129,17 @@ def _measure(args, models, base: EvolveSettings, workers: int):
         biped = next((m for m in models if m.name == "biped"), None) or \
             read_model(bundled_model_path("biped"))[0]
         settings = EvolveSettings(population=100, seconds=30.0,
-                                  generations=args.timing_generations, seed=1, workers=workers)
+                                  generations=args.timing_generations, seed=1, workers=workers,
+                                  backend=base.backend)
+        # Compiled (or loaded) here first, and inherited by the workers: the timing is the
+        # run's, not the compiler's (bench reports that).
+        backend.rollout(biped, None, [flat_terrain(biped)], 0.1, backend=base.backend)
         started = time.monotonic()
         evolve(Evolution.start(biped, settings), workers=workers)
         minutes = (time.monotonic() - started) / 60
         timing = {"model": biped.name, "population": 100, "seconds": 30.0,
                   "generations": args.timing_generations, "workers": workers,
+                  "backend": base.backend,
                   "minutes": minutes, "generations_per_minute": args.timing_generations / minutes}
     return rows, timing
 

@@ -14,6 +14,8 @@ from .physics import PhysicsParams
 from .simulate import ControlParams
 from .terrain import TerrainParams
 
+BACKENDS = ("auto", "numpy", "numba")
+"""The backends a run may name (see backend.py, which runs them)."""
 MAX_HIDDEN = 4096
 """Most hidden neurons a network may have."""
 DEFAULT_ENERGY_WEIGHT = 0.001
@@ -62,13 +64,18 @@ class EvolveSettings:
     target_fitness: float | None = None
     workers: int | None = None
     """worker processes; None = every core. Never changes the result."""
+    backend: str = "auto"
+    """what simulates (backend.BACKENDS): numpy, numba, or auto (numba where it runs). The
+    evolve command records the one that ran; the backends agree bit for bit where the compiled
+    controller reaches numpy's tanh (see kernel_numba), so a resume may change it, with a warning
+    (cmd_evolve)."""
     terrain: TerrainParams = field(default_factory=TerrainParams)
     physics: PhysicsParams = field(default_factory=PhysicsParams)
     control: ControlParams = field(
         default_factory=lambda: ControlParams(max_delta=MUSCLE_MAX_DELTA))
 
     # Settings a resumed run may change: they do not alter what any generation computes.
-    RESUMABLE = ("generations", "target_fitness", "workers")
+    RESUMABLE = ("generations", "target_fitness", "workers", "backend")
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -131,6 +138,8 @@ class EvolveSettings:
             number("target_fitness", -math.inf)
         if self.workers is not None:
             whole("workers", 1, 1024)
+        need(self.backend in BACKENDS,
+             f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
         for params in (self.terrain, self.physics, self.control):
             try:
                 params.check()

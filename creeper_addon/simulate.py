@@ -299,16 +299,17 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                         physics: PhysicsParams = PhysicsParams(),
                         control: ControlParams = ControlParams(),
                         fall_angle: float | None = None,
-                        energy_weight: float | None = None) -> dict:
+                        energy_weight: float | None = None, run=rollout) -> dict:
     """The paper's simulation mode for one individual, as a TRAJ.json dict (docs/formats.md,
     TRAJ.json).
 
     "distance" is how far the centre of mass went and "energy" what the network spent, both over
     the whole trial; "fitness" is what evolution would score it with this fall angle and energy
     weight (see trial_score: after a fall neither counts), None without a weight; "fell" says
-    whether the fall rule saw a fall, None without one."""
-    result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
-                     fall_angle=fall_angle)
+    whether the fall rule saw a fall, None without one. `run` is the rollout that simulates
+    (numpy's; backend.rollout with a backend chosen for another)."""
+    result = run(model, controller, [terrain], seconds, physics, control, record_fps=fps,
+                 fall_angle=fall_angle)
     score = None
     if energy_weight is not None:
         score = float(fitness(*trial_score(model, result, seconds), energy_weight)[0])

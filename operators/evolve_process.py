@@ -34,8 +34,8 @@ class EvolveProcess:
     queue and keep the tail of stderr, so reading never blocks the caller.
     """
 
-    def __init__(self, args, engine_parent: str):
-        env = dict(os.environ)
+    def __init__(self, args, engine_parent: str, env_more: dict | None = None):
+        env = {**os.environ, **(env_more or {})}
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (engine_parent, env.get("PYTHONPATH", "")) if p)
         env["PYTHONUNBUFFERED"] = "1"

@@ -105,6 +105,16 @@ def new_run_dir(obj) -> str:
     return path
 
 
+def numba_cache_dir() -> str:
+    """Where the engine's numba backend keeps its compiled code: the extension's user folder
+    (Blender's user data folder for a plain add-on)."""
+    try:
+        return bpy.utils.extension_path_user(ADDON_PACKAGE, path="numba", create=True)
+    except ValueError:
+        return bpy.utils.user_resource('DATAFILES', path=os.path.join("creeper", "numba"),
+                                       create=True)
+
+
 def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False) -> list[str]:
     """The engine command line for a run of `settings` (an Object.creeper)."""
     return ["evolve", model_path, "--out", run_dir, "--json", "--watch-stdin",
@@ -119,7 +129,8 @@ def start_run(obj, model, run_dir: str, resume: bool = False) -> LiveRun:
     model_path = os.path.join(run_dir, MODEL_FILE)
     if not resume:
         engine_model.write_model(model, model_path)
-    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT)
+    process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume), ENGINE_PARENT,
+                            {"NUMBA_CACHE_DIR": numba_cache_dir()})
     settings.run_dir = run_dir
     settings.status = 'RUNNING'
     settings.message = ""

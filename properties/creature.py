@@ -85,6 +85,13 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Self-Collision", default=_PHYSICS.self_collision,
         description="Also collide the creature's points with its own lines (slower); off, the "
                     "body's lines pass through each other as in the paper")
+    backend: EnumProperty(
+        name="Backend", default=_DEFAULT.backend,
+        items=[('auto', "Auto", "Compiled (numba) where it runs, else numpy"),
+               ('numpy', "numpy", "The reference physics in numpy, always there"),
+               ('numba', "numba (compiled)", "The same physics compiled with numba, about six "
+                                             "times faster; needs numba installed")],
+        description="What simulates the evolution; the backends give the same gaits")
     mutation: FloatProperty(
         name="Mutation", default=_DEFAULT.mu_mut, min=0.0, max=1.0, precision=3, subtype='FACTOR',
         description="mu_mut of eq. 19: chance per weight that one of its 16 bits flips")

@@ -12,6 +12,7 @@ SETTINGS_FLAGS = {
     "bump_height": "--bump-height",
     "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
+    "backend": "--backend",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
 }

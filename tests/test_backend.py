@@ -3,6 +3,7 @@ bundled creature on rough terrain; results that never depend on the batch; and a
 where numba is absent."""
 
 import glob
+import json
 import os
 import subprocess
 import sys
@@ -169,3 +170,110 @@ except backend.BackendError as e:
     assert done.returncode == 0, done.stderr
     assert "numba backend cannot run here" in done.stdout
     assert "pip install numba==" in done.stdout and "--backend numpy" in done.stdout
+
+
+# --- evolution on each backend ------------------------------------------------------------------
+
+WORM = """name worm
+point 0 0
+point 0.3 0.15
+point 0.6 0
+point 0.3 0.4
+line 0 1
+line 1 2
+line 1 3
+muscle 0 3
+muscle 2 3
+line 0 2 0.3
+"""
+
+
+def small(**kw):
+    from creeper_addon.settings import EvolveSettings
+    return EvolveSettings(**{"population": 7, "generations": 3, "seconds": 1.0, "seed": 5,
+                             "hidden": 4, **kw})
+
+
+@needs_numba
+def test_an_evolution_on_numba_is_the_same_for_any_worker_count_and_equals_numpys():
+    from creeper_addon import evolve as ev
+    from creeper_addon.model import parse_model
+    worm = parse_model(WORM, "worm.txt")[0]
+    runs = {}
+    for name, workers in (("numba", 1), ("numba", 2), ("numba", 3), ("numpy", 2)):
+        run = ev.evolve(ev.Evolution.start(worm, small(backend=name)), workers=workers)
+        runs[name, workers] = run
+    checkpoints = [r.checkpoint() for k, r in runs.items() if k[0] == "numba"]
+    assert checkpoints[0] == checkpoints[1] == checkpoints[2]
+    np.testing.assert_allclose(np.array(runs["numpy", 2].history),
+                               np.array(runs["numba", 1].history), rtol=0, atol=AGREE_M)
+
+
+@needs_numba
+def test_a_resumed_run_on_numba_equals_an_uninterrupted_one(tmp_path):
+    from creeper_addon import evolve as ev
+    from creeper_addon.model import parse_model
+    worm = parse_model(WORM, "worm.txt")[0]
+    whole = ev.evolve(ev.Evolution.start(worm, small(generations=4, backend="numba")),
+                      workers=1).checkpoint()
+    ev.evolve(ev.Evolution.start(worm, small(generations=2, backend="numba")), str(tmp_path),
+              workers=1)
+    resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
+    assert resumed.settings.backend == "numba"
+    resumed.settings.generations = 4
+    ev.evolve(resumed, str(tmp_path), workers=2)
+    assert resumed.checkpoint() == whole
+
+
+def evolve_cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "creeper_addon", "evolve", *map(str, args)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+
+
+@needs_numba
+def test_the_checkpoint_records_the_backend_and_a_resume_on_the_other_one_warns(tmp_path):
+    worm_file = tmp_path / "worm.txt"
+    worm_file.write_text(WORM)
+    out = tmp_path / "run"
+    common = [worm_file, "--out", out, "--population", 6, "--seconds", 1.0, "--hidden", 3]
+    made = evolve_cli(*common, "--generations", 1)     # auto: numba, which runs here
+    assert made.returncode == 0, made.stderr
+    checkpoint = json.loads((out / "checkpoint.json").read_text())
+    assert checkpoint["settings"]["backend"] == "numba"
+    same = evolve_cli(*common, "--generations", 2, "--resume")
+    assert same.returncode == 0 and "warning" not in same.stderr
+    other = evolve_cli(*common, "--generations", 3, "--resume", "--backend", "numpy")
+    assert other.returncode == 0, other.stderr
+    assert "evolved on the numba backend and goes on on numpy" in other.stderr
+    assert json.loads((out / "checkpoint.json").read_text())["settings"]["backend"] == "numpy"
+
+
+@needs_numba
+def test_a_run_evolved_on_numba_goes_on_with_numpy_where_numba_is_absent(tmp_path):
+    worm_file = tmp_path / "worm.txt"
+    worm_file.write_text(WORM)
+    out = tmp_path / "run"
+    common = [worm_file, "--out", out, "--population", 6, "--seconds", 1.0, "--hidden", 3]
+    assert evolve_cli(*common, "--generations", 1, "--backend", "numba").returncode == 0
+    hidden = tmp_path / "hide"
+    hidden.mkdir()
+    (hidden / "sitecustomize.py").write_text(_WITHOUT_NUMBA)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(hidden), ROOT])}
+    refused = evolve_cli(*common, "--generations", 2, "--resume", "--backend", "numba", env=env)
+    assert refused.returncode == 2 and "numba is not installed" in refused.stderr
+    went_on = evolve_cli(*common, "--generations", 2, "--resume", env=env)
+    assert went_on.returncode == 0, went_on.stderr
+    assert "numba cannot run here (numba is not installed)" in went_on.stderr
+    assert "goes on on numpy" in went_on.stderr
+    assert json.loads((out / "checkpoint.json").read_text())["generation"] == 2
+
+
+def test_simulate_refuses_an_unknown_backend_and_runs_on_numpy():
+    model = os.path.join(ROOT, "models", "biped.txt")
+    run = [sys.executable, "-m", "creeper_addon", "simulate", model, "--seconds", "1"]
+    bad = subprocess.run([*run, "--backend", "gpu"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "invalid choice: 'gpu'" in bad.stderr
+    good = subprocess.run([*run, "--backend", "numpy"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert good.returncode == 0 and "31 frames" in good.stdout

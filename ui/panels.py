@@ -123,7 +123,7 @@ class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
 
 class CREEPER_PT_evolve_physics(_SettingsPanel, bpy.types.Panel):
     bl_label = "Physics"
-    settings = ("gravity", "drag", "self_collision")
+    settings = ("gravity", "drag", "self_collision", "backend")
 
 
 class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
