@@ -106,8 +106,10 @@ def new_run_dir(obj) -> str:
 
 
 def numba_cache_dir() -> str:
-    """Where the engine's numba backend keeps its compiled code: the extension's user folder
-    (Blender's user data folder for a plain add-on)."""
+    """Where the engine's numba backend keeps its compiled code: NUMBA_CACHE_DIR if set, else
+    the extension's user folder (Blender's user data folder for a plain add-on)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
     try:
         return bpy.utils.extension_path_user(ADDON_PACKAGE, path="numba", create=True)
     except ValueError:

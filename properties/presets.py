@@ -41,16 +41,17 @@ def settings_flags(settings, resume=False) -> list[str]:
         else:
             # A float property holds 32 bits: pass the shortest decimal it reads back as, the
             # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).
-            out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
+            out += [flag, str(np.float32(value)) if isinstance(value, float) else
+                    value if isinstance(value, str) else repr(value)]
     return out
 
 
 def apply_preset(settings, key: str) -> None:
-    """Set every setting from preset `key` (its values, else the defaults), but the seed and
-    workers."""
+    """Set every setting from preset `key` (its values, else the defaults), but the seed, the
+    workers and the backend."""
     values = PRESETS[key][2]
     for name in SETTINGS_FLAGS:
-        if name in ("seed", "workers"):
+        if name in ("seed", "workers", "backend"):
             continue
         default = settings.bl_rna.properties[name].default
         setattr(settings, name, values.get(name, default))

@@ -56,8 +56,12 @@ def test_settings_become_the_engines_flags(walker, ext):
     assert flags[flags.index("--population") + 1] == "12"
     assert flags[flags.index("--slope") + 1] == "3.5"
     assert flags[flags.index("--workers") + 1] == "2"
-    # A resumed run keeps what its checkpoint says, except how long and on how many cores.
-    assert flags_of(s, resume=True) == ["--generations", str(s.generations), "--workers", "2"]
+    assert flags[flags.index("--backend") + 1] == "auto"
+    # A resumed run keeps what its checkpoint says, except how long, on how many cores and on
+    # which backend.
+    s.backend = 'numpy'
+    assert flags_of(s, resume=True) == ["--generations", str(s.generations), "--backend", "numpy",
+                                        "--workers", "2"]
 
 
 def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
