@@ -174,34 +174,22 @@ except backend.BackendError as e:
 
 # --- evolution on each backend ------------------------------------------------------------------
 
-WORM = """name worm
-point 0 0
-point 0.3 0.15
-point 0.6 0
-point 0.3 0.4
-line 0 1
-line 1 2
-line 1 3
-muscle 0 3
-muscle 2 3
-line 0 2 0.3
-"""
+CRAWLER = os.path.join(ROOT, "models", "crawler.txt")
 
 
 def small(**kw):
     from creeper_addon.settings import EvolveSettings
     return EvolveSettings(**{"population": 7, "generations": 3, "seconds": 1.0, "seed": 5,
-                             "hidden": 4, **kw})
+                             "hidden": 3, **kw})
 
 
 @needs_numba
 def test_an_evolution_on_numba_is_the_same_for_any_worker_count_and_equals_numpys():
     from creeper_addon import evolve as ev
-    from creeper_addon.model import parse_model
-    worm = parse_model(WORM, "worm.txt")[0]
+    crawler = read_model(CRAWLER)[0]
     runs = {}
     for name, workers in (("numba", 1), ("numba", 2), ("numba", 3), ("numpy", 2)):
-        run = ev.evolve(ev.Evolution.start(worm, small(backend=name)), workers=workers)
+        run = ev.evolve(ev.Evolution.start(crawler, small(backend=name)), workers=workers)
         runs[name, workers] = run
     checkpoints = [r.checkpoint() for k, r in runs.items() if k[0] == "numba"]
     assert checkpoints[0] == checkpoints[1] == checkpoints[2]
@@ -212,17 +200,22 @@ def test_an_evolution_on_numba_is_the_same_for_any_worker_count_and_equals_numpy
 @needs_numba
 def test_a_resumed_run_on_numba_equals_an_uninterrupted_one(tmp_path):
     from creeper_addon import evolve as ev
-    from creeper_addon.model import parse_model
-    worm = parse_model(WORM, "worm.txt")[0]
-    whole = ev.evolve(ev.Evolution.start(worm, small(generations=4, backend="numba")),
+    crawler = read_model(CRAWLER)[0]
+    whole = ev.evolve(ev.Evolution.start(crawler, small(generations=4, backend="numba")),
                       workers=1).checkpoint()
-    ev.evolve(ev.Evolution.start(worm, small(generations=2, backend="numba")), str(tmp_path),
+    ev.evolve(ev.Evolution.start(crawler, small(generations=2, backend="numba")), str(tmp_path),
               workers=1)
-    resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", worm)
+    resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", crawler)
     assert resumed.settings.backend == "numba"
     resumed.settings.generations = 4
     ev.evolve(resumed, str(tmp_path), workers=2)
     assert resumed.checkpoint() == whole
+
+
+def small_run(tmp_path):
+    """The run folder and the options of a small evolve of the crawler."""
+    out = tmp_path / "run"
+    return out, [CRAWLER, "--out", out, "--population", 6, "--seconds", 1.0, "--hidden", 3]
 
 
 def evolve_cli(*args, env=None):
@@ -232,10 +225,7 @@ def evolve_cli(*args, env=None):
 
 @needs_numba
 def test_the_checkpoint_records_the_backend_and_a_resume_on_the_other_one_warns(tmp_path):
-    worm_file = tmp_path / "worm.txt"
-    worm_file.write_text(WORM)
-    out = tmp_path / "run"
-    common = [worm_file, "--out", out, "--population", 6, "--seconds", 1.0, "--hidden", 3]
+    out, common = small_run(tmp_path)
     made = evolve_cli(*common, "--generations", 1)     # auto: numba, which runs here
     assert made.returncode == 0, made.stderr
     checkpoint = json.loads((out / "checkpoint.json").read_text())
@@ -250,10 +240,7 @@ def test_the_checkpoint_records_the_backend_and_a_resume_on_the_other_one_warns(
 
 @needs_numba
 def test_a_run_evolved_on_numba_goes_on_with_numpy_where_numba_is_absent(tmp_path):
-    worm_file = tmp_path / "worm.txt"
-    worm_file.write_text(WORM)
-    out = tmp_path / "run"
-    common = [worm_file, "--out", out, "--population", 6, "--seconds", 1.0, "--hidden", 3]
+    out, common = small_run(tmp_path)
     assert evolve_cli(*common, "--generations", 1, "--backend", "numba").returncode == 0
     hidden = tmp_path / "hide"
     hidden.mkdir()
