@@ -6,9 +6,12 @@ backends start from the same numbers; then one compiled call runs every individu
 other, through all its steps: the fall watch and the controller (eqs. 6-13) at each control step,
 the physics step (kernel_numba_step) at every step, and the recording of frames when asked.
 
-Same equations in the same order as the numpy backend, so the two agree to rounding: numpy's tanh
-(its own SIMD code on most x86 machines) and libm's differ in the last bit for some inputs, and that
-difference is what remains. Importing this module imports numba; see backend for when that happens.
+Same equations in the same order as the numpy backend, and the same functions: eq. 12's tanh is
+numpy's own loop (kernel_numba_math.numpy_tanh_loop; numpy's SIMD tanh and the C library's differ
+in the last bit for one input in five), exp, cos and atan2 are the C library's, as numpy's are on
+the machines measured. So the backends agree bit for bit there (tests/test_backend.py), and to
+rounding where numpy's tanh loop cannot be reached (EXACT_TANH False) or numpy has its own exp or
+cos (AVX-512 machines). Importing this module imports numba; see backend for when that happens.
 """
 
 from __future__ import annotations
