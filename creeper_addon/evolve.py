@@ -248,7 +248,8 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
         stop.check()
     # After the first write: a reader told of the start finds the run's settings in its folder.
     report({"event": "start", "generation": run.generation, "generations": s.generations,
-            "population": s.population, "out": out, "model": run.model.name})
+            "population": s.population, "out": out, "model": run.model.name,
+            "backend": s.backend})
     started, first = time.monotonic(), run.generation
     with Evaluator(run.model, s, workers if workers is not None else s.workers) as evaluator:
         while not run.finished():

@@ -187,6 +187,7 @@ def _apply(run: LiveRun, event: dict) -> None:
         # A resumed run starts where its checkpoint is, which may be ahead of the saved file.
         if kind == "start":
             settings.status = 'RUNNING'
+            settings.ran_on = str(event.get("backend", ""))
         run.generation = settings.generation = int(event.get("generation", run.generation))
         run.generations = settings.generations_total = int(event.get("generations",
                                                                      run.generations))

@@ -114,6 +114,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
 
     status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")
+    ran_on: _run_state(StringProperty, "Backend Used", "What simulated the last run (numpy or "
+                       "numba), as its start event said")
     run_dir: _run_state(StringProperty, "Run Folder", "Where the run's checkpoint, history and "
                         "best genome are kept; Resume continues from here", subtype='DIR_PATH')
     best_genome: _run_state(StringProperty, "Best Genome", "The best genome so far (genome JSON)")

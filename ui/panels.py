@@ -85,6 +85,8 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
                   icon='ERROR' if settings.status == 'ERROR' else 'TIME')
         if settings.generation:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
+        if settings.ran_on:
+            col.label(text=f"Simulated with {settings.ran_on}")
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)

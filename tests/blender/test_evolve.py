@@ -54,6 +54,9 @@ def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_modu
     s = obj.creeper
     assert s.status == 'DONE' and s.generation == 2 and s.generations_total == 2
     assert s.message.startswith("Done: 2 generations")
+    # The panel shows what simulated the run: the backend its checkpoint records.
+    recorded = json.loads(open(os.path.join(s.run_dir, "checkpoint.json")).read())
+    assert s.ran_on == recorded["settings"]["backend"] and s.ran_on in ("numpy", "numba")
 
     run_dir = s.run_dir
     assert os.path.dirname(run_dir) == evolve_module.runs_root()
