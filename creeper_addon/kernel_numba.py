@@ -185,7 +185,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     standing = True
     touch_before = np.empty(n_points, dtype=np.bool_)
     widest = max(hidden.size, n_muscles)
-    tanh = (np.empty(widest), np.empty(widest, dtype=np.int64), net[6], np.empty(5, dtype=np.int64))
+    tanh = (np.empty(widest), np.empty(widest, dtype=np.int64), net[6],
+            np.empty(5, dtype=np.int64), np.empty(widest))
     if fps > 0:
         for p in range(n_points):
             frames[0, n, p, 0], frames[0, n, p, 1] = motion[0, n, p], motion[1, n, p]
@@ -249,12 +250,18 @@ def _neurons(weights, kind, constants, n, x, time_s, out, tanh):
     """controller._Layer for individual n: the normalised weighted sum (in input order), the
     transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6). The tanh of
     eq. 12 is numpy's own (see kernel_numba_math.numpy_tanh_loop), on all such neurons at once."""
-    values, which, loop, frame = tanh
+    values, which, loop, frame, sums = tanh
+    n_neurons, n_in = weights.shape[1], weights.shape[2]
+    # Every neuron's sum in input order, as numpy adds them; the neurons side by side, so that
+    # their chains of additions overlap instead of waiting each for its last.
+    for k in range(n_neurons):
+        sums[k] = weights[n, k, 0] * x[0]
+    for j in range(1, n_in):
+        for k in range(n_neurons):
+            sums[k] += weights[n, k, j] * x[j]
     count = 0
-    for k in range(weights.shape[1]):
-        u = weights[n, k, 0] * x[0]
-        for j in range(1, weights.shape[2]):
-            u += weights[n, k, j] * x[j]
+    for k in range(n_neurons):
+        u = sums[k]
         eq = kind[n, k]
         c0, c1, c2 = constants[n, k, 0], constants[n, k, 1], constants[n, k, 2]
         if eq == 0:
