@@ -89,7 +89,7 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Backend", default=_DEFAULT.backend,
         items=[('auto', "Auto", "Compiled (numba) where it runs, else numpy"),
                ('numpy', "numpy", "The reference physics in numpy, always there"),
-               ('numba', "numba (compiled)", "The same physics compiled with numba, about six "
+               ('numba', "numba (compiled)", "The same physics compiled with numba, four to six "
                                              "times faster; needs numba installed")],
         description="What simulates the evolution; the backends give the same gaits")
     mutation: FloatProperty(
