@@ -259,8 +259,11 @@ def test_simulate_stopped_by_sigterm_exits_130_and_writes_nothing(tmp_path, stop
     import signal
     import time
     out = tmp_path / "t.json"
+    # numpy's: the compiled backend simulates the 3000 s before the signal comes (and a stop
+    # reaches a compiled rollout only once it returns).
     child = subprocess.Popen([sys.executable, "-m", "creeper_addon", "simulate", BIPED,
-                              "--seconds", "3000", "--fps", "1", "--out", str(out)], cwd=ROOT,
+                              "--seconds", "3000", "--fps", "1", "--out", str(out),
+                              "--backend", "numpy"], cwd=ROOT,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)                # well past start-up, inside the simulation
     child.send_signal(getattr(signal, stop))
