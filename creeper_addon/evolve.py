@@ -34,7 +34,7 @@ from .terrain import Terrain, check_under, random_terrain
 
 CHECKPOINT_FORMAT = "creeper-checkpoint"
 HISTORY_FORMAT = "creeper-history"
-VERSION = 2
+VERSION = 3
 """Of checkpoint and history files; version 1 holds genomes of genome version 1 (see genome.py)."""
 
 def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
