@@ -74,11 +74,11 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
 
 
 def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
-    # physics.step's share of a line whose two ends are free, the same division, made once.
-    w = body.inv_mass[body.line_i] + body.inv_mass[body.line_j]
-    share_free = (w > 0) / np.maximum(w, 1e-300)
+    # physics.line_share of a line as if both its ends were free, the same division, made once.
+    w = plan.line_inv_mass
+    share_all = (w > 0) / np.maximum(w, 1e-300)
     return (body.line_i.astype(np.int64), body.line_j.astype(np.int64), body.movable.copy(),
-            body.inv_mass.astype(np.float64), share_free, plan.gravity_impulse[1].copy(),
+            body.inv_mass.astype(np.float64), share_all, plan.gravity_impulse[1].copy(),
             plan.gain.copy(),
             plan.error_high.copy(), plan.brake_gain.astype(np.float64),
             float(plan.velocity_kept), float(plan.dt), float(plan.half_dt),

@@ -15,28 +15,30 @@ from __future__ import annotations
 import math
 
 from . import kernel_numba_selfcontact as selfcontact
+from . import physics
 from .kernel_numba_math import inline, maximum, minimum, uncounted
 
 _NONZERO = 1e-300
 _EPS = 1e-9
 _TINY = 1e-30
 _INF = math.inf
+ON_SURFACE = physics.ON_SURFACE
 
 
 @inline
-def line_share(share_free, both_free, w):
-    """physics.step's share of eq. 3's correction per unit inverse mass, 1 / Σ w over the ends
-    that may move (`w`); a line with both ends held or fixed moves nothing and pushes on nothing.
-    `share_free`, the share with both ends free, is the same division made once."""
-    if both_free:
-        return share_free
-    return 1.0 / w if w > 0.0 else 0.0
+def line_share(share_all, both_free, w_free):
+    """physics.line_share: 1 / Σ w over the ends that may move (`w_free`); a line with no end
+    that may move pulls as if both were free (`share_all`, that division made once)."""
+    if both_free or not w_free > 0.0:
+        return share_all
+    return 1.0 / maximum(w_free, _NONZERO)
 
 
 @inline
 def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
-    """§3.3 contact release (physics.step): a held point lets go once the impulse on it (lines,
-    gravity and body contacts) pulls it off the ground, along the ground's normal."""
+    """§3.3 contact release (physics.ground_contacts_kept): a held point stays held while the
+    net impulse on it (gravity, every line, held ones too, and body contacts) does not pull it
+    off the ground, along the ground's normal."""
     return held and impulse_x * normal_x + impulse_y * normal_y <= 0.0
 
 
@@ -44,7 +46,7 @@ def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
 def step(n, motion, target, contact, normal, contact_line, contact_u, phys, ground, self_pairs,
          scratch):
     """Advance individual n by one time step in place: eqs. 1-3, then collisions and contacts."""
-    (line_i, line_j, movable, body_inv_mass, share_free, gravity_y, gain, error_high, brake_gain,
+    (line_i, line_j, movable, body_inv_mass, share_all, gravity_y, gain, error_high, brake_gain,
      velocity_kept, dt, half_dt, turn_limit2, self_collision) = phys
     old, impulse, inv_mass, free, f, released_from, contact_scratch = scratch
     n_points, n_lines = movable.size, line_i.size
@@ -65,7 +67,7 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
         length = math.sqrt(length2)
         ux, uy = dx / (length + _NONZERO), dy / (length + _NONZERO)
         rate = dvx * ux + dvy * uy
-        share = line_share(share_free[k], free[i] and free[j], inv_mass[i] + inv_mass[j])
+        share = line_share(share_all[k], free[i] and free[j], inv_mass[i] + inv_mass[j])
         error = minimum(maximum(target[n, k] - length, -error_high[k]), error_high[k])
         force = gain[k] * (error - rate * dt) * share
         fx, fy = force * ux, force * uy
@@ -134,9 +136,13 @@ def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground):
             # t = a / cross and u = b / cross. Where a or b is beyond ±2 cross, so is the
             # quotient beyond ±1 however it rounds: no hit, without the two divisions.
             a, b = ex * wy - ey * wx, dx * wy - dy * wx
-            if a > 2.0 * cross or a < -cross or b > 2.0 * cross or b < -cross:
+            # A start within ON_SURFACE below the segment's line is on it: t < -ε becomes 0.
+            on_surface = segments[8, seg] * wx + segments[9, seg] * wy >= -ON_SURFACE
+            if a > 2.0 * cross or (a < -cross and not on_surface) or b > 2.0 * cross or b < -cross:
                 continue
             t, u = a / cross, b / cross
+            if t < -_EPS and on_surface:
+                t = 0.0
             if t >= -_EPS and u >= -_EPS and t <= 1.0 and u <= 1.0 + _EPS and t < best_t:
                 best_t, best_u, best_seg = t, u, seg
     if best_seg >= 0:
