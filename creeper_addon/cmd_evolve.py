@@ -12,7 +12,7 @@ import signal
 import sys
 import threading
 
-from . import dask_eval, runlock
+from . import backend, dask_eval, runlock
 from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_STOPPED, format_clock,
                          print_error_event)
 from .evaluation import WorkerError
@@ -96,6 +96,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: every core); never changes the result")
+    backend.add_argument(parser, default=None)
     for flag, _, dest, kind, text in _GROUP_OPTIONS:
         if kind is bool:
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
@@ -120,8 +121,9 @@ def _given(args) -> tuple[dict, dict]:
     ("terrain", "physics") the fields of that group."""
     given = {dest: getattr(args, dest) for _, dest, _, _ in _OPTIONS
              if getattr(args, dest, None) is not None}
-    if getattr(args, "workers", None) is not None:
-        given["workers"] = args.workers
+    for name in ("workers", "backend"):
+        if getattr(args, name, None) is not None:
+            given[name] = getattr(args, name)
     groups = {}
     for _, group, dest, _, _ in _GROUP_OPTIONS:
         if getattr(args, dest, None) is not None:
@@ -210,6 +212,27 @@ def behind_message(done: int, asked: int) -> str:
 
 def _percent(share) -> str:
     return "-" if share is None else f"{100 * share:.0f}%"
+
+
+def _backend_for(choice: str, made_on: str | None, given: str | None, path: str) -> str:
+    """The backend a run goes on with, which its checkpoint records. A resume goes on with the
+    backend its checkpoint names unless --backend says otherwise; on another backend than the
+    one it was evolved on it goes on, with a warning: the backends agree bit for bit where the
+    compiled controller reaches numpy's tanh (kernel_numba.EXACT_TANH), to rounding elsewhere,
+    so the continuation may differ from an uninterrupted run in the last bits. A run evolved on
+    numba, resumed where numba cannot run, goes on with numpy, with the same warning."""
+    try:
+        name = backend.resolve(choice)
+    except backend.BackendError as e:
+        if given is not None or made_on is None:
+            raise SettingsError(str(e)) from None
+        name = "numpy"
+        print(f"warning: numba cannot run here ({backend.why_not_numba()})", file=sys.stderr)
+    if made_on in ("numpy", "numba") and name != made_on:
+        print(f"warning: {path} was evolved on the {made_on} backend and goes on on {name}: "
+              "the backends agree to rounding, so the continuation may differ in the last bits "
+              "from a run that never changed backend", file=sys.stderr)
+    return name
 
 
 class _Output:
@@ -318,6 +341,7 @@ def run(args) -> int:
         if not args.resume:
             _refuse_a_run_there(out, path, args)
             run = Evolution.start(model, _settings_from_args(args))
+            run.settings.backend = _backend_for(run.settings.backend, None, args.backend, path)
             check_ground(model, run.settings)
         if os.path.exists(out) and not os.path.isdir(out):
             raise SettingsError(f"--out {out} is a file, not a folder")
@@ -327,7 +351,10 @@ def run(args) -> int:
             if args.resume:
                 held.enter_context(_lock(out))  # before the checkpoint: a writer may advance it
                 run = load_checkpoint(path, model)
+                made_on = run.settings.backend
                 _resume_settings(run, args, path)
+                run.settings.backend = _backend_for(run.settings.backend, made_on, args.backend,
+                                                    path)
                 check_ground(model, run.settings)
             # Reached before a new run's folder is made: a cluster that cannot be had changes
             # nothing.

@@ -17,9 +17,10 @@ import time
 
 import numpy as np
 
+from . import backend
 from .controller import network_for
 from .settings import EvolveSettings
-from .simulate import rollout, trial_measures, trial_score
+from .simulate import trial_measures, trial_score
 from .style import styled_fitness
 from .terrain import random_terrain
 
@@ -47,8 +48,9 @@ class _Task:
         s = self.settings
         terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
                     for k in range(len(genes))]
-        result = rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
-                         s.seconds, s.physics, s.control, fall_angle=s.fall_angle)
+        result = backend.rollout(self.model, network_for(self.model, genes, s.hidden), terrains,
+                                 s.seconds, s.physics, s.control, fall_angle=s.fall_angle,
+                                 backend=s.backend)
         return (*trial_score(self.model, result, s.seconds),
                 trial_measures(self.model, result, s.seconds))
 

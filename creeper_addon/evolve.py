@@ -297,7 +297,7 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
         # folder, and the evaluation can begin.
         report({"event": "start", "generation": run.generation, "generations": s.generations,
                 "population": s.population, "out": out, "model": run.model.name,
-                "evaluation": evaluator.where})
+                "evaluation": evaluator.where, "backend": s.backend})
         try:
             _generations(run, evaluator, files, report, stop)
         finally:

@@ -303,7 +303,7 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                         control: ControlParams = ControlParams(),
                         fall_angle: float | None = None,
                         energy_weight: float | None = None,
-                        style: StyleParams = StyleParams()) -> dict:
+                        style: StyleParams = StyleParams(), run=rollout) -> dict:
     """The paper's simulation mode for one individual, as a TRAJ.json dict (docs/formats.md,
     TRAJ.json).
 
@@ -311,9 +311,10 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
     the whole trial; "fitness" is what evolution would score it with this fall angle and energy
     weight and style terms (see trial_score: after a fall neither counts), None without a
     weight; "fell" says whether the fall rule saw a fall, None without one, and "fell_at" when
-    (seconds), None if it did not."""
-    result = rollout(model, controller, [terrain], seconds, physics, control, record_fps=fps,
-                     fall_angle=fall_angle)
+    (seconds), None if it did not. `run` is the rollout that simulates (numpy's;
+    backend.rollout with a backend chosen for another)."""
+    result = run(model, controller, [terrain], seconds, physics, control, record_fps=fps,
+                 fall_angle=fall_angle)
     score = None
     if energy_weight is not None:
         score = float(styled_fitness(*trial_score(model, result, seconds),

@@ -158,6 +158,18 @@ def new_run_dir(obj) -> str:
     return path
 
 
+def numba_cache_dir() -> str:
+    """Where the engine's numba backend keeps its compiled code: NUMBA_CACHE_DIR if set, else
+    the extension's user folder (Blender's user data folder for a plain add-on)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    try:
+        return bpy.utils.extension_path_user(ADDON_PACKAGE, path="numba", create=True)
+    except ValueError:
+        return bpy.utils.user_resource('DATAFILES', path=os.path.join("creeper", "numba"),
+                                       create=True)
+
+
 def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False,
                 evaluation: Evaluation | None = None) -> list[str]:
     """The engine command line for a run of `settings` (an Object.creeper)."""
@@ -179,7 +191,8 @@ def start_run(obj, model, run_dir: str, resume: bool = False,
     if not resume:
         engine_model.write_model(model, model_path)
     process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume, evaluation),
-                            ENGINE_PARENT, evaluation.python)
+                            ENGINE_PARENT, evaluation.python,
+                            {"NUMBA_CACHE_DIR": numba_cache_dir()})
     settings.run_dir = run_dir
     settings.loaded_from = ""
     settings.status = 'RUNNING'
@@ -237,6 +250,7 @@ def _apply(run: LiveRun, event: dict) -> None:
         if kind == "start":
             settings.status = 'RUNNING'
             run.evaluation = str(event.get("evaluation", ""))
+            settings.ran_on = str(event.get("backend", ""))
         run.generation = settings.generation = int(event.get("generation", run.generation))
         run.generations = settings.generations_total = int(event.get("generations",
                                                                      run.generations))

@@ -96,6 +96,13 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Self-Collision", default=_PHYSICS.self_collision,
         description="Also collide the creature's points with its own lines (slower); off, the "
                     "body's lines pass through each other as in the paper")
+    backend: EnumProperty(
+        name="Backend", default=_DEFAULT.backend,
+        items=[('auto', "Auto", "Compiled (numba) where it runs, else numpy"),
+               ('numpy', "numpy", "The reference physics in numpy, always there"),
+               ('numba', "numba (compiled)", "The same physics compiled with numba, four to six "
+                                             "times faster; needs numba installed")],
+        description="What simulates the evolution; the backends give the same gaits")
     mutation: FloatProperty(
         name="Mutation", default=_DEFAULT.mu_mut, min=0.0, max=1.0, precision=3, subtype='FACTOR',
         description="mu_mut of eq. 19: chance per weight that one of its 16 bits flips")
@@ -146,6 +153,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
 
     status: _run_state(EnumProperty, "Status", items=STATUS_ITEMS, default='NONE')
     message: _run_state(StringProperty, "Message", "What the last run reported when it ended")
+    ran_on: _run_state(StringProperty, "Backend Used", "What simulated the last run (numpy or "
+                       "numba), as its start event said")
     run_dir: _run_state(StringProperty, "Run Folder", "Where the run's checkpoint, history and "
                         "best genome are kept; Resume continues from here", subtype='DIR_PATH')
     loaded_from: _run_state(StringProperty, "Loaded From", "The run folder or genome file the "

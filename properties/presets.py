@@ -14,6 +14,7 @@ SETTINGS_FLAGS = {
     "bump_height": "--bump-height",
     "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
+    "backend": "--backend",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "hidden": "--hidden", "seed": "--seed", "workers": "--workers",
     "target_speed": "--target-speed", "speed_unit": "--speed-unit",
@@ -81,7 +82,8 @@ def settings_flags(settings, resume=False) -> list[str]:
         else:
             # A float property holds 32 bits: pass the shortest decimal it reads back as, the
             # number shown and typed (0.1), not the float32's exact value (0.10000000149011612).
-            out += [flag, str(np.float32(value)) if isinstance(value, float) else repr(value)]
+            out += [flag, str(np.float32(value)) if isinstance(value, float) else
+                    value if isinstance(value, str) else repr(value)]
     return out
 
 
@@ -103,11 +105,11 @@ def apply_settings(panel, settings: EvolveSettings) -> list[str]:
 
 
 def apply_preset(settings, key: str) -> None:
-    """Set every setting from preset `key` (its values, else the defaults), but the seed and
-    workers."""
+    """Set every setting from preset `key` (its values, else the defaults), but the seed, the
+    workers and the backend."""
     values = PRESETS[key][2]
     for name in SETTINGS_FLAGS:
-        if name in ("seed", "workers"):
+        if name in ("seed", "workers", "backend"):
             continue
         default = settings.bl_rna.properties[name].default
         setattr(settings, name, values.get(name, default))

@@ -110,6 +110,8 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
         if settings.diagnosis:
             for k, line in enumerate(_wrap(settings.diagnosis, 48)):
                 col.label(text=line, icon='ERROR' if k == 0 else 'BLANK1')
+        if settings.ran_on:
+            col.label(text=f"Simulated with {settings.ran_on}")
         if settings.message and run is None:
             for line in _wrap(settings.message, 48):
                 col.label(text=line)
@@ -151,7 +153,7 @@ class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
 
 class CREEPER_PT_evolve_physics(_SettingsPanel, bpy.types.Panel):
     bl_label = "Physics"
-    settings = ("gravity", "drag", "self_collision")
+    settings = ("gravity", "drag", "self_collision", "backend")
 
 
 class CREEPER_PT_evolve_style(_SettingsPanel, bpy.types.Panel):
