@@ -191,7 +191,7 @@ def test_an_evolution_on_numba_is_the_same_for_any_worker_count_and_equals_numpy
     for name, workers in (("numba", 1), ("numba", 2), ("numba", 3), ("numpy", 2)):
         run = ev.evolve(ev.Evolution.start(crawler, small(backend=name)), workers=workers)
         runs[name, workers] = run
-    checkpoints = [r.checkpoint() for k, r in runs.items() if k[0] == "numba"]
+    checkpoints = [whole_state(r) for k, r in runs.items() if k[0] == "numba"]
     assert checkpoints[0] == checkpoints[1] == checkpoints[2]
     np.testing.assert_allclose(np.array(runs["numpy", 2].history),
                                np.array(runs["numba", 1].history), rtol=0, atol=AGREE_M)
@@ -202,14 +202,19 @@ def test_a_resumed_run_on_numba_equals_an_uninterrupted_one(tmp_path):
     from creeper_addon import evolve as ev
     crawler = read_model(CRAWLER)[0]
     whole = ev.evolve(ev.Evolution.start(crawler, small(generations=4, backend="numba")),
-                      workers=1).checkpoint()
+                      workers=1)
     ev.evolve(ev.Evolution.start(crawler, small(generations=2, backend="numba")), str(tmp_path),
               workers=1)
     resumed = ev.load_checkpoint(tmp_path / "checkpoint.json", crawler)
     assert resumed.settings.backend == "numba"
     resumed.settings.generations = 4
     ev.evolve(resumed, str(tmp_path), workers=2)
-    assert resumed.checkpoint() == whole
+    assert whole_state(resumed) == whole_state(whole)
+
+
+def whole_state(run) -> dict:
+    """Everything a run is between generations: its checkpoint and its whole history."""
+    return {**run.checkpoint({}), "fitness": [h.tolist() for h in run.history]}
 
 
 def small_run(tmp_path):
