@@ -31,6 +31,8 @@ import time
 
 import numpy as np
 
+from creeper_addon.bundled import bundled_model_paths
+
 REPO = os.path.dirname(os.path.abspath(__file__))
 ADDON = "creeper"
 SHADOW_DIRECTION = (0.3, 0.8, 0.5)
@@ -60,7 +62,7 @@ def parse_args(argv=None):
                         metavar=("WIDTH", "HEIGHT"), help="render size (default: 960 540)")
     parser.add_argument("--no-video", action="store_true", help="PNG frames only")
     args = parser.parse_args(argv)
-    models = sorted(n[:-4] for n in os.listdir(os.path.join(REPO, "models")) if n.endswith(".txt"))
+    models = [os.path.basename(p)[:-4] for p in bundled_model_paths()]
     if args.creature not in models:
         parser.error(f"unknown creature {args.creature!r}; bundled: {', '.join(models)}")
     for name in ("generations", "population", "fps"):

@@ -7,14 +7,16 @@ them) and the strip goes out the same way, for png.encode_png.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .stride import find_period
 
 MIN_STRIDE_SECONDS = 0.25
 """seconds: no stride is taken to be shorter (a pose matches itself at small lags)."""
 NO_STRIDE_SECONDS = 1.0
 """seconds: the span of a filmstrip of a walk in which no stride repeats."""
-NEAR_DEEPEST = 0.2
-"""How close to the deepest match of the pose a stride's must be (see stride_period)."""
 TILES = 6
 """frames in a filmstrip: the first and the last one stride apart, so they show the same pose
 on ground moved on by one stride length."""
@@ -30,22 +32,16 @@ def stride_period(points, fps: float) -> int | None:
     """Frames in one stride of the walk `points` (F, P, 2), positions of every point on every
     frame, or None if no stride repeats within half the walk. The pose is the points about their
     centre (travel does not count); its mean squared change over a lag dips wherever the pose
-    comes back. The stride is the first dip, from MIN_STRIDE_SECONDS on, about as deep as the
-    deepest (within NEAR_DEEPEST of the way from it to the median): the first, as every multiple
-    of the stride dips too."""
+    comes back, and the stride is the first deep dip from MIN_STRIDE_SECONDS on, as the walk
+    cycle finds it (stride.find_period)."""
     points = np.asarray(points, dtype=np.float64)
     pose = points - points.mean(axis=1, keepdims=True)
     lags = np.arange(1, len(pose) // 2 + 1)
     if len(lags) < 3:
         return None
-    distance = np.array([np.mean((pose[lag:] - pose[:-lag]) ** 2) for lag in lags])
-    dips = 1 + np.flatnonzero((distance[1:-1] < distance[:-2]) & (distance[1:-1] <= distance[2:]))
-    dips = dips[lags[dips] >= MIN_STRIDE_SECONDS * fps]
-    if not len(dips):
-        return None
-    deepest = distance[dips].min()
-    deep = dips[distance[dips] <= deepest + NEAR_DEEPEST * (np.median(distance) - deepest)]
-    return int(lags[deep[0]])
+    distance = np.array([0.0] + [np.mean((pose[lag:] - pose[:-lag]) ** 2) for lag in lags])
+    period = find_period(distance, int(math.ceil(MIN_STRIDE_SECONDS * fps)))
+    return None if period is None else int(round(period))
 
 
 def strip_frames(n_frames: int, period: int | None, fps: float) -> np.ndarray:
