@@ -1,5 +1,6 @@
-"""The engine as a package: `pip install .` from a checkout gives a `creeper` command that works
-as `python -m creeper_addon` does, with the version the Blender extension has."""
+"""The engine as a package: `pip install .` from a checkout, or from the built extension's folder,
+gives a `creeper` command that works as `python -m creeper_addon` does, with the version the
+Blender extension has."""
 
 import os
 import shutil
@@ -8,10 +9,15 @@ import sys
 import sysconfig
 import tomllib
 import venv
+import zipfile
+
+import pytest
 
 import creeper_addon
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import build_extension  # noqa: E402
 
 
 def test_the_package_and_the_extension_have_one_version():
@@ -46,12 +52,22 @@ def _fresh_venv(tmp_path) -> str:
     return python
 
 
-def test_pip_install_gives_a_creeper_command_that_validates_a_model(tmp_path):
+def _extension_folder(tmp_path) -> str:
+    """The built extension's files, as Blender unpacks its .zip into the extensions folder."""
+    folder = tmp_path / "extension"
+    with zipfile.ZipFile(build_extension.build(str(tmp_path / "dist"))) as zipped:
+        zipped.extractall(folder)
+    return str(folder)
+
+
+@pytest.mark.parametrize("source", [_checkout_copy, _extension_folder],
+                         ids=["checkout", "extension"])
+def test_pip_install_gives_a_creeper_command_that_validates_a_model(tmp_path, source):
     python = _fresh_venv(tmp_path)
     install = subprocess.run(
         [sys.executable, "-m", "pip", "--python", python, "install", "--quiet",
          "--disable-pip-version-check", "--no-deps", "--no-build-isolation",
-         _checkout_copy(tmp_path)], capture_output=True, text=True)
+         source(tmp_path)], capture_output=True, text=True)
     assert install.returncode == 0, install.stdout + install.stderr
     creeper = os.path.join(os.path.dirname(python), "creeper")
     # Run from elsewhere: the command must find the installed engine, not a checkout's.

@@ -25,13 +25,14 @@ def test_the_zip_ships_the_engine_the_blender_side_and_the_creatures_only(extens
     names = zipfile.ZipFile(extension_zip).namelist()
     for shipped in ("blender_manifest.toml", "__init__.py", "creeper_addon/model.py",
                     "creeper_addon/evolve.py", "operators/mesh_model.py", "ui/panels.py",
-                    "properties/creature.py",
+                    "properties/creature.py", "pyproject.toml",
                     "models/biped.txt"):
         assert shipped in names
     for name in names:
         top = name.split("/")[0]
         assert top in {"blender_manifest.toml", "__init__.py", "LICENSE", "README.md",
-                       "creeper_addon", "operators", "properties", "ui", "models"}, name
+                       "pyproject.toml", "creeper_addon", "operators", "properties", "ui",
+                       "models"}, name
         assert "__pycache__" not in name and not name.endswith(".pyc")
 
 
