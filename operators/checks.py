@@ -3,6 +3,8 @@ previewing, local), and errors and warnings as operator reports."""
 
 from __future__ import annotations
 
+from .evolve_runs import run_of
+
 previews = {}
 """Live previews by the session_uid of the creature whose mesh they are moving (see preview.py):
 while one runs, the mesh is not the drawn creature, so nothing may run or bake from it."""
@@ -12,6 +14,16 @@ def active_mesh(context):
     """The active object if it is a mesh (a creature, maybe), else None."""
     obj = context.active_object
     return obj if obj is not None and obj.type == 'MESH' else None
+
+
+def idle_creature_poll(cls, context, evolving_message: str) -> bool:
+    """creature_poll, and the creature is not evolving (else `evolving_message` says so)."""
+    if not creature_poll(cls, context):
+        return False
+    if run_of(context.active_object) is not None:
+        cls.poll_message_set(evolving_message)
+        return False
+    return True
 
 
 def creature_poll(cls, context, select_message: str = "Select the creature's mesh",

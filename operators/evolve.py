@@ -23,7 +23,7 @@ from ..creeper_addon.genome import model_hash
 from ..creeper_addon.terrain import TerrainError
 from ..properties.presets import PRESETS, SETTINGS_FLAGS, apply_preset, settings_flags
 from . import mesh_model
-from .checks import active_mesh, creature_poll
+from .checks import active_mesh, idle_creature_poll
 from .evolve_runs import (MODEL_FILE, Evaluation, end_run, new_run_dir, pump, redraw_all,
                           run_of, start_run)
 
@@ -49,12 +49,8 @@ class CREEPER_OT_evolve(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         # A previewing mesh shows a simulated frame, not the drawn creature.
-        if not creature_poll(cls, context):
-            return False
-        if run_of(context.active_object) is not None:
-            cls.poll_message_set("The creature is already evolving: Stop it first")
-            return False
-        return True
+        return idle_creature_poll(cls, context,
+                                  "The creature is already evolving: Stop it first")
 
     @classmethod
     def description(cls, context, properties):

@@ -19,7 +19,7 @@ from bpy_extras.io_utils import ImportHelper
 from ..creeper_addon.runresults import RunReadError, read_run
 from ..properties.presets import apply_settings
 from . import mesh_model
-from .checks import creature_poll, report_warnings
+from .checks import idle_creature_poll, report_warnings
 from .evolve_runs import forget, run_of, show_results
 
 
@@ -35,12 +35,7 @@ class CREEPER_OT_load_run(bpy.types.Operator, ImportHelper):
 
     @classmethod
     def poll(cls, context):
-        if not creature_poll(cls, context):
-            return False
-        if run_of(context.active_object) is not None:
-            cls.poll_message_set("The creature is evolving: Stop it first")
-            return False
-        return True
+        return idle_creature_poll(cls, context, "The creature is evolving: Stop it first")
 
     def execute(self, context):
         obj = context.active_object
