@@ -20,9 +20,8 @@ import numpy as np
 from .evolve import CHECKPOINT_FILE, CheckpointError, Evolution, load_checkpoint
 from .fileio import JsonFileError, read_json
 from .genome import Genome, GenomeError, check_made_for, load_genome
+from .runfiles import BEST_FILE
 from .settings import EvolveSettings, SettingsError
-
-BEST_FILE = "best.json"
 
 
 class RunReadError(ValueError):
