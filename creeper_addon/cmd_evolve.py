@@ -21,7 +21,7 @@ from .evolve import (BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, CheckpointError
 from .genome import GenomeError
 from .model import Model, ModelError, read_model
 from .runlock import RunLocked
-from .settings import EvolveSettings, SettingsError
+from .settings import FINAL_CANDIDATES, EvolveSettings, SettingsError
 from .style import SPEED_UNITS
 from .terrain import TerrainError
 
@@ -47,6 +47,10 @@ _OPTIONS = (
     ("--crossover", "mu_cross", float,
      f"per-weight crossover switch probability (default {_NEW.mu_cross:g})"),
     ("--elites", "elites", int, f"best individuals kept unchanged (default {_NEW.elites})"),
+    ("--final-trials", "final_trials", int,
+     f"after the last generation its {FINAL_CANDIDATES} fittest each walk this many fresh "
+     f"terrains, the best there becomes the champion (default {_NEW.final_trials}; 0 = the "
+     "fittest, as the paper)"),
     ("--target-fitness", "target_fitness", float,
      "stop once the best reaches this fitness (default: run every generation)"),
 )

@@ -30,7 +30,7 @@ from .genome import GenomeError, check_made_for, genes_from_list, make_genome, m
 from .model import Model
 from .params import finite_number, finite_numbers, whole_number
 from .runfiles import BEST_EVER_FILE, BEST_FILE, CHECKPOINT_FILE, OUTPUTS  # noqa: F401  (the run folder's, named here too)
-from .settings import EvolveSettings, SettingsError
+from .settings import FINAL_CANDIDATES, EvolveSettings, SettingsError
 from .style import summarize
 from .terrain import Terrain, check_under, random_terrain
 
@@ -74,7 +74,9 @@ class Evolution:
         self.history = history
         self.best = best
         """The latest generation's champion: its genes, fitness, generation (the 0-based index
-        terrain seeds use) and index in its population (None in older checkpoints)."""
+        terrain seeds use) and index in its population (None in older checkpoints). Its
+        fittest, except after the run's last generation with settings.final_trials: the one of
+        its fittest that walked best on the final re-evaluation's terrains (final_champion)."""
         self.best_ever = best_ever if best_ever is not None else best
         """The champion of highest fitness in any generation so far (the earliest of equals).
         The latest can be lower: every generation, the elites too, meets new terrain."""
@@ -89,11 +91,13 @@ class Evolution:
         return cls(model, settings, 0, random_genes(rng, settings.population, length), rng, [],
                    None)
 
-    def advance(self, fitness: np.ndarray, summary: dict | None = None) -> None:
+    def advance(self, fitness: np.ndarray, summary: dict | None = None,
+                champion: int | None = None) -> None:
         """Record the fitness of the current population (and its summary) and breed the next
-        one."""
+        one. `champion`: the index of the run's champion in it (default: its fittest)."""
         self.summaries.append(summary)
-        champion = int(ga.elite_indices(fitness, 1)[0])
+        if champion is None:
+            champion = int(ga.elite_indices(fitness, 1)[0])
         self.best = {"genes": self.genes[champion].copy(), "fitness": float(fitness[champion]),
                      "generation": self.generation, "index": champion}
         if self.best_ever is None or self.best["fitness"] > self.best_ever["fitness"]:
@@ -104,12 +108,15 @@ class Evolution:
                                         s.elites)
         self.generation += 1
 
-    def finished(self) -> bool:
-        """True once the run has all its generations or has reached its target fitness."""
+    def finished(self, fitness=None) -> bool:
+        """True once the run has all its generations or has reached its target fitness; with
+        `fitness`, whether the current generation, scored so, is its last."""
         s = self.settings
-        return self.generation >= s.generations or (
-            s.target_fitness is not None and bool(self.history)
-            and float(self.history[-1].max()) >= s.target_fitness)
+        done = self.generation + (fitness is not None)
+        last = fitness if fitness is not None else self.history[-1] if self.history else None
+        return done >= s.generations or (
+            s.target_fitness is not None and last is not None
+            and float(np.max(last)) >= s.target_fitness)
 
     def best_genome(self):
         """The latest generation's champion as a genome, None before the first generation."""
@@ -308,14 +315,36 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
     return run
 
 
+FINAL_GENERATION = 1 << 39
+"""The final re-evaluation's terrains come from this generation index, which no run reaches
+(and which is not bench --gait's, gaitbench.FRESH_GENERATION)."""
+
+
+def final_champion(run: Evolution, evaluator, fitness: np.ndarray) -> int:
+    """The index in the current population (scored `fitness`) of the one among its
+    FINAL_CANDIDATES fittest with the best mean fitness on settings.final_trials terrains of its
+    own (never met in training), the fittest first among equals; the fittest if final_trials
+    is 0. The paper hands over the fittest, but on its one terrain the fittest is as much the
+    luckiest as the best."""
+    s = run.settings
+    candidates = ga.elite_indices(fitness, min(FINAL_CANDIDATES, len(fitness)))
+    if not s.final_trials:
+        return int(candidates[0])
+    again = evaluator.evaluate(np.repeat(run.genes[candidates], s.final_trials, axis=0),
+                               FINAL_GENERATION)[0]
+    mean = again.reshape(len(candidates), s.final_trials).mean(axis=1)
+    return int(candidates[int(ga.elite_indices(mean, 1)[0])])
+
+
 def _generations(run: Evolution, evaluator, files, report, stop: StopSignal) -> None:
     s = run.settings
     started, first = time.monotonic(), run.generation
     while not run.finished():
         fitness, _, _, measures = evaluator.evaluate_trials(run.genes, run.generation)
         summary = summarize(fitness, measures, s.seconds, run.model.body_length)
+        champion = final_champion(run, evaluator, fitness) if run.finished(fitness) else None
         stop.writing = True
-        run.advance(fitness, summary)
+        run.advance(fitness, summary, champion)
         if files is not None:
             files.generation(run)
         stop.writing = False

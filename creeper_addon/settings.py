@@ -36,6 +36,22 @@ length per control step. At 5% the biped's best gait plateaued near 6 m in 30 s 
 generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
 
 
+DEFAULT_GENERATIONS = 300
+"""With the compiled kernel 300 generations of 50 take less time than the paper-scale 100 did on
+numpy (issue 17's budget); the biped gains little past 100, the quadruped does (docs/benchmarks.md)."""
+DEFAULT_MUTATION = 0.2
+"""mu_mut by default: twice the paper's (ga.MU_MUT, the Paper preset). Over 100-200 generations
+the quadruped's champions walked 11-20 body lengths with it against 6-13 with the paper's, and
+the biped's about as far (7.1 and 7.2 against 7.0 at 200); 0.05 and 0.02 did worse."""
+FINAL_TRIALS = 8
+"""Fresh terrains on which each of the last generation's FINAL_CANDIDATES fittest walks again
+before the run hands over its champion (0: the fittest, as the paper). A generation's fittest is
+the luckiest on its one terrain as much as the best: judged on 5 terrains it never saw, the
+quadruped's champion of 100 generations walked 6.3-9.4 body lengths in seeds 1-3, and the one
+re-evaluation picked from the ten fittest 8.7-12.1 (docs/benchmarks.md)."""
+FINAL_CANDIDATES = 10
+MAX_FINAL_TRIALS = 1000
+
 MAX_SECONDS = 3600.0
 """Longest trial (simulated seconds) evolve runs, and simulate records."""
 MAX_ENERGY_WEIGHT = 1000.0
@@ -55,7 +71,7 @@ class SettingsError(ValueError):
 @dataclass
 class EvolveSettings:
     population: int = 50
-    generations: int = 100
+    generations: int = DEFAULT_GENERATIONS
     seconds: float = 30.0
     seed: int = 0
     hidden: int = DEFAULT_HIDDEN
@@ -65,8 +81,12 @@ class EvolveSettings:
     upper half touches the ground, has fallen; its trial counts the energy up to then and the
     distance made by then times the share of the trial it stayed up (0: no fall rule)."""
     mu_cross: float = ga.MU_CROSS
-    mu_mut: float = ga.MU_MUT
+    mu_mut: float = DEFAULT_MUTATION
     elites: int = ga.ELITES
+    final_trials: int = FINAL_TRIALS
+    """terrains each of the last generation's FINAL_CANDIDATES fittest walks again; the one of
+    best mean fitness there becomes the run's champion (0: the fittest of the last generation,
+    as the paper)."""
     target_fitness: float | None = None
     workers: int | None = None
     """worker processes; None = every core. Never changes the result."""
@@ -105,6 +125,8 @@ class EvolveSettings:
                 values[f.name] = nested[f.name].from_dict(v) if f.name in nested else v
             except (TypeError, ValueError, AttributeError) as e:
                 raise SettingsError(f"settings.{f.name}: {e}") from None
+        # Settings recorded before the final re-evaluation existed handed over the fittest.
+        values.setdefault("final_trials", 0)
         settings = cls(**values)
         try:
             settings.check()
@@ -135,6 +157,7 @@ class EvolveSettings:
         whole("seed", 0)
         whole("hidden", 1, MAX_HIDDEN)
         whole("elites", 0)
+        whole("final_trials", 0, MAX_FINAL_TRIALS)
         need(self.elites <= self.population,
              f"elites ({self.elites}) cannot exceed the population ({self.population})")
         number("seconds", self.physics.dt, MAX_SECONDS)      # at least one step

@@ -6,7 +6,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
 from ..creeper_addon.physics import MAX_GRAVITY
-from ..creeper_addon.settings import MAX_ENERGY_WEIGHT, MAX_HIDDEN, EvolveSettings
+from ..creeper_addon.settings import MAX_ENERGY_WEIGHT, MAX_FINAL_TRIALS, MAX_HIDDEN, EvolveSettings
 from ..creeper_addon.style import StyleParams
 from ..creeper_addon.terrain import MAX_BUMP_HEIGHT, MAX_BUMP_LENGTH, MAX_SLOPE
 
@@ -112,6 +112,12 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     elites: IntProperty(
         name="Elites", default=_DEFAULT.elites, min=0, soft_max=20,
         description="Best individuals copied unchanged into the next generation (paper: 3)")
+    final_trials: IntProperty(
+        name="Final Trials", default=_DEFAULT.final_trials, min=0, max=MAX_FINAL_TRIALS,
+        soft_max=32,
+        description="After the last generation, its ten fittest each walk this many fresh "
+                    "terrains, and the best of them there becomes the champion (0: the "
+                    "fittest, as the paper; on one terrain the fittest is partly the luckiest)")
     hidden: IntProperty(
         name="Hidden Neurons", default=_DEFAULT.hidden, min=1, max=MAX_HIDDEN,
         soft_max=64, description="Neurons in the network's one hidden layer")

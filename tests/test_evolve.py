@@ -14,7 +14,8 @@ import pytest
 
 from creeper_addon import evaluation
 from creeper_addon import evolve as ev
-from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
+from creeper_addon import ga
+from creeper_addon.settings import DEFAULT_MUTATION, MUSCLE_MAX_DELTA, EvolveSettings, SettingsError
 from creeper_addon.genome import load_genome
 from creeper_addon.model import parse_model
 from creeper_addon import png, runfiles
@@ -70,7 +71,9 @@ def test_settings_round_trip_through_json():
     back = EvolveSettings.from_dict(json.loads(json.dumps(s.to_dict())))
     assert back == s
     assert EvolveSettings().population == 50 and EvolveSettings().mu_cross == 0.001
-    assert EvolveSettings().mu_mut == 0.1 and EvolveSettings().elites == 3
+    # The paper's rate is the Paper preset's; the default mutates twice as often (settings.py).
+    assert EvolveSettings().mu_mut == DEFAULT_MUTATION == 2 * ga.MU_MUT == 0.2
+    assert EvolveSettings().elites == 3
     assert EvolveSettings().control.max_delta == MUSCLE_MAX_DELTA == 0.1
 
 

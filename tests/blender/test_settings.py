@@ -4,19 +4,21 @@ import bpy
 import pytest
 
 SETTINGS = ("population", "generations", "seconds", "energy_weight", "fall_angle", "bump_height",
-            "bump_length", "roughness", "slope", "mutation", "crossover", "elites", "hidden",
+            "bump_length", "roughness", "slope", "mutation", "crossover", "elites", "final_trials",
+            "hidden",
             "seed", "workers")
 
 
-def test_defaults_are_the_papers_and_the_engines(walker, ext):
+def test_defaults_are_the_engines_and_the_paper_preset_the_papers(walker, ext):
     s = walker().creeper
     engine = ext("creeper_addon.evolve").EvolveSettings()
     assert (s.population, s.seconds, s.elites) == (50, 30.0, 3)
-    assert s.mutation == pytest.approx(0.1) and s.crossover == pytest.approx(0.001)
+    assert s.mutation == pytest.approx(0.2) and s.crossover == pytest.approx(0.001)
+    assert (s.generations, s.final_trials) == (300, 8)
     for name, field in (("population", "population"), ("generations", "generations"),
                         ("seconds", "seconds"), ("hidden", "hidden"), ("seed", "seed"),
                         ("energy_weight", "energy_weight"), ("fall_angle", "fall_angle"),
-                        ("mutation", "mu_mut"),
+                        ("mutation", "mu_mut"), ("final_trials", "final_trials"),
                         ("crossover", "mu_cross"), ("elites", "elites")):
         assert getattr(s, name) == pytest.approx(getattr(engine, field)), name
     for name in ("bump_height", "bump_length", "roughness", "slope"):
@@ -36,10 +38,11 @@ def test_presets_set_the_settings_and_keep_seed_and_workers(walker):
     s.seed, s.workers, s.mutation = 7, 2, 0.5
     bpy.ops.creeper.settings_preset(preset='QUICK')
     assert (s.population, s.generations, s.seconds) == (20, 20, 10.0)
-    assert s.mutation == pytest.approx(0.1)
+    assert s.mutation == pytest.approx(0.2)
     assert (s.seed, s.workers) == (7, 2)
     bpy.ops.creeper.settings_preset(preset='PAPER')
-    assert (s.population, s.seconds) == (50, 30.0)
+    assert (s.population, s.generations, s.seconds) == (50, 100, 30.0)
+    assert s.mutation == pytest.approx(0.1) and s.final_trials == 0
 
 
 def test_each_object_has_its_own_settings(walker):
@@ -68,7 +71,8 @@ def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
     flags = ext("properties.presets").settings_flags(walker().creeper)
     engine = ext("creeper_addon.evolve").EvolveSettings()
     given = {flag: flags[k + 1] for k, flag in enumerate(flags) if flag.startswith("--")}
-    assert given["--mutation"] == "0.1" and float(given["--mutation"]) == engine.mu_mut
+    assert given["--mutation"] == "0.2" and float(given["--mutation"]) == engine.mu_mut
+    assert int(given["--final-trials"]) == engine.final_trials
     assert float(given["--crossover"]) == engine.mu_cross
     assert float(given["--energy-weight"]) == engine.energy_weight
     assert float(given["--bump-height"]) == engine.terrain.bump_height

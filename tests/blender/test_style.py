@@ -53,6 +53,8 @@ def test_presets_walk_run_careful_use_the_style_terms_and_paper_none(walker, ext
     ga = ext("creeper_addon.ga")
     assert paper.style == ext("creeper_addon.style").StyleParams()
     assert (paper.mu_mut, paper.mu_cross, paper.elites) == (ga.MU_MUT, ga.MU_CROSS, ga.ELITES)
+    assert (paper.population, paper.generations, paper.seconds, paper.final_trials) == \
+        (50, 100, 30.0, 0)
     assert s.speed_unit == 'METRES'
 
 
