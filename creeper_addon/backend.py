@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import importlib
 import os
-import sys
 
 from . import simulate
 from .controller import Network
 from .physics import PhysicsParams
 from .settings import BACKENDS
 from .simulate import ControlParams, Rollout
+from .usercache import user_cache_dir
 NUMBA_PIN = "numba==0.68.1"
 """The numba the requirements files pin (with llvmlite 0.50.0): for numpy 1.22 to 2.5."""
 
@@ -35,15 +35,7 @@ def default_cache_dir() -> str:
     """Where compiled code is kept between runs: NUMBA_CACHE_DIR if set, else a per-user cache
     folder (~/.cache/creeper/numba on Linux, ~/Library/Caches/creeper/numba on macOS,
     %LOCALAPPDATA%\\creeper\\numba on Windows)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
-    if sys.platform == "win32":
-        base = os.environ.get("LOCALAPPDATA") or os.path.expanduser(r"~\AppData\Local")
-    elif sys.platform == "darwin":
-        base = os.path.expanduser("~/Library/Caches")
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
-    return os.path.join(base, "creeper", "numba")
+    return os.environ.get("NUMBA_CACHE_DIR") or user_cache_dir("numba")
 
 
 def set_cache_dir(path: str) -> None:
