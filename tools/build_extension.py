@@ -2,6 +2,7 @@
 at hand.
 
     python3 tools/build_extension.py [--output-dir DIR] [--validate-only] [--blender PATH]
+                                     [--with-numba [--platforms linux-x64,...]]
 
 Needs nothing but Python 3.11 or newer (tomllib, zipfile). What goes into the .zip is decided by
 blender_manifest.toml's [build] table, read the way Blender's `blender --command extension build`
@@ -14,8 +15,16 @@ found, in this order: the bpy module in this Python (it ships the validator,
 bpy/<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py, found without importing bpy), the
 Blender binary given with --blender or $BLENDER, or `blender` on PATH. Without any of them the .zip
 is still built and a note on stderr says it was not validated; --validate-only then fails (exit 2).
-Exit codes: 0 done, 1 Blender's validator refused the manifest or the .zip, 2 bad input or no
-validator for --validate-only.
+--with-numba builds, instead of the one numpy-only .zip, one .zip per platform,
+<id>-<version>-<platform>.zip as Blender's `build --split-platforms` names it, that bundles the
+numba and llvmlite wheels for Python 3.11 and 3.13 unmodified (bundled_wheels.py downloads them
+with pip and keeps them in a per-user cache). The source manifest stays numpy-only: the built one
+gets `platforms` and `wheels`, and the `[build.generated]` table Blender's split build adds, so each
+.zip is byte for byte what Blender builds from a manifest that lists its wheels. By default every
+platform is built whose wheels the registry has for both Pythons (the others are named on stderr).
+
+Exit codes: 0 done, 1 Blender's validator refused the manifest or the .zip, 2 bad input, no
+validator for --validate-only, or wheels that cannot be had.
 """
 
 from __future__ import annotations
@@ -25,11 +34,14 @@ import fnmatch
 import glob
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tomllib
 import zipfile
+
+import bundled_wheels
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MANIFEST = "blender_manifest.toml"
@@ -131,15 +143,19 @@ def files_to_ship(source_dir: str, manifest: dict) -> list[str]:
     return always + found
 
 
-def write_zip(source_dir: str, members: list[str], target: str, check=None) -> None:
-    """Write the .zip beside its final name, pass it to `check` (which may raise), and only then
-    rename it into place: a failed or refused build leaves no .zip behind."""
+def write_zip(entries: list[tuple[str, str | bytes]], target: str, check=None) -> None:
+    """Write the .zip of (name in the .zip, file path or content) entries beside its final name,
+    pass it to `check` (which may raise), and only then rename it into place: a failed or refused
+    build leaves no .zip behind."""
     temporary = os.path.join(os.path.dirname(target), "." + os.path.basename(target))
     try:
         with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
-            for member in members:
+            for member, source in entries:
                 stored = zipfile.ZIP_STORED if member.endswith((".whl", ".zip")) else None
-                archive.write(os.path.join(source_dir, member), member, compress_type=stored)
+                if isinstance(source, bytes):
+                    archive.writestr(member, source, compress_type=stored)
+                else:
+                    archive.write(source, member, compress_type=stored)
         if check is not None:
             check(temporary)
         os.replace(temporary, target)
@@ -188,22 +204,109 @@ def build(output_dir: str, source_dir: str = ROOT, blender: str | None = None) -
     """Build the .zip into output_dir, validated by Blender's tool when one is found, and return
     its path. Raises BuildError for a bad manifest or tree or an unwritable output folder, and
     SystemExit(1) when Blender's validator refuses the manifest or the .zip."""
+    return _build(output_dir, source_dir, blender, {None: []})[0]
+
+
+def build_with_wheels(output_dir: str, wheels: dict[str, list[str]], source_dir: str = ROOT,
+                      blender: str | None = None) -> list[str]:
+    """One .zip per platform of `wheels` ({"linux-x64": [wheel paths]}), each bundling that
+    platform's wheels, validated like build's; returns their paths."""
+    manifest = read_manifest(source_dir)
+    for key in ("wheels", "platforms"):
+        if key in manifest:
+            raise BuildError(f"{MANIFEST} sets `{key}` itself: the source manifest stays "
+                             "numpy-only, the wheels go into the built manifests only")
+    return _build(output_dir, source_dir, blender, wheels)
+
+
+def _build(output_dir, source_dir, blender, wheels_by_platform) -> list[str]:
     manifest = read_manifest(source_dir)
     members = files_to_ship(source_dir, manifest)
     command = validator_command(blender)
     if command:
         validate(command, source_dir)
-    target = os.path.join(output_dir, f"{manifest['id']}-{manifest['version']}.zip")
+    with open(os.path.join(source_dir, MANIFEST), encoding="utf-8") as handle:
+        manifest_text = handle.read()
+    built = []
     try:
         os.makedirs(output_dir, exist_ok=True)
-        write_zip(source_dir, members, target,
-                  check=(lambda path: validate(command, path)) if command else None)
+        for platform, wheels in wheels_by_platform.items():
+            name = f"{manifest['id']}-{manifest['version']}"
+            entries = [(member, os.path.join(source_dir, member)) for member in members]
+            if platform is not None:
+                name += "-" + platform.replace("-", "_")
+                entries = _with_wheels(entries, manifest_text, platform, wheels)
+            target = os.path.join(output_dir, name + ".zip")
+            write_zip(entries, target,
+                      check=(lambda path: validate(command, path)) if command else None)
+            built.append(target)
     except OSError as error:
         raise BuildError(f"{error.filename or output_dir}: cannot write the .zip: "
                          f"{error.strerror or error}") from None
     if not command:
-        print(f"note: {target} was built but not validated. {NO_VALIDATOR}.", file=sys.stderr)
-    return target
+        for target in built:
+            print(f"note: {target} was built but not validated. {NO_VALIDATOR}.",
+                  file=sys.stderr)
+    return built
+
+
+def _with_wheels(entries, manifest_text: str, platform: str, wheels: list[str]):
+    """A platform's .zip entries: its own manifest, its wheels in wheels/ (where Blender's
+    builder puts the wheels a manifest lists), then the rest."""
+    wheels = sorted(wheels, key=os.path.basename)
+    names = [f"wheels/{os.path.basename(path)}" for path in wheels]
+    text = manifest_for_platform(manifest_text, platform, [f"./{name}" for name in names])
+    return [(MANIFEST, text.encode("utf-8")), *zip(names, wheels),
+            *(entry for entry in entries if entry[0] != MANIFEST)]
+
+
+def toml_string(text: str) -> str:
+    """A TOML string as Blender's builder writes one (toml_repr_string in blender_ext.py)."""
+    literal = set("0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ/_-. ")
+    return '"' + "".join(c if c in literal else (f"\\u{ord(c):04x}" if ord(c) <= 0xffff else
+                                                 f"\\U{ord(c):08x}") for c in text) + '"'
+
+
+def manifest_for_platform(text: str, platform: str, wheels: list[str]) -> str:
+    """The source manifest with top-level `platforms` and `wheels` (what Blender reads when it
+    installs the .zip and at every start), followed by the `[build.generated]` table that
+    Blender's `build --split-platforms` appends (what its validator and servers read)."""
+    keys = (f"platforms = [{toml_string(platform)}]\nwheels = [\n"
+            + "".join(f"  {toml_string(wheel)},\n" for wheel in wheels) + "]\n\n")
+    first_table = re.search(r"^[ \t]*\[", text, re.MULTILINE)
+    at = first_table.start() if first_table else len(text)
+    listed = ", ".join(toml_string(wheel) for wheel in wheels)
+    result = (text[:at] + keys + text[at:] + "\n\n# BEGIN GENERATED CONTENT.\n"
+              "# This must not be included in source manifests.\n[build.generated]\n"
+              f"platforms = [{toml_string(platform)}]\nwheels = [{listed}]\n"
+              "# END GENERATED CONTENT.\n")
+    expected = tomllib.loads(text)
+    expected.update(platforms=[platform], wheels=wheels)
+    expected.setdefault("build", {})["generated"] = {"platforms": [platform], "wheels": wheels}
+    if tomllib.loads(result) != expected:
+        raise BuildError(f"{MANIFEST}: cannot add `platforms` and `wheels` before its first table")
+    return result
+
+
+def numba_wheels(platforms: list[str] | None) -> dict[str, list[str]]:
+    """The numba and llvmlite wheels of each platform, for every Python in bundled_wheels.PYTHONS.
+    Without a list of platforms, every platform whose wheels the registry has; those it has not
+    are named on stderr. Raises BuildError when none can be had, or a named one cannot."""
+    versions = bundled_wheels.pins()
+    found = {}
+    for platform in platforms or bundled_wheels.PLATFORMS:
+        try:
+            found[platform] = [wheel for python in bundled_wheels.PYTHONS
+                               for wheel in bundled_wheels.wheels_for(platform, python, versions)]
+        except bundled_wheels.NoWheels as error:
+            if platforms:
+                raise BuildError(str(error)) from None
+            print(f"note: no {platform} .zip: {error}", file=sys.stderr)
+        except bundled_wheels.WheelError as error:
+            raise BuildError(str(error)) from None
+    if not found:
+        raise BuildError("no platform has numba wheels for every Python")
+    return found
 
 
 def main(argv=None) -> int:
@@ -215,7 +318,21 @@ def main(argv=None) -> int:
     parser.add_argument("--blender", metavar="PATH",
                         help="the Blender binary whose validator to use when this Python has no "
                              "bpy (default: $BLENDER, else `blender` on PATH)")
+    parser.add_argument("--with-numba", action="store_true",
+                        help="build one .zip per platform bundling the numba and llvmlite wheels "
+                             "for Python 3.11 and 3.13 (downloaded with pip, kept in "
+                             f"{bundled_wheels.cache_dir()})")
+    parser.add_argument("--platforms", type=lambda text: [p for p in text.split(",") if p],
+                        help="with --with-numba: the platforms to build, comma-separated, of "
+                             f"{', '.join(bundled_wheels.PLATFORMS)} (default: every one the "
+                             "registry has wheels for)")
     args = parser.parse_args(argv)
+    if args.platforms and not args.with_numba:
+        parser.error("--platforms goes with --with-numba")
+    for platform in args.platforms or ():
+        if platform not in bundled_wheels.PLATFORMS:
+            parser.error(f"--platforms: unknown platform {platform!r}; one of "
+                         f"{', '.join(bundled_wheels.PLATFORMS)}")
     try:
         if args.validate_only:
             read_manifest(ROOT)
@@ -224,6 +341,11 @@ def main(argv=None) -> int:
                 print(f"error: {NO_VALIDATOR}.", file=sys.stderr)
                 return 2
             validate(command, ROOT)
+        elif args.with_numba:
+            wheels = numba_wheels(args.platforms)
+            for path in build_with_wheels(os.path.abspath(args.output_dir), wheels,
+                                          blender=args.blender):
+                print(path)
         else:
             print(build(os.path.abspath(args.output_dir), blender=args.blender))
     except BuildError as error:
