@@ -35,10 +35,12 @@ class EvolveProcess:
     """
 
     def __init__(self, args, engine_parent: str, python: str | None = None,
-                 env_more: dict | None = None):
+                 env_more: dict | None = None, site_packages: str | None = None):
+        """`site_packages`: a folder of packages the child imports before its own (with
+        Blender's Python, the extensions' wheels: the bundled numba)."""
         env = {**os.environ, **(env_more or {})}
         env["PYTHONPATH"] = os.pathsep.join(
-            p for p in (engine_parent, env.get("PYTHONPATH", "")) if p)
+            p for p in (engine_parent, site_packages, env.get("PYTHONPATH", "")) if p)
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONDONTWRITEBYTECODE"] = "1"  # nothing may be written inside the extension
         # The extension's own engine, run by Blender's Python or the one the user chose.

@@ -13,6 +13,7 @@ import errno
 import os
 import re
 import secrets
+import sys
 
 import bpy
 
@@ -170,6 +171,15 @@ def numba_cache_dir() -> str:
                                        create=True)
 
 
+def wheels_site_packages() -> str | None:
+    """The folder Blender installs the extensions' wheels into (the numba build's numba and
+    llvmlite), for Blender's Python; None while it has none. Blender keeps it out of reach of
+    bpy.utils: addon_utils builds it as <extensions>/.local/lib/pythonX.Y/site-packages."""
+    path = os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".local", "lib",
+                        "python{}.{}".format(*sys.version_info[:2]), "site-packages")
+    return path if os.path.isdir(path) else None
+
+
 def evolve_args(model_path: str, run_dir: str, settings, resume: bool = False,
                 evaluation: Evaluation | None = None) -> list[str]:
     """The engine command line for a run of `settings` (an Object.creeper)."""
@@ -190,9 +200,11 @@ def start_run(obj, model, run_dir: str, resume: bool = False,
     model_path = os.path.join(run_dir, MODEL_FILE)
     if not resume:
         engine_model.write_model(model, model_path)
+    # The wheels Blender installed fit its own Python only: a chosen Evolution Python has its own.
     process = EvolveProcess(evolve_args(model_path, run_dir, settings, resume, evaluation),
                             ENGINE_PARENT, evaluation.python,
-                            {"NUMBA_CACHE_DIR": numba_cache_dir()})
+                            {"NUMBA_CACHE_DIR": numba_cache_dir()},
+                            None if evaluation.python else wheels_site_packages())
     settings.run_dir = run_dir
     settings.loaded_from = ""
     settings.status = 'RUNNING'
