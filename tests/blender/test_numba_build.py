@@ -53,15 +53,19 @@ HIDE_OWN_NUMBA = textwrap.dedent("""\
     """)
 
 IN_BLENDER = textwrap.dedent("""\
-    import json, os, sys
+    import importlib, json, os, sys
     import bpy
+    import addon_utils   # importable once bpy is
     zip_path, out_path = sys.argv[1:3]
     result = {"install": sorted(bpy.ops.extensions.package_install_files(
         filepath=zip_path, repo="user_default", enable_on_install=True))}
     package = "bl_ext.user_default.creeper"
     result["enabled"] = package in bpy.context.preferences.addons
-    runs = __import__(package + ".operators.evolve_runs", fromlist=["_"])
-    site_packages = runs.wheels_site_packages()
+    # Blender reads the installed manifests again, as when it starts after an update (its cache
+    # of them gone): it then keeps the wheels the top-level `wheels` lists, and removes the rest.
+    os.remove(os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".cache", "compat.dat"))
+    addon_utils.extensions_refresh(ensure_wheels=True)
+    site_packages = importlib.import_module(package + ".operators.evolve_runs").wheels_site_packages()
     result["site_packages"] = site_packages
     result["installed"] = sorted(os.listdir(site_packages)) if site_packages else []
     bpy.ops.creeper.add_model(model="biped")
@@ -129,7 +133,9 @@ def test_the_installed_numba_build_evolves_with_its_bundled_numba(numba_zip, hid
                                                  PYTHONPATH=hidden_numba_path))
         finally:
             shutil.rmtree(user, ignore_errors=True)
-    assert done.returncode == 0 and out.exists(), done.stdout[-3000:] + done.stderr[-3000:]
+    output = done.stdout + done.stderr
+    assert done.returncode == 0 and out.exists(), output[-6000:]
+    assert "Traceback" not in output, output[-6000:]
     result = json.loads(out.read_text())
     assert result["install"] == ["FINISHED"] and result["enabled"]
     site_packages = result["site_packages"]
@@ -141,4 +147,3 @@ def test_the_installed_numba_build_evolves_with_its_bundled_numba(numba_zip, hid
     assert result["evolve"] == ["FINISHED"], result["message"]
     assert result["status"] == "DONE" and result["generation"] == 2
     assert result["ran_on"] == result["checkpoint_backend"] == "numba"
-    assert "Traceback" not in done.stdout + done.stderr
