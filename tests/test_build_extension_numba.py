@@ -143,6 +143,7 @@ def test_platforms_the_registry_has_no_wheels_for_are_named_and_skipped(tmp_path
     assert [os.path.basename(p) for p in result.stdout.split()] == ["creeper-0.1.0-linux_x64.zip"]
     for platform in ("windows-x64", "windows-arm64", "macos-arm64", "macos-x64"):
         assert f"note: no {platform} .zip: the registry has no numba==" in result.stderr
+    assert os.listdir(tmp_path / "cache" / "creeper" / "wheels") == ["linux-x64"]
 
     named = _tool(tmp_path, "--with-numba", "--platforms", "windows-x64", "--output-dir",
                   str(tmp_path / "named"), **local_registry)

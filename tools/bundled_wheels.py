@@ -105,13 +105,14 @@ def wheels_for(platform: str, python: str, versions: dict[str, str],
     cannot reach it, WheelError for any other failure of pip."""
     if platform not in PLATFORMS:
         raise WheelError(f"unknown platform {platform!r}: one of {', '.join(PLATFORMS)}")
-    folder = os.path.join(cache or cache_dir(), platform, f"py{python}")
+    cache = cache or cache_dir()
+    folder = os.path.join(cache, platform, f"py{python}")
     found = _cached(folder, versions)
     if found:
         return found
-    os.makedirs(folder, exist_ok=True)
+    os.makedirs(cache, exist_ok=True)
     # pip saves into a folder of its own first: an interrupted download leaves nothing in the cache.
-    partial = tempfile.mkdtemp(prefix=".download-", dir=folder)
+    partial = tempfile.mkdtemp(prefix=".download-", dir=cache)
     try:
         command = [sys.executable, "-m", "pip", "download", "-vv", "--disable-pip-version-check",
                    "--only-binary=:all:", "--no-deps", "--platform", PLATFORMS[platform],
@@ -120,6 +121,7 @@ def wheels_for(platform: str, python: str, versions: dict[str, str],
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode:
             raise _pip_failure(result, platform, python, versions)
+        os.makedirs(folder, exist_ok=True)
         for path in glob.glob(os.path.join(glob.escape(partial), "*.whl")):
             os.replace(path, os.path.join(folder, os.path.basename(path)))
     finally:
