@@ -173,8 +173,8 @@ def numba_cache_dir() -> str:
 
 def wheels_site_packages() -> str | None:
     """The folder Blender installs the extensions' wheels into (the numba build's numba and
-    llvmlite), for Blender's Python; None while it has none. Blender keeps it out of reach of
-    bpy.utils: addon_utils builds it as <extensions>/.local/lib/pythonX.Y/site-packages."""
+    llvmlite), for Blender's Python; None while it has none. bpy.utils has no function for it:
+    this is the path addon_utils builds, <extensions>/.local/lib/pythonX.Y/site-packages."""
     path = os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".local", "lib",
                         "python{}.{}".format(*sys.version_info[:2]), "site-packages")
     return path if os.path.isdir(path) else None
