@@ -24,7 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import backend
+from . import backend, ga
 from .bundled import bundled_model_path, bundled_model_paths
 from .cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, Parser
 from .cycle import CycleError, walk_cycle
@@ -224,9 +224,10 @@ def _measure(args, models, base: EvolveSettings, workers: int):
     if not args.no_timing:
         biped = next((m for m in models if m.name == "biped"), None) or \
             read_model(bundled_model_path("biped"))[0]
+        # The paper's GA, as this timing has always run it.
         settings = EvolveSettings(population=100, seconds=30.0,
                                   generations=args.timing_generations, seed=1, workers=workers,
-                                  backend=base.backend)
+                                  backend=base.backend, mu_mut=ga.MU_MUT, final_trials=0)
         # Compiled (or loaded) here first, and inherited by the workers: the timing is the
         # run's, not the compiler's (bench reports that).
         backend.rollout(biped, None, [flat_terrain(biped)], 0.1, backend=base.backend)
