@@ -49,6 +49,9 @@ _OPTIONS = (
     ("--elites", "elites", int, f"best individuals kept unchanged (default {_NEW.elites})"),
     ("--target-fitness", "target_fitness", float,
      "stop once the best reaches this fitness (default: run every generation)"),
+    ("--pairs", "pairs", bool, "drive the model's pairs of limbs (its pair lines) alike, half "
+     "a stride apart, with shared genes; --no-pairs gives every muscle genes of its own "
+     "(default: pairs)"),
 )
 _GROUP_OPTIONS = (
     # flag, settings group, field, type, help
@@ -93,18 +96,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", metavar="MODEL", help="model text file")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     for flag, dest, kind, text in _OPTIONS:
-        parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
+        _add_option(parser, flag, dest, kind, text)
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: every core); never changes the result")
     backend.add_argument(parser, default=None)
     for flag, _, dest, kind, text in _GROUP_OPTIONS:
-        if kind is bool:
-            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
-                                default=None, help=text)
-        elif isinstance(kind, tuple):
-            parser.add_argument(flag, dest=dest, choices=kind, default=None, help=text)
-        else:
-            parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
+        _add_option(parser, flag, dest, kind, text)
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in DIR from its checkpoint")
     parser.add_argument("--overwrite", action="store_true",
@@ -114,6 +111,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--watch-stdin", action="store_true",
                         help="stop (as on SIGTERM) when stdin closes: the parent has gone")
     dask_eval.add_arguments(parser)
+
+
+def _add_option(parser, flag, dest, kind, text) -> None:
+    """An option of a setting: `kind` bool gives --x and --no-x, a tuple its choices."""
+    if kind is bool:
+        parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
+                            default=None, help=text)
+    elif isinstance(kind, tuple):
+        parser.add_argument(flag, dest=dest, choices=kind, default=None, help=text)
+    else:
+        parser.add_argument(flag, dest=dest, type=kind, default=None, help=text)
 
 
 def _given(args) -> tuple[dict, dict]:

@@ -13,6 +13,8 @@ Genes are 16-bit codes (see codes.py); the layout of one genome is
     hidden weights (H, I) | hidden parameters (H, 5) | output weights (M, H) | output parameters (M, 5)
 
 each block flattened in C order, the parameters of a neuron in the order (function, θ, a, s, f).
+A symmetric controller (paper §7, see Network) has no output genes for the second muscle of each
+pair: M counts the others.
 
 Every transfer function is finite for every gene value and every finite input. The paper leaves the
 edge cases open; these are the choices made here:
@@ -66,8 +68,10 @@ def n_outputs(model) -> int:
     return model.n_muscles
 
 
-def genome_length(n_in: int, n_hidden: int, n_out: int) -> int:
-    return n_hidden * (n_in + N_PARAMS) + n_out * (n_hidden + N_PARAMS)
+def genome_length(n_in: int, n_hidden: int, n_out: int, n_pairs: int = 0) -> int:
+    """Genes of a network; with `n_pairs` pairs of outputs sharing genes (see Network), only
+    the first of each pair has output genes."""
+    return n_hidden * (n_in + N_PARAMS) + (n_out - n_pairs) * (n_hidden + N_PARAMS)
 
 
 def function_choice(codes: np.ndarray) -> np.ndarray:
@@ -90,15 +94,12 @@ class _Layer:
     """K neurons per individual reading J inputs. Arrays put the population axis last, (K, N),
     so that every operation runs over the population in one flat loop."""
 
-    def __init__(self, weight_codes: np.ndarray, param_codes: np.ndarray):
-        w = decode(weight_codes)                                  # (N, K, J)
-        total = np.sum(np.abs(w), axis=-1, keepdims=True)
-        # Scaling by the summed magnitudes once here is the §4.2 normalisation; a zero sum cannot
-        # come from 16-bit codes (0 is not a code point) but would mean "no input", hence 0.
-        w = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
-        self.weights = np.ascontiguousarray(w.transpose(2, 1, 0))  # (J, K, N)
-        kind = function_choice(param_codes[..., 0]).T.ravel()     # (K·N,)
-        theta, a, s, f = decode(param_codes[..., 1:]).transpose(2, 1, 0).reshape(4, -1)
+    def __init__(self, weights: np.ndarray, kind: np.ndarray, theta, a, s, f):
+        """`weights` (N, K, J) already normalised (normalised_weights), `kind` (N, K) the
+        transfer function chosen (0-4: eqs. 9-13) and θ, a, s, f (N, K) the decoded parameters."""
+        self.weights = np.ascontiguousarray(weights.transpose(2, 1, 0))  # (J, K, N)
+        kind = kind.T.ravel()                                              # (K·N,)
+        theta, a, s, f = (np.asarray(v, dtype=np.float64).T.ravel() for v in (theta, a, s, f))
         # Each function runs only on the neurons whose genes chose it: per equation, those
         # neurons (flat indices) and the per-neuron constants it needs, gathered over them.
         c9, c10, c11, c12, c13 = (np.flatnonzero(kind == k) for k in range(N_FUNCTIONS))
@@ -109,6 +110,11 @@ class _Layer:
         self.eq12 = c12, a[c12], tanh_gain[c12], (tanh_gain * s)[c12]
         self.eq13 = c13, a[c13], (0.63 * CLOCK_SCALE * f)[c13], (math.pi * s)[c13], theta[c13]
         self.shape = self.weights.shape[1:]
+
+    @classmethod
+    def from_codes(cls, weight_codes: np.ndarray, param_codes: np.ndarray) -> "_Layer":
+        """K neurons from their genes: weight codes (N, K, J), parameter codes (N, K, 5)."""
+        return cls(normalised_weights(weight_codes), *decoded_params(param_codes))
 
     def __call__(self, x: np.ndarray, time_s: float) -> np.ndarray:
         """(J, N) inputs -> (K, N) outputs: eq. 5, each neuron's transfer function f applied to
@@ -126,6 +132,22 @@ class _Layer:
         chosen, *constants = self.eq13
         out[chosen] = clock(time_s, *constants)
         return clip_output(out).reshape(self.shape)
+
+
+def normalised_weights(weight_codes: np.ndarray) -> np.ndarray:
+    """Weights (N, K, J) from their codes, each neuron's divided by the sum of their magnitudes:
+    the §4.2 normalisation, done once. A zero sum cannot come from 16-bit codes (0 is not a code
+    point) but would mean "no input", hence 0."""
+    w = decode(weight_codes)
+    total = np.sum(np.abs(w), axis=-1, keepdims=True)
+    return np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+
+
+def decoded_params(param_codes: np.ndarray) -> tuple:
+    """(kind, θ, a, s, f), each (N, K), from parameter codes (N, K, 5)."""
+    kind = function_choice(param_codes[..., 0])
+    theta, a, s, f = np.moveaxis(decode(param_codes[..., 1:]), -1, 0)
+    return kind, theta, a, s, f
 
 
 def weighted_input(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -169,24 +191,47 @@ def clip_output(out: np.ndarray) -> np.ndarray:
 
 
 class Network:
-    """N networks with the same shape, one per row of `genes` (N, G) uint16."""
+    """N networks with the same shape, one per row of `genes` (N, G) uint16.
 
-    def __init__(self, genes, n_in: int, n_hidden: int, n_out: int):
+    With `pairs` (first, second) of muscle numbers, a symmetric controller (paper §7): the genes
+    are those of a network without the second muscles' output neurons, expanded here into an
+    ordinary one (the same layers, so every backend runs it as any other). Its hidden layer is
+    doubled: copy 2 has copy 1's genes but reads the mirrored inputs (each pair's two muscles
+    swap their length and delta-length inputs) and its eq.-13 clocks run half their period
+    later (s + 1: a phase of +π). A second muscle's output neuron has its first's genes but reads
+    copy 2, and runs its own clock half a period later too; every other output reads copy 1.
+    So a pair is driven alike, half a clock period apart; touch inputs are not mirrored (a pair
+    of muscles names no pair of points).
+    """
+
+    def __init__(self, genes, n_in: int, n_hidden: int, n_out: int, pairs=()):
         genes = np.asarray(genes)
         if genes.ndim == 1:
             genes = genes[None, :]
-        length = genome_length(n_in, n_hidden, n_out)
+        self.pairs = tuple((int(p), int(q)) for p, q in pairs)
+        _check_pairs(self.pairs, n_in, n_out)
+        length = genome_length(n_in, n_hidden, n_out, len(self.pairs))
         if genes.ndim != 2 or genes.shape[1] != length:
-            raise ValueError(f"a network with {n_in} inputs, {n_hidden} hidden and {n_out} outputs "
-                             f"needs {length} genes per individual, got shape {genes.shape}")
+            paired = f" ({len(self.pairs)} pairs sharing genes)" if self.pairs else ""
+            raise ValueError(f"a network with {n_in} inputs, {n_hidden} hidden and {n_out} "
+                             f"outputs{paired} needs {length} genes per individual, got shape "
+                             f"{genes.shape}")
         if genes.dtype != np.uint16:
             raise ValueError(f"genes must be uint16 codes, got {genes.dtype}")
         self.n_in, self.n_hidden, self.n_out = n_in, n_hidden, n_out
-        n = len(genes)
-        cut = np.cumsum([n_hidden * n_in, n_hidden * N_PARAMS, n_out * n_hidden])
+        n, n_genes_out = len(genes), n_out - len(self.pairs)
+        cut = np.cumsum([n_hidden * n_in, n_hidden * N_PARAMS, n_genes_out * n_hidden])
         w1, p1, w2, p2 = np.split(genes, cut, axis=1)
-        self.hidden = _Layer(w1.reshape(n, n_hidden, n_in), p1.reshape(n, n_hidden, N_PARAMS))
-        self.output = _Layer(w2.reshape(n, n_out, n_hidden), p2.reshape(n, n_out, N_PARAMS))
+        w1, p1 = w1.reshape(n, n_hidden, n_in), p1.reshape(n, n_hidden, N_PARAMS)
+        w2, p2 = w2.reshape(n, n_genes_out, n_hidden), p2.reshape(n, n_genes_out, N_PARAMS)
+        if not self.pairs:
+            self.hidden = _Layer.from_codes(w1, p1)
+            self.output = _Layer.from_codes(w2, p2)
+            return
+        self.hidden = _Layer(*_mirrored_hidden(normalised_weights(w1), decoded_params(p1),
+                                               self.pairs, n_out))
+        self.output = _Layer(*_paired_output(normalised_weights(w2), decoded_params(p2),
+                                             self.pairs, n_out))
 
     @property
     def n(self) -> int:
@@ -200,8 +245,61 @@ class Network:
         return self.output(self.hidden(x.T, time_s), time_s).T
 
 
-def network_for(model, genes, n_hidden: int = DEFAULT_HIDDEN) -> Network:
-    return Network(genes, n_inputs(model), n_hidden, n_outputs(model))
+def _check_pairs(pairs, n_in: int, n_out: int) -> None:
+    muscles = [m for pair in pairs for m in pair]
+    if pairs and n_in < 2 * n_out:
+        raise ValueError(f"paired muscles need their length inputs: {n_in} inputs for "
+                         f"{n_out} muscles")
+    if any(not 0 <= m < n_out for m in muscles) or len(set(muscles)) != len(muscles):
+        raise ValueError(f"pairs {list(pairs)} must join different muscles of 0 to {n_out - 1}, "
+                         "each in one pair at most")
+
+
+def _half_period_later(kind, s):
+    """s of neurons run half their clock period later: eq. 13's phase sπ grows by π."""
+    return np.where(kind == N_FUNCTIONS - 1, s + 1.0, s)
+
+
+def _mirrored_hidden(weights, params, pairs, n_muscles: int):
+    """The hidden layer doubled (see Network): copy 1 as the genes say, copy 2 reading the
+    mirrored inputs, its clocks half a period later. Returns _Layer's arguments."""
+    mirror = np.arange(weights.shape[-1])
+    for p, q in pairs:
+        for offset in (0, n_muscles):       # the length inputs, then the delta-length inputs
+            mirror[[offset + p, offset + q]] = offset + q, offset + p
+    kind, theta, a, s, f = params
+    doubled = np.concatenate([weights, weights[..., mirror]], axis=1)
+    return (doubled, np.concatenate([kind, kind], axis=1),
+            *(np.concatenate(pair, axis=1) for pair in
+              ((theta, theta), (a, a), (s, _half_period_later(kind, s)), (f, f))))
+
+
+def _paired_output(weights, params, pairs, n_muscles: int):
+    """The output layer of every muscle (see Network) from the genes of all but the second
+    muscles; their weights read hidden copy 1 or copy 2 (zero on the other). Returns _Layer's
+    arguments."""
+    second_of = {q: p for p, q in pairs}
+    row_of = {m: r for r, m in enumerate(m for m in range(n_muscles) if m not in second_of)}
+    rows = [row_of[second_of.get(m, m)] for m in range(n_muscles)]
+    is_second = np.array([m in second_of for m in range(n_muscles)])
+    n, _, n_hidden = weights.shape
+    doubled = np.zeros((n, n_muscles, 2 * n_hidden))
+    doubled[:, ~is_second, :n_hidden] = weights[:, rows][:, ~is_second]
+    doubled[:, is_second, n_hidden:] = weights[:, rows][:, is_second]
+    kind, theta, a, s, f = (v[:, rows] for v in params)
+    s = np.where(is_second, _half_period_later(kind, s), s)
+    return doubled, kind, theta, a, s, f
+
+
+def network_for(model, genes, n_hidden: int = DEFAULT_HIDDEN, paired: bool = True) -> Network:
+    """The networks of `genes` for `model`, symmetric over its pairs unless not `paired`."""
+    return Network(genes, n_inputs(model), n_hidden, n_outputs(model),
+                   model.muscle_pairs if paired else ())
+
+
+def genome_length_for(model, n_hidden: int, paired: bool = True) -> int:
+    return genome_length(n_inputs(model), n_hidden, n_outputs(model),
+                         len(model.muscle_pairs) if paired else 0)
 
 
 def random_genes(rng: np.random.Generator, n: int, length: int) -> np.ndarray:

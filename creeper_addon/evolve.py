@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from . import ga, runfiles
-from .controller import genome_length, n_inputs, n_outputs, random_genes
+from .controller import genome_length_for, random_genes
 from .evaluation import Evaluator, terrain_seed
 from .fileio import JsonFileError, read_json
 from .genome import GenomeError, check_made_for, genes_from_list, make_genome, model_info
@@ -85,7 +85,7 @@ class Evolution:
         if model.n_muscles == 0:
             raise SettingsError(f"model '{model.name}' has no muscles, so there is nothing to evolve")
         rng = np.random.Generator(np.random.PCG64(settings.seed))
-        length = genome_length(n_inputs(model), settings.hidden, n_outputs(model))
+        length = genome_length_for(model, settings.hidden, settings.pairs)
         return cls(model, settings, 0, random_genes(rng, settings.population, length), rng, [],
                    None)
 
@@ -127,7 +127,7 @@ class Evolution:
         return make_genome(self.model, champion["genes"], s.hidden, champion["fitness"],
                            champion["generation"] + 1, s.to_dict(),
                            None if index is None else
-                           terrain_seed(s.seed, champion["generation"], index))
+                           terrain_seed(s.seed, champion["generation"], index), s.pairs)
 
     def checkpoint(self, history: dict) -> dict:
         """The checkpoint file's object; `history` says where the history is (runfiles.py)."""
@@ -170,7 +170,7 @@ class Evolution:
         generation = d.get("generation")
         need(whole_number(generation) and generation >= 0,
              "\"generation\" must be a whole number")
-        length = genome_length(n_inputs(model), settings.hidden, n_outputs(model))
+        length = genome_length_for(model, settings.hidden, settings.pairs)
         population = d.get("population")
         need(isinstance(population, list) and len(population) == settings.population,
              f"\"population\" must list {settings.population} genomes")

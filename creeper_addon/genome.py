@@ -4,7 +4,8 @@ A genome file is JSON (never pickle):
 
     {"format": "creeper-genome", "version": 3,
      "model": {"name", "points", "lines", "muscles", "hash"},   # the model it was evolved for
-     "hidden": H, "genes": [codes], "fitness": f, "generation": g (from 1),
+     "hidden": H, "pairs": [[first, second], ...] (muscle numbers; [] = no symmetric controller),
+     "genes": [codes], "fitness": f, "generation": g (from 1),
      "terrain_seed": its trial's terrain seed or null,
      "settings": {"physics": {...}, "control": {...}, "terrain": {...},
                   "energy_weight": w_e, "seconds": s, ...}}      # enough to replay the run
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .codes import CODE_MAX
-from .controller import Network, genome_length, input_count, n_inputs, n_outputs
+from .controller import Network, genome_length, input_count
 from .fileio import JsonFileError, read_json, write_json_atomic
 from .model import format_model
 from .params import finite_number, whole_number, whole_numbers
@@ -100,6 +101,9 @@ class Genome:
     """The seed of the random terrain its fitness was scored on in its generation: its own
     trial, which `simulate --genome` replays. None if unknown."""
     warnings: list = field(default_factory=list, compare=False)
+    pairs: tuple = ()
+    """(first, second) muscle numbers whose outputs share genes (controller.Network); () when
+    the run ignored the model's pairs, or it had none. A replay builds the same controller."""
 
     @property
     def n_inputs(self) -> int:
@@ -111,7 +115,8 @@ class Genome:
 
     def controller(self, n: int = 1):
         """A Network running this genome for a batch of `n` identical individuals."""
-        return Network(np.tile(self.genes, (n, 1)), self.n_inputs, self.hidden, self.n_outputs)
+        return Network(np.tile(self.genes, (n, 1)), self.n_inputs, self.hidden, self.n_outputs,
+                       self.pairs)
 
     @property
     def physics(self):
@@ -140,18 +145,23 @@ class Genome:
 
     def to_dict(self) -> dict:
         return {"format": FORMAT, "version": VERSION, "model": dict(self.model),
-                "hidden": self.hidden, "genes": self.genes.tolist(),
+                "hidden": self.hidden, "pairs": [list(pair) for pair in self.pairs],
+                "genes": self.genes.tolist(),
                 "fitness": self.fitness, "generation": self.generation,
                 "terrain_seed": self.terrain_seed, "settings": self.settings}
 
 
 def make_genome(model, genes, hidden: int, fitness=None, generation: int = 0,
-                settings: dict | None = None, terrain_seed: int | None = None) -> Genome:
+                settings: dict | None = None, terrain_seed: int | None = None,
+                paired: bool = True) -> Genome:
+    """The genome of `genes` for `model`, symmetric over its pairs unless not `paired`."""
     genes = np.asarray(genes, dtype=np.uint16).reshape(-1)
-    expected = genome_length(n_inputs(model), hidden, n_outputs(model))
+    pairs = tuple(model.muscle_pairs) if paired else ()
+    expected = genome_length(input_count(model.n_points, model.n_muscles), hidden,
+                             model.n_muscles, len(pairs))
     if len(genes) != expected:
         raise GenomeError(f"{len(genes)} genes given, the network needs {expected}")
-    return Genome(model=model_info(model), hidden=int(hidden), genes=genes,
+    return Genome(model=model_info(model), hidden=int(hidden), genes=genes, pairs=pairs,
                   fitness=None if fitness is None else float(fitness),
                   generation=int(generation), settings=dict(settings or {}),
                   terrain_seed=None if terrain_seed is None else int(terrain_seed))
@@ -204,21 +214,37 @@ def genome_from_dict(d, model=None, where: str = "genome") -> Genome:
     settings = d.get("settings", {})
     _need(isinstance(settings, dict), where, "\"settings\" must be an object")
     _check_settings(settings, where)
+    pairs = _pairs_from_list(d.get("pairs", []), info["muscles"], where)
     expected = genome_length(input_count(info["points"], info["muscles"]), hidden,
-                             info["muscles"])
+                             info["muscles"], len(pairs))
+    paired = f" ({len(pairs)} pairs sharing genes)" if pairs else ""
     genes = genes_from_list(d.get("genes"), where, expected,
                             f"a network of {hidden} hidden neurons for its model's "
-                            f"{info['points']} points and {info['muscles']} muscles")
+                            f"{info['points']} points and {info['muscles']} muscles{paired}")
     genome = Genome(model={k: info[k] for k in ("name", "points", "lines", "muscles", "hash")},
                     hidden=hidden, genes=genes,
                     fitness=None if fitness is None else float(fitness),
-                    generation=generation, settings=settings, terrain_seed=terrain_seed)
+                    generation=generation, settings=settings, terrain_seed=terrain_seed,
+                    pairs=pairs)
     if model is not None:
         try:
             genome.warnings = check_made_for(genome.model, model)
         except GenomeError as e:
             raise GenomeError(f"{where}: {e}") from None
     return genome
+
+
+def _pairs_from_list(values, n_muscles: int, where: str) -> tuple:
+    """A genome's "pairs": [first, second] muscle numbers, every muscle in one pair at most
+    (files from before symmetric controllers have none)."""
+    _need(isinstance(values, list) and all(isinstance(p, list) and len(p) == 2 for p in values),
+          where, "\"pairs\" must be a list of [first, second] muscle numbers")
+    muscles = [m for pair in values for m in pair]
+    _need(all(whole_number(m) and 0 <= m < n_muscles for m in muscles)
+          and len(set(muscles)) == len(muscles), where,
+          f"\"pairs\" must join different muscles of 0 to {n_muscles - 1}, each in one pair "
+          "at most")
+    return tuple((int(p), int(q)) for p, q in values)
 
 
 def _check_settings(settings: dict, where: str) -> None:

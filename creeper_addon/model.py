@@ -2,7 +2,8 @@
 format) and its validation.
 
 A model is plain data. Points are indexed from 0 in the order they are given; a fixed point has an
-infinite mass. Lines whose length a controller drives are muscles.
+infinite mass. Lines whose length a controller drives are muscles; two muscles may be a pair of
+limbs, which a symmetric controller drives alike, half a stride apart (paper §7, controller.py).
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ class ModelError(Exception):
 @dataclass
 class Model:
     """A creature: `points` (P, 2) metres with x forward and y up, `mass` (P,) kg (inf = fixed),
-    `lines` (L, 2) point indices, `rigidity` (L,) the r of eq. 3, `muscle` (L,) bool."""
+    `lines` (L, 2) point indices, `rigidity` (L,) the r of eq. 3, `muscle` (L,) bool, `pairs`
+    (K, 2) line indices of the muscles that are pairs of limbs (each pair's lower index first,
+    pairs in the order of it)."""
 
     name: str
     points: np.ndarray
@@ -53,8 +56,10 @@ class Model:
     mass: np.ndarray = None
     rigidity: np.ndarray = None
     muscle: np.ndarray = None
+    pairs: np.ndarray = None
     point_lineno: tuple = field(default=(), compare=False, repr=False)
     line_lineno: tuple = field(default=(), compare=False, repr=False)
+    pair_lineno: tuple = field(default=(), compare=False, repr=False)
     source: str = field(default="", compare=False, repr=False)
 
     def __post_init__(self):
@@ -64,6 +69,10 @@ class Model:
         self.mass = _column(self.mass, n_points, DEFAULT_MASS, np.float64)
         self.rigidity = _column(self.rigidity, n_lines, DEFAULT_RIGIDITY, np.float64)
         self.muscle = _column(self.muscle, n_lines, False, bool)
+        pairs = np.asarray(() if self.pairs is None else self.pairs, dtype=np.int64).reshape(-1, 2)
+        order = np.argsort(pairs.min(axis=1), kind="stable")
+        self.pairs = np.sort(pairs, axis=1)[order]
+        self.pair_lineno = tuple(self.pair_lineno[k] for k in order) if self.pair_lineno else ()
 
     def __eq__(self, other):
         if not isinstance(other, Model):
@@ -74,7 +83,7 @@ class Model:
         )
 
     def _arrays(self):
-        return self.points, self.lines, self.mass, self.rigidity, self.muscle
+        return self.points, self.lines, self.mass, self.rigidity, self.muscle, self.pairs
 
     @property
     def n_points(self) -> int:
@@ -87,6 +96,13 @@ class Model:
     @property
     def n_muscles(self) -> int:
         return int(self.muscle.sum())
+
+    @property
+    def muscle_pairs(self) -> list[tuple[int, int]]:
+        """The pairs as muscle numbers (0 = the first muscle in line order), as the network's
+        inputs and outputs number them."""
+        number = np.cumsum(self.muscle) - 1
+        return [(int(number[a]), int(number[b])) for a, b in self.pairs.tolist()]
 
     @property
     def fixed(self) -> np.ndarray:
@@ -108,6 +124,7 @@ class Model:
         fixed = int(self.fixed.sum())
         text = (f"{self.name}: {self.n_points} points, {self.n_lines} lines, "
                 f"{self.n_muscles} muscles")
+        text += f", {len(self.pairs)} pairs" if len(self.pairs) else ""
         return text + (f", {fixed} fixed" if fixed else "")
 
     def fingerprint(self) -> dict:
@@ -123,7 +140,10 @@ def _column(values, n, default, dtype):
 
 # --- the text format -------------------------------------------------------------------------
 
-_ARITY = {"name": (1, None), "point": (2, 3), "line": (2, 3), "muscle": (2, 3)}
+_ARITY = {"name": (1, None), "point": (2, 3), "line": (2, 3), "muscle": (2, 3), "pair": (2, 2)}
+_USAGE = {"name": "name <text>", "point": "point <x> <y> [mass | fixed]",
+          "line": "line <i> <j> [rigidity]", "muscle": "muscle <i> <j> [rigidity]",
+          "pair": "pair <k> <l>"}
 _LINE_END = re.compile(r"\r\n|\r|\n")
 r"""Lines end at \n, \r\n or \r only: str.splitlines also breaks at \f, \v and Unicode's
 separators, which miscounted lines and cut comments."""
@@ -137,6 +157,7 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
     name = None
     points, masses, point_lineno = [], [], []
     lines, rigidity, muscle, line_lineno = [], [], [], []
+    pairs, pair_lineno = [], []
     last_lineno = 0
     rows = _LINE_END.split(text)
     if rows[-1] == "":
@@ -149,15 +170,12 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
         where = f"{filename}:{lineno}"
         keyword, args = words[0], words[1:]
         if keyword not in _ARITY:
-            raise ModelError(f"unknown keyword {keyword!r} (expected name, point, line or muscle)",
-                             where=where)
+            raise ModelError(f"unknown keyword {keyword!r} (expected name, point, line, muscle "
+                             "or pair)", where=where)
         low, high = _ARITY[keyword]
         if len(args) < low or (high is not None and len(args) > high):
-            expected = {"name": "name <text>", "point": "point <x> <y> [mass | fixed]",
-                        "line": "line <i> <j> [rigidity]",
-                        "muscle": "muscle <i> <j> [rigidity]"}[keyword]
             raise ModelError(f"{keyword} takes {_arity_text(low, high)}, got {len(args)}: "
-                             f"expected {expected!r}", where=where)
+                             f"expected {_USAGE[keyword]!r}", where=where)
         if keyword == "name":
             name = " ".join(args)
         elif keyword == "point":
@@ -168,6 +186,9 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
             points.append((x, y))
             masses.append(mass)
             point_lineno.append(lineno)
+        elif keyword == "pair":
+            pairs.append((_index(args[0], where, "line"), _index(args[1], where, "line")))
+            pair_lineno.append(lineno)
         else:
             i, j = _index(args[0], where), _index(args[1], where)
             lines.append((i, j))
@@ -177,8 +198,8 @@ def parse_model(text: str, filename: str = "<model>") -> tuple[Model, list[str]]
             line_lineno.append(lineno)
     model = Model(name=name or _stem(filename), points=np.array(points).reshape(-1, 2),
                   lines=np.array(lines, dtype=np.int64).reshape(-1, 2), mass=masses,
-                  rigidity=rigidity, muscle=muscle, point_lineno=tuple(point_lineno),
-                  line_lineno=tuple(line_lineno), source=filename)
+                  rigidity=rigidity, muscle=muscle, pairs=pairs, point_lineno=tuple(point_lineno),
+                  line_lineno=tuple(line_lineno), pair_lineno=tuple(pair_lineno), source=filename)
     warnings = validate_model(model, end_lineno=last_lineno)
     return model, warnings
 
@@ -213,6 +234,7 @@ def format_model(model: Model) -> str:
                                     model.muscle.tolist()):
         extra = "" if r == DEFAULT_RIGIDITY else f" {r!r}"
         out.append(f"{'muscle' if is_muscle else 'line'} {i} {j}{extra}")
+    out += [f"pair {k} {l}" for k, l in model.pairs.tolist()]
     return "\n".join(out) + "\n"
 
 
@@ -238,13 +260,13 @@ def _number(word: str, what: str, where: str) -> float:
     return value
 
 
-def _index(word: str, where: str) -> int:
+def _index(word: str, where: str, what: str = "point") -> int:
     try:
         index = int(word)
     except ValueError:
-        raise ModelError(f"point index {word!r} is not a whole number", where=where) from None
+        raise ModelError(f"{what} index {word!r} is not a whole number", where=where) from None
     if not -2 ** 62 < index < 2 ** 62:
-        raise ModelError(f"point index {word} is out of range", where=where)
+        raise ModelError(f"{what} index {word} is out of range", where=where)
     return index
 
 
@@ -326,10 +348,49 @@ def validate_model(model: Model, end_lineno: int = 0) -> list[str]:
     if np.all(model.fixed):
         raise ModelError("every point is fixed: nothing can move", where=end,
                          points=range(model.n_points))
+    _validate_pairs(model)
     warnings = []
     if model.n_muscles == 0:
         warnings.append(_join(end, "warning: the model has no muscles, so it cannot walk"))
     return warnings
+
+
+def _validate_pairs(model: Model) -> None:
+    """Each pair joins two different muscles, and no muscle is in two pairs."""
+    paired = {}
+    for n, (k, l) in enumerate(model.pairs.tolist()):
+        where = _where(model, model.pair_lineno, n)
+        for line in (k, l):
+            if not 0 <= line < model.n_lines:
+                raise ModelError(f"pair {k} {l} refers to line {line}, but the lines are "
+                                 f"numbered 0 to {model.n_lines - 1}", where=where)
+            if not model.muscle[line]:
+                raise ModelError(f"pair {k} {l}: line {line} is not a muscle; only muscles "
+                                 "are pairs of limbs", where=where, lines=[line])
+        if k == l:
+            raise ModelError(f"pair {k} {l} pairs line {k} with itself", where=where,
+                             lines=[k])
+        for line in (k, l):
+            if line in paired:
+                raise ModelError(f"line {line} is in two pairs (with line {paired[line]} and "
+                                 f"with line {l if line == k else k}); a muscle has at most "
+                                 "one partner", where=where, lines=[line])
+        paired[k], paired[l] = l, k
+
+
+def pairs_from_ids(pair_id) -> np.ndarray:
+    """Pairs (K, 2) of line indices from a pair id per line (0: none), as an editor stores them:
+    each id other than 0 must be on exactly two lines, else ModelError naming them."""
+    pair_id = np.asarray(pair_id, dtype=np.int64).reshape(-1)
+    pairs = []
+    for value in np.unique(pair_id[pair_id != 0]).tolist():
+        lines = np.flatnonzero(pair_id == value).tolist()
+        if len(lines) != 2:
+            raise ModelError(f"pair {value} is on {len(lines)} line{'s' * (len(lines) > 1)} "
+                             f"({_list_text(lines)}); a pair joins exactly two muscles",
+                             lines=lines)
+        pairs.append(lines)
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
 
 
 def connected_pieces(model: Model) -> list[list[int]]:

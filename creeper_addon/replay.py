@@ -8,8 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controller import (DEFAULT_HIDDEN, Network, genome_length, n_inputs, n_outputs,
-                         network_for, random_genes)
+from .controller import DEFAULT_HIDDEN, Network, genome_length_for, network_for, random_genes
 from .genome import Genome
 from .physics import PhysicsParams
 from .simulate import ControlParams
@@ -38,9 +37,10 @@ class Replay:
 
 def random_network(model, seed: int, hidden: int = DEFAULT_HIDDEN, n: int = 1) -> Network:
     """`n` random networks for `model` (every gene uniform), drawn from a generator seeded with
-    `seed`: the same seed gives the same networks wherever they are made."""
+    `seed`: the same seed gives the same networks wherever they are made; symmetric over the
+    model's pairs, as evolve's are by default."""
     rng = np.random.default_rng(seed)
-    length = genome_length(n_inputs(model), hidden, n_outputs(model))
+    length = genome_length_for(model, hidden)
     return network_for(model, random_genes(rng, n, length), hidden)
 
 

@@ -81,6 +81,9 @@ class EvolveSettings:
         default_factory=lambda: ControlParams(max_delta=MUSCLE_MAX_DELTA))
     style: StyleParams = field(default_factory=StyleParams)
     """the style terms of the fitness (style.py); all off by default: eq. 14."""
+    pairs: bool = True
+    """drive the model's pairs of limbs by a symmetric controller (controller.Network); False:
+    every muscle has genes of its own."""
 
     # Settings a resumed run may change: they do not alter what any generation computes.
     RESUMABLE = ("generations", "target_fitness", "workers", "backend")
@@ -146,6 +149,7 @@ class EvolveSettings:
             number("target_fitness", -math.inf)
         if self.workers is not None:
             whole("workers", 1, 1024)
+        need(isinstance(self.pairs, bool), f"pairs must be true or false, not {self.pairs!r}")
         need(self.backend in BACKENDS,
              f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
         need(not (self.backend == "numba" and self.style.on),
