@@ -10,7 +10,9 @@ The mapping, which scripts may rely on:
 - the boolean POINT attribute ``creeper_fixed`` marks fixed points (infinite mass: anchors,
   pivots); their ``creeper_mass`` is ignored;
 - the float EDGE attribute ``creeper_rigidity`` is a line's rigidity r (absent or 0 = the
-  engine's default).
+  engine's default);
+- the integer EDGE attribute ``creeper_pair`` is a pair id shared by the two muscles of a pair of
+  limbs (0 or absent = none); the model keeps the pairs, not the ids' values.
 
 A mass or rigidity of 0 is what Blender gives a vertex or edge added to a mesh that has the
 attribute (F, extrude, Ctrl+J), and never a valid one: it reads as the default.
@@ -37,6 +39,7 @@ MUSCLE = "creeper_muscle"
 MASS = "creeper_mass"
 FIXED = "creeper_fixed"
 RIGIDITY = "creeper_rigidity"
+PAIR = "creeper_pair"
 MUSCLE_VIEW = "Creeper Muscles"
 """The geometry-nodes modifier that draws a creature's muscles (muscle_view)."""
 BAKE_MODIFIER = "Creeper Bake"
@@ -48,6 +51,7 @@ _ATTRIBUTES = {
     MASS: ("POINT", "FLOAT", np.float32, engine_model.DEFAULT_MASS),
     FIXED: ("POINT", "BOOLEAN", bool, False),
     RIGIDITY: ("EDGE", "FLOAT", np.float32, engine_model.DEFAULT_RIGIDITY),
+    PAIR: ("EDGE", "INT", np.int32, 0),
 }
 
 _FLAT_TOLERANCE = 1e-5
@@ -145,11 +149,11 @@ def _model_from_mesh(obj, mesh):
                         f"its modifier{'s' * (len(ignored) > 1)} {', '.join(ignored)}")
     mass = _exact(values[MASS])
     mass[values[FIXED]] = np.inf
-    model = engine_model.Model(
-        name=model_name(obj), points=_exact(co[:, [0, 2]].astype(np.float64) * unit),
-        lines=lines.reshape(-1, 2), mass=mass, rigidity=_exact(values[RIGIDITY]),
-        muscle=values[MUSCLE])
     try:
+        model = engine_model.Model(
+            name=model_name(obj), points=_exact(co[:, [0, 2]].astype(np.float64) * unit),
+            lines=lines.reshape(-1, 2), mass=mass, rigidity=_exact(values[RIGIDITY]),
+            muscle=values[MUSCLE], pairs=engine_model.pairs_from_ids(values[PAIR]))
         found = engine_model.validate_model(model)
     except engine_model.ModelError as e:
         # A creature drawn in another view often fails because of the projection: say so.
@@ -213,6 +217,8 @@ def mesh_from_model(model: engine_model.Model, name: str) -> bpy.types.Mesh:
     for attribute, values in ((MUSCLE, model.muscle), (MASS, mass), (FIXED, fixed),
                               (RIGIDITY, model.rigidity)):
         write_attribute(mesh, attribute, values)
+    if len(model.pairs):
+        write_attribute(mesh, PAIR, pair_ids(model.pairs, model.n_lines))
     mesh.update()
     return mesh
 
@@ -226,13 +232,32 @@ def write_attribute(mesh, name, values) -> None:
     attribute.data.foreach_set("value", np.asarray(values, dtype=dtype))
 
 
+def pair_ids(pairs, n_edges: int) -> np.ndarray:
+    """creeper_pair of every edge for the model's pairs: ids 1, 2, ... in the pairs' order."""
+    ids = np.zeros(n_edges, dtype=np.int32)
+    for number, pair in enumerate(np.asarray(pairs).tolist(), start=1):
+        ids[pair] = number
+    return ids
+
+
+def read_pairs(mesh) -> np.ndarray:
+    """The pair id of every edge (object mode, as read_muscles)."""
+    return _read_edge_attribute(mesh, PAIR)
+
+
 def read_muscles(mesh) -> np.ndarray:
     """The muscle flag of every edge (object mode: in edit mode the mesh data is stale)."""
-    attribute = mesh.attributes.get(MUSCLE)
-    muscle = np.zeros(len(mesh.edges), dtype=bool)
-    if attribute is not None and attribute.domain == "EDGE" and attribute.data_type == "BOOLEAN":
-        attribute.data.foreach_get("value", muscle)
-    return muscle
+    return _read_edge_attribute(mesh, MUSCLE)
+
+
+def _read_edge_attribute(mesh, name) -> np.ndarray:
+    """One of Creeper's edge attributes; its default where it is absent or of another kind."""
+    domain, data_type, dtype, default = _ATTRIBUTES[name]
+    attribute = mesh.attributes.get(name)
+    values = np.full(len(mesh.edges), default, dtype=dtype)
+    if attribute is not None and attribute.domain == domain and attribute.data_type == data_type:
+        attribute.data.foreach_get("value", values)
+    return values
 
 
 def select_elements(obj, vertices=(), edges=()) -> None:

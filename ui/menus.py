@@ -4,6 +4,7 @@ import bpy
 
 from ..operators.creatures import bundled_models
 from ..operators.model_ops import CREEPER_OT_clear_muscle, CREEPER_OT_mark_muscle
+from ..operators.pairs import CREEPER_OT_clear_pair, CREEPER_OT_mark_pair
 
 
 class CREEPER_MT_add(bpy.types.Menu):
@@ -29,6 +30,8 @@ def _draw_edges(self, context):
     layout.separator()
     layout.operator(CREEPER_OT_mark_muscle.bl_idname)
     layout.operator(CREEPER_OT_clear_muscle.bl_idname)
+    layout.operator(CREEPER_OT_mark_pair.bl_idname)
+    layout.operator(CREEPER_OT_clear_pair.bl_idname)
 
 
 def _draw_import(self, context):

@@ -29,14 +29,19 @@ class CREEPER_PT_creature(_Panel, bpy.types.Panel):
         mesh = obj.data
         if not mesh.is_editmode:
             muscles = int(mesh_model.read_muscles(mesh).sum())
+            pairs = len(set(mesh_model.read_pairs(mesh).tolist()) - {0})
             layout.label(text=f"{len(mesh.vertices)} vertices, {len(mesh.edges)} edges, "
-                              f"{muscles} muscles", icon='MESH_DATA')
+                              f"{muscles} muscles" + (f", {pairs} pairs" if pairs else ""),
+                         icon='MESH_DATA')
         layout.prop(obj.creeper, "model_name", text="Name")
         layout.operator("creeper.check_model", icon='CHECKMARK')
         if context.mode == 'EDIT_MESH':
             row = layout.row(align=True)
             row.operator("creeper.mark_muscle")
             row.operator("creeper.clear_muscle")
+            row = layout.row(align=True)
+            row.operator("creeper.mark_pair")
+            row.operator("creeper.clear_pair")
 
 
 class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
