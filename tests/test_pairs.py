@@ -2,7 +2,10 @@
 expanded into an ordinary network whose second muscle of a pair is driven half a clock period
 after its first."""
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -187,3 +190,43 @@ def test_a_genome_file_with_bad_pairs_is_refused(pairs, message):
     d["pairs"] = [[0, 2]]      # one pair fewer than its genes were made for
     with pytest.raises(GenomeError, match=r"g.json: 248 genes.*1 pairs sharing genes\) needs 281"):
         genome_from_dict(d, where="g.json")
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "creeper_addon", *args],
+                          cwd=Path(__file__).parent.parent, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_evolve_records_no_pairs_and_a_resume_and_a_replay_keep_it(tmp_path):
+    model_file = tmp_path / "quadruped.txt"
+    model_file.write_text(format_model(paired_quadruped()))
+    tiny = ["--population", "4", "--seconds", "0.5", "--workers", "1", "--backend", "numpy"]
+    runs = {}
+    for flag in ("--pairs", "--no-pairs"):
+        out = tmp_path / flag.strip("-")
+        r = run_cli("evolve", str(model_file), "--out", str(out), "--generations", "1", flag,
+                    *tiny)
+        assert r.returncode == 0, r.stderr
+        runs[flag] = out
+    model = paired_quadruped()
+    paired = load_genome(runs["--pairs"] / "best.json", model)
+    unpaired = load_genome(runs["--no-pairs"] / "best.json", model)
+    assert paired.pairs == tuple(model.muscle_pairs) and paired.settings["pairs"] is True
+    assert unpaired.pairs == () and unpaired.settings["pairs"] is False
+    assert len(unpaired.genes) - len(paired.genes) == 4 * (8 + 5)
+    # A resume goes on without pairs, and refuses to switch them on.
+    out = runs["--no-pairs"]
+    r = run_cli("evolve", str(model_file), "--out", str(out), "--generations", "2", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert load_genome(out / "best.json", model).pairs == ()
+    r = run_cli("evolve", str(model_file), "--out", str(out), "--generations", "3", "--resume",
+                "--pairs")
+    assert r.returncode == 2 and "made with pairs False; cannot resume with True" in r.stderr
+    # The replay of each reproduces its trial's fitness: the same controller was rebuilt.
+    for genome_file in (runs["--pairs"] / "best.json", out / "best.json"):
+        r = run_cli("simulate", str(model_file), "--genome", str(genome_file), "--out",
+                    str(tmp_path / "traj.json"), "--backend", "numpy")
+        assert r.returncode == 0, r.stderr
+        replayed = json.loads((tmp_path / "traj.json").read_text())["fitness"]
+        assert replayed == json.loads(genome_file.read_text())["fitness"]
