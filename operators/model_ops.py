@@ -53,6 +53,8 @@ class _SetMuscle:
         try:
             for obj in objects:
                 mesh_model.check_attribute(obj, obj.data, mesh_model.MUSCLE)
+                if not self.value:      # clearing ends pairs too (_end_pairs)
+                    mesh_model.check_attribute(obj, obj.data, mesh_model.PAIR)
             changed = selected_any = 0
             for obj in objects:
                 mesh = obj.data
@@ -65,6 +67,8 @@ class _SetMuscle:
                 changed += int((muscle[selected] != self.value).sum())
                 muscle[selected] = self.value
                 mesh_model.write_attribute(mesh, mesh_model.MUSCLE, muscle)
+                if not self.value:
+                    _end_pairs(mesh, selected)
                 mesh.update()
                 ensure_muscle_view(obj)
             total = sum(int(mesh_model.read_muscles(o.data).sum()) for o in objects)
@@ -81,6 +85,15 @@ class _SetMuscle:
         return {'FINISHED'}
 
 
+def _end_pairs(mesh, edges) -> None:
+    """A plain line is in no pair of limbs: end the pairs of `edges` (both edges of each)."""
+    ids = mesh_model.read_pairs(mesh)
+    ended = ids[edges][ids[edges] != 0]
+    if len(ended):
+        ids[np.isin(ids, ended)] = 0
+        mesh_model.write_attribute(mesh, mesh_model.PAIR, ids)
+
+
 class CREEPER_OT_mark_muscle(_SetMuscle, bpy.types.Operator):
     """Mark the selected edges as muscles: lines whose length the evolved network drives"""
     bl_idname = "creeper.mark_muscle"
@@ -89,7 +102,8 @@ class CREEPER_OT_mark_muscle(_SetMuscle, bpy.types.Operator):
 
 
 class CREEPER_OT_clear_muscle(_SetMuscle, bpy.types.Operator):
-    """Make the selected edges plain lines again (kept at their drawn length)"""
+    """Make the selected edges plain lines again (kept at their drawn length), ending their
+    pairs of limbs"""
     bl_idname = "creeper.clear_muscle"
     bl_label = "Clear Muscle"
     value = False

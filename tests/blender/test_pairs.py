@@ -85,6 +85,16 @@ def test_a_new_pair_ends_the_old_pairs_of_its_muscles_and_clear_pair_clears_both
     assert pairs_of(obj) == []
 
 
+def test_clear_muscle_ends_the_pairs_of_its_edges(make_mesh, pairs_of):
+    obj = quad(make_mesh)
+    for edges in ({5, 7}, {6, 8}):
+        select_edges(obj, edges)
+        bpy.ops.creeper.mark_pair()
+    select_edges(obj, {7})
+    assert bpy.ops.creeper.clear_muscle() == {'FINISHED'}
+    assert pairs_of(obj) == [[6, 8]]        # a valid creature: 5 is a muscle without a partner
+
+
 @pytest.mark.parametrize("edges, message", [
     ({5}, "quad: select exactly two muscle edges to pair, not 1"),
     ({5, 6, 7}, "quad: select exactly two muscle edges to pair, not 3"),
