@@ -115,6 +115,11 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     hidden: IntProperty(
         name="Hidden Neurons", default=_DEFAULT.hidden, min=1, max=MAX_HIDDEN,
         soft_max=64, description="Neurons in the network's one hidden layer")
+    pairs: BoolProperty(
+        name="Pairs of Limbs", default=_DEFAULT.pairs,
+        description="Drive the creature's pairs of limbs (Mark Pair) alike, half a stride "
+                    "apart, with shared genes: alternating gaits and a smaller search. Off: "
+                    "every muscle has genes of its own")
     seed: IntProperty(
         name="Seed", default=_DEFAULT.seed, min=0,
         description="Random seed: the same creature, settings and seed evolve the same gait")

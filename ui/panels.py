@@ -170,8 +170,8 @@ class CREEPER_PT_evolve_style(_SettingsPanel, bpy.types.Panel):
 
 class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
     bl_label = "Genetic Algorithm"
-    settings = ("energy_weight", "fall_angle", "mutation", "crossover", "elites", "hidden", "seed",
-                "workers")
+    settings = ("energy_weight", "fall_angle", "mutation", "crossover", "elites", "hidden", "pairs",
+                "seed", "workers")
 
 
 def _draw_status(self, context):

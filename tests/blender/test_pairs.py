@@ -159,3 +159,20 @@ def test_a_paired_creature_evolves_a_symmetric_controller(make_mesh, ext):
         assert f.read().splitlines()[-1] == "pair 5 7"
     # Its replay (Preview Best) runs the same expanded controller.
     assert bpy.ops.creeper.preview(network='BEST', seconds=1.0, frames=10) == {'FINISHED'}
+
+
+def test_pairs_of_limbs_off_evolves_every_muscle_alone_and_load_run_restores_it(make_mesh):
+    obj = quad(make_mesh)
+    select_edges(obj, {5, 7})
+    bpy.ops.creeper.mark_pair()
+    bpy.ops.object.mode_set(mode='OBJECT')
+    for name, value in dict(population=4, generations=1, seconds=0.5, workers=1, hidden=4,
+                            pairs=False).items():
+        setattr(obj.creeper, name, value)
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    genome = json.loads(obj.creeper.best_genome)
+    assert genome["pairs"] == [] and len(genome["genes"]) == 4 * (15 + 5) + 4 * (4 + 5)
+    run_dir = obj.creeper.run_dir
+    obj.creeper.pairs = True
+    assert bpy.ops.creeper.load_run(filepath=run_dir) == {'FINISHED'}
+    assert obj.creeper.pairs is False
