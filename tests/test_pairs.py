@@ -11,15 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from creeper_addon.codes import CODE_MAX, decode
+from creeper_addon import backend
+from creeper_addon.codes import decode
 from creeper_addon.controller import (CLOCK_SCALE, Network, genome_length, genome_length_for,
                                       network_for, random_genes)
 from creeper_addon.genome import GenomeError, genome_from_dict, load_genome, make_genome, save_genome
 from creeper_addon.model import (ModelError, format_model, pairs_from_ids, parse_model,
                                  read_model)
+from creeper_addon.simulate import ControlParams
+from creeper_addon.terrain import TerrainParams, random_terrain
 
 MODELS = Path(__file__).parent.parent / "models"
-EQ9, EQ13 = 0, 4
 CLOCK_CODE = int(4.5 * 65536 / 5)       # chooses eq. 13
 LINEAR_CODE = int(0.5 * 65536 / 5)      # chooses eq. 9
 
@@ -230,3 +232,20 @@ def test_evolve_records_no_pairs_and_a_resume_and_a_replay_keep_it(tmp_path):
         assert r.returncode == 0, r.stderr
         replayed = json.loads((tmp_path / "traj.json").read_text())["fitness"]
         assert replayed == json.loads(genome_file.read_text())["fitness"]
+
+
+@pytest.mark.skipif(not backend.numba_available(),
+                    reason=f"numba backend unavailable: {backend.why_not_numba()}")
+def test_the_compiled_kernel_runs_the_expanded_controller_as_numpy_does():
+    """The kernel reads each layer's decoded constants, so the half-period phase (s + 1) and
+    the doubled hidden layer reach it unchanged."""
+    model = paired_quadruped()
+    genes = random_genes(np.random.default_rng(11), 6, genome_length_for(model, 8))
+    terrains = [random_terrain(TerrainParams(), k) for k in range(6)]
+    runs = [backend.rollout(model, network_for(model, genes), terrains, 5.0,
+                            control=ControlParams(max_delta=0.1), record_fps=20,
+                            fall_angle=60.0, backend=name) for name in ("numpy", "numba")]
+    for field in ("distance", "energy"):
+        np.testing.assert_allclose(getattr(runs[1], field), getattr(runs[0], field), rtol=0,
+                                   atol=1e-9, err_msg=field)
+    np.testing.assert_allclose(runs[1].frames, runs[0].frames, rtol=0, atol=1e-9)
