@@ -9,17 +9,30 @@ split among workers.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 import sys
+import time
 
 from . import simulate
+from .bundled import bundled_model_path
 from .controller import Network
+from .model import read_model
 from .physics import PhysicsParams
 from .settings import BACKENDS
 from .simulate import ControlParams, Rollout
+from .terrain import flat_terrain
 NUMBA_PIN = "numba==0.68.1"
 """The numba the requirements files pin (with llvmlite 0.50.0): for numpy 1.22 to 2.5."""
+
+
+COLD_COMPILE_S = 30
+"""About how long the kernel takes to compile in a new cache, as announced (measured on a shared
+2-core machine: 17 s idle, 55 s under load)."""
+KERNEL_SOURCES = ("kernel_numba.py", "kernel_numba_math.py", "kernel_numba_selfcontact.py",
+                  "kernel_numba_step.py", "kernel_numba_style.py", "physics.py", "selfcontact.py")
+"""The files whose code or constants the compiled kernel holds (see kernel_cache_dir)."""
 
 
 class BackendError(ValueError):
@@ -55,6 +68,42 @@ def set_cache_dir(path: str) -> None:
     os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 
 
+def kernel_cache_dir(root: str) -> str:
+    """The folder in the cache `root` that holds this version's compiled kernel: named by a hash
+    of KERNEL_SOURCES. numba invalidates a cached function when its own file changes, not when a
+    function it calls from another file does, so a kernel file edited (or updated) alone would
+    otherwise run stale code."""
+    digest = hashlib.sha256()
+    here = os.path.dirname(os.path.abspath(__file__))
+    for name in KERNEL_SOURCES:
+        with open(os.path.join(here, name), "rb") as f:
+            digest.update(f.read())
+    return os.path.join(root, "kernel-" + digest.hexdigest()[:16])
+
+
+def warm_up(choice: str, announce=None) -> float | None:
+    """Make the compiled kernel ready in this process, before any rollout (and before worker
+    processes fork from it, so that they do not compile it too) if `choice` runs on numba here.
+    `announce(about_s)` is called first when that means compiling (a new cache: the first run
+    on this machine or after an update). Returns the seconds spent compiling, None if nothing
+    was compiled."""
+    try:
+        if resolve(choice) != "numba":
+            return None
+    except BackendError:
+        return None
+    kernel = _load_kernel()
+    if kernel.ready():
+        return None
+    cold = not kernel.cached()
+    if cold and announce is not None:
+        announce(COLD_COMPILE_S)
+    start = time.perf_counter()
+    biped, _ = read_model(bundled_model_path("biped"))
+    kernel.rollout(biped, None, [flat_terrain()], 0.01)
+    return time.perf_counter() - start if cold else None
+
+
 def numba_available() -> bool:
     """Whether the numba backend can run here (numba imports and compiles on this platform)."""
     return _load_kernel() is not None
@@ -67,16 +116,16 @@ def why_not_numba() -> str | None:
 
 
 def resolve(choice: str) -> str:
-    """The backend `choice` (one of BACKENDS) runs on here: "numpy" or "numba"; BackendError for
-    numba where it cannot run. "auto" is numpy for now: the compiled kernel does not yet record
-    the style measures (style.StyleWatch: the champion's speed, tilt, regularity, smoothness)
-    that every evaluation reports, so numba runs only when asked for, with no style term on."""
+    """The backend `choice` (one of BACKENDS) runs on here: "numpy" or "numba"; "auto" is numba
+    where it runs, else numpy; BackendError for numba where it cannot run."""
     if choice not in BACKENDS:
         raise BackendError(f"backend {choice!r} is not one of {', '.join(BACKENDS)}")
-    if choice in ("numpy", "auto"):
+    if choice == "numpy":
         return "numpy"
     if numba_available():
         return "numba"
+    if choice == "auto":
+        return "numpy"
     raise BackendError(f"the numba backend cannot run here: {_numba_error}; install it with "
                        f"`pip install {NUMBA_PIN}`, or choose --backend numpy")
 
@@ -85,8 +134,7 @@ def add_argument(parser, default: str | None = "auto") -> None:
     """The --backend option of a command that simulates."""
     parser.add_argument("--backend", choices=BACKENDS, default=default,
                         help="what simulates: numpy, numba (compiled; pip install "
-                        f"{NUMBA_PIN}; no style terms, and the champion's speed and tilt go unreported) or auto, "
-                        "numpy until the compiled kernel records the style measures (default: "
+                        f"{NUMBA_PIN}) or auto, numba where it runs, else numpy (default: "
                         f"{default or 'auto, or the run being resumed'})")
 
 
@@ -120,7 +168,7 @@ def _load_kernel():
     os.environ.setdefault("NUMBA_CACHE_DIR", _cache_dir or default_cache_dir())
     try:
         import numba
-        numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+        numba.config.CACHE_DIR = kernel_cache_dir(os.environ["NUMBA_CACHE_DIR"])
         _kernel = importlib.import_module(".kernel_numba", __package__)
     except ModuleNotFoundError as e:
         missing = (e.name or "").split(".")[0]

@@ -254,6 +254,9 @@ class _Output:
                   f"  | fell {_percent(event['fell'])}, broke physics "
                   f"{_percent(event['unphysical'])}, backwards {_percent(event['backwards'])}",
                   flush=True)
+        elif event["event"] == "compiling":
+            print(f"compiling the fast kernel (first run only, about {event['about_s']} s)",
+                  flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, "
                   f"{_generations_to_go(event['generation'], event['generations'])}, into "

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from . import ga, runfiles
+from . import backend, ga, runfiles
 from .controller import genome_length, n_inputs, n_outputs, random_genes
 from .evaluation import Evaluator, terrain_seed
 from .fileio import JsonFileError, read_json
@@ -286,6 +286,9 @@ def evolve(run: Evolution, out: str | None = None, workers: int | None = None, r
     files = None if out is None else runfiles.RunFiles(out)
     with contextlib.ExitStack() as owned:
         if evaluator is None:
+            # Compiled before the workers fork, which then hold it: once, and said first.
+            backend.warm_up(s.backend, lambda about_s: report(
+                {"event": "compiling", "backend": "numba", "about_s": about_s}))
             evaluator = owned.enter_context(Evaluator(
                 run.model, s, workers if workers is not None else s.workers))
         if files is not None:

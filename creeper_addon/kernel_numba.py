@@ -21,11 +21,13 @@ import math
 import numpy as np
 
 from . import kernel_numba_step as kstep
+from . import kernel_numba_style as kstyle
 from .controller import Network
 from .kernel_numba_math import (jit, maximum, minimum, numpy_tanh_loop, pairwise_sum,
                                 tanh_in_place, uncounted)
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state
 from .simulate import ControlParams, Rollout, upper_points
+from .style import StyleWatch, drawn_about_centre
 from .terrain import Terrain, TerrainBatch
 
 
@@ -56,21 +58,39 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     n_frames = int(np.floor(n_steps * dt * float(record_fps) + 1e-9)) + 1 if record_fps else 1
     frames = np.zeros((n_frames, n, body.n_points, 2))
     touch = np.zeros((n_frames, n, body.n_points), dtype=np.bool_)
-    results = np.zeros((5, n))      # distance, travel, energy, spent, fell (1.0)
+    results = np.zeros((6, n))      # distance, travel, energy, spent, fell (1.0), fell at
+    watch = StyleWatch(body, n, control.rate_hz, seconds)
+    style, style_work = _style(watch, n, body.n_points)
     recorded = _run(motion, target, contact, normal, contact_line, contact_u,
                     _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
                     _network(controller, n), _control(body, controller, control),
-                    _fall(body, fall_angle), n_steps, steps_per_control,
-                    (float(record_fps or 0.0), frames, touch), results)
+                    _fall(body, fall_angle), (bool(watch.on), watch.every, style, style_work),
+                    n_steps, steps_per_control, (float(record_fps or 0.0), frames, touch),
+                    results)
     final = State(motion=motion, target_length=target, contact=contact, contact_normal=normal,
                   contact_line=contact_line.astype(np.intp), contact_u=contact_u)
-    distance, travel, energy, spent, fell = results
+    distance, travel, energy, spent, fell, fell_share = results
     watched = bool(fall_angle) and body.mass.sum() > 0
-    fell = fell > 0 if watched else None
-    if record_fps:
-        return Rollout(distance, travel, energy, spent, final, frames[:recorded],
-                       touch[:recorded], fell)
-    return Rollout(distance, travel, energy, spent, final, fell=fell)
+    fell, fell_at = (fell > 0, fell_share * seconds) if watched else (None, None)
+    frames, touch = (frames[:recorded], touch[:recorded]) if record_fps else (None, None)
+    return Rollout(distance, travel, energy, spent, final, frames, touch, fell, fell_at,
+                   _style_result(watch, style_work, n))
+
+
+def ready() -> bool:
+    """Whether the kernel is compiled, or loaded from the cache, in this process."""
+    return bool(_run.overloads)
+
+
+def cached() -> bool:
+    """Whether the compile cache holds the kernel for this machine, so that the first rollout
+    loads it instead of compiling (every rollout has the one signature, see tests)."""
+    try:
+        index = _run._cache._cache_file._load_index()
+        magic = _run.targetctx.codegen().magic_tuple()
+    except Exception:       # numba's cache keeps its index its own way: say "not cached"
+        return False
+    return any(key[1] == magic for key in index)
 
 
 def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
@@ -134,16 +154,41 @@ def _control(body: Body, controller, control: ControlParams) -> tuple:
 
 def _fall(body: Body, fall_angle) -> tuple:
     total = body.mass.sum()
-    watch = bool(fall_angle) and total > 0
-    centre = (body.mass[:, None] * body.model.points).sum(axis=0) / total if watch else 0.0
-    return (watch, math.radians(fall_angle) if watch else 0.0, body.mass.astype(np.float64),
-            float(total), np.ascontiguousarray(body.model.points - centre, dtype=np.float64),
+    return (bool(fall_angle) and total > 0, math.radians(fall_angle) if fall_angle else 0.0,
+            body.mass.astype(np.float64), float(total),
+            np.ascontiguousarray(drawn_about_centre(body) if total > 0 else body.model.points,
+                                 dtype=np.float64),
             upper_points(body.model).astype(np.int64))
+
+
+def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
+    """The watch's running sums and constants, and one individual's working arrays (see
+    kernel_numba_style); of no length where the watch is off (a body without mass)."""
+    if watch.on:
+        sums = (watch.tilt_sum, watch.tilt_max, watch.closure_sum, watch.jerk_sum,
+                watch.lags.astype(np.int64), float(watch.warmup), float(watch.h ** 3))
+    else:
+        sums = (np.zeros(n), np.zeros(n), np.zeros((0, n)), np.zeros(n),
+                np.zeros(0, dtype=np.int64), 0.0, 1.0)
+    lags = sums[4]
+    work = (np.zeros((int(lags.max(initial=0)) + 1, n_points, 2)), np.zeros((4, 2)),
+            np.zeros(2 * n_points), np.zeros(3, dtype=np.int64), np.zeros(lags.size))
+    return sums, work
+
+
+def _style_result(watch: StyleWatch, work: tuple, n: int) -> dict:
+    """StyleWatch.result, the counts taken from the last individual's watch (every individual
+    samples at the same steps)."""
+    if watch.on:
+        counts, lag_count = work[3], work[4]
+        watch.count, watch.jerk_count = int(counts[0]), int(counts[2])
+        watch.closure_count = lag_count.copy()
+    return watch.result(n)
 
 
 @jit
 def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground, self_pairs,
-         net, ctrl, fall, n_steps, steps_per_control, record, results):
+         net, ctrl, fall, style, n_steps, steps_per_control, record, results):
     """Every individual's whole rollout; the number of frames recorded."""
     n_points, n_lines = motion.shape[2], target.shape[1]
     # The step's working arrays (kernel_numba_step.step), and the self-contact's.
@@ -155,21 +200,24 @@ def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground,
     recorded = 1
     for n in range(motion.shape[1]):
         recorded = _rollout_one(n, motion, target, contact, normal, contact_line, contact_u,
-                                phys, ground, self_pairs, scratch, net, ctrl, fall, n_steps,
-                                steps_per_control, record, results)
+                                phys, ground, self_pairs, scratch, net, ctrl, fall, style,
+                                n_steps, steps_per_control, record, results)
     return recorded
 
 
 @jit
 def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, phys, ground,
-                 self_pairs, scratch, net, ctrl, fall, n_steps, steps_per_control, record,
+                 self_pairs, scratch, net, ctrl, fall, style, n_steps, steps_per_control, record,
                  results):
     """simulate.rollout's loop for individual n; results[:, n] = distance, travel, energy,
-    spent, fell."""
+    spent, fell, the share of the trial gone by when it fell (NaN: it did not); the style
+    watch's sums (kernel_numba_style) in its row n."""
     (driven, first_end, second_end, muscles, rest, low, high, length_scale, delta_scale,
      length_filter) = ctrl
     watch, max_tilt, mass, mass_total, drawn, upper = fall
     fps, frames, touch = record
+    styled, style_every, style_sums, style_work = style
+    kstyle.start(style_work)
     dt = phys[10]
     n_points, n_muscles = motion.shape[2], muscles.size
     weighted = np.empty(n_points)
@@ -181,7 +229,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     out, previous_out = np.empty(n_muscles), np.empty(n_muscles)
     have_previous = False
     energy = spent = fall_distance = 0.0
-    start_x = _centre_of_mass_x(n, motion, mass, mass_total, weighted)
+    fell_share = math.nan
+    start_x = kstyle.centre_of_mass(n, motion, 0, mass, mass_total, weighted)
     standing = True
     touch_before = np.empty(n_points, dtype=np.bool_)
     widest = max(hidden.size, n_muscles)
@@ -195,14 +244,18 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     for s in range(n_steps):
         control_step = s % steps_per_control == 0
         if watch and control_step and standing:
-            fell = abs(_tilt(n, motion, mass, mass_total, drawn, weighted)) > max_tilt
+            fell = abs(kstyle.tilt(n, motion, mass, mass_total, drawn, weighted)) > max_tilt
             for k in range(upper.size):
                 fell = fell or contact[n, upper[k]]
             if fell:
                 stood = s / n_steps
-                fall_distance = (_centre_of_mass_x(n, motion, mass, mass_total, weighted)
+                fall_distance = (kstyle.centre_of_mass(n, motion, 0, mass, mass_total, weighted)
                                  - start_x) * stood
+                fell_share = stood
                 standing = False
+        if styled and control_step and (s // steps_per_control) % style_every == 0:
+            kstyle.look(n, motion, mass, mass_total, drawn, weighted, s * dt, style_sums,
+                        style_work)
         if driven and control_step:
             _muscle_lengths(n, motion, first_end, second_end, measured)
             for m in range(n_muscles):
@@ -236,12 +289,13 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
         if fps > 0:
             next_frame = _record(n, s, dt, fps, scratch[0], motion, contact, contact_line,
                                  touch_before, frames, touch, next_frame)
-    travel = _centre_of_mass_x(n, motion, mass, mass_total, weighted) - start_x
+    travel = kstyle.centre_of_mass(n, motion, 0, mass, mass_total, weighted) - start_x
     results[0, n] = travel if standing else fall_distance
     results[1, n] = travel
     results[2, n] = energy
     results[3, n] = spent
     results[4, n] = 0.0 if standing else 1.0
+    results[5, n] = fell_share
     return next_frame
 
 
@@ -289,32 +343,6 @@ def _muscle_lengths(n, motion, first_end, second_end, out):
         dx = motion[0, n, second_end[m]] - motion[0, n, first_end[m]]
         dy = motion[1, n, second_end[m]] - motion[1, n, first_end[m]]
         out[m] = math.sqrt(dx * dx + dy * dy)
-
-
-@jit
-def _centre_of_mass_x(n, motion, mass, mass_total, weighted):
-    for p in range(mass.size):
-        weighted[p] = motion[0, n, p] * mass[p]
-    return pairwise_sum(weighted, 0, mass.size) / mass_total
-
-
-@jit
-def _tilt(n, motion, mass, mass_total, drawn, weighted):
-    """simulate.tilt for individual n, its row sums added as numpy adds them."""
-    n_points = mass.size
-    mean_x = _centre_of_mass_x(n, motion, mass, mass_total, weighted)
-    for p in range(n_points):
-        weighted[p] = motion[1, n, p] * mass[p]
-    mean_y = pairwise_sum(weighted, 0, n_points) / mass_total
-    for p in range(n_points):
-        rx, ry = motion[0, n, p] - mean_x, motion[1, n, p] - mean_y
-        weighted[p] = (drawn[p, 0] * ry - drawn[p, 1] * rx) * mass[p]
-    across = pairwise_sum(weighted, 0, n_points)
-    for p in range(n_points):
-        rx, ry = motion[0, n, p] - mean_x, motion[1, n, p] - mean_y
-        weighted[p] = (drawn[p, 0] * rx + drawn[p, 1] * ry) * mass[p]
-    along = pairwise_sum(weighted, 0, n_points)
-    return math.atan2(across, along)
 
 
 @uncounted

@@ -148,9 +148,6 @@ class EvolveSettings:
             whole("workers", 1, 1024)
         need(self.backend in BACKENDS,
              f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
-        need(not (self.backend == "numba" and self.style.on),
-             "the numba backend does not compute the style terms yet: evolve with them on the "
-             "numpy backend, or turn them off")
         for params in (self.terrain, self.physics, self.control, self.style):
             try:
                 params.check()

@@ -1,6 +1,7 @@
-"""The compiled backend against the numpy reference: the same trajectories, fitness and falls for every
-bundled creature on rough terrain; results that never depend on the batch; and an engine that runs
-where numba is absent."""
+"""The compiled backend against the numpy reference: the same trajectories, fitness, falls and style
+measures for every bundled creature and every one of tests/creatures on rough terrain, with and
+without self-collision; the same evolution with every style term on; results that never depend on
+the batch; and an engine that runs where numba is absent."""
 
 import glob
 import json
@@ -16,11 +17,15 @@ from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, ne
     random_genes
 from creeper_addon.model import read_model
 from creeper_addon.physics import PhysicsParams
-from creeper_addon.simulate import ControlParams, fitness, trial_score
+from creeper_addon.simulate import ControlParams, trial_measures, trial_score
+from creeper_addon.style import StyleParams, StyleWatch, styled_fitness
 from creeper_addon.terrain import TerrainParams, flat_terrain, random_terrain
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODELS = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt")))
+UNTUNED = sorted(glob.glob(os.path.join(ROOT, "tests", "creatures", "*.txt")))
+"""Creatures nobody tuned for: the giant and the strider with self-collision once drifted apart
+on the two backends where the bundled ones did not."""
 needs_numba = pytest.mark.skipif(not backend.numba_available(),
                                  reason=f"numba backend unavailable: {backend.why_not_numba()}")
 AGREE_M = 1e-9
@@ -53,31 +58,73 @@ def test_every_bundled_creature_walks_the_same_10_s_on_rough_terrain_on_both_bac
                                PhysicsParams(self_collision=self_collision), record_fps=180,
                                fall_angle=60.0)
     assert compiled.frames.shape == reference.frames.shape == (1801, n, model.n_points, 2)
+    assert_agree(model, reference, compiled, 10.0)
+
+
+@needs_numba
+@pytest.mark.parametrize("model_file", UNTUNED, ids=os.path.basename)
+@pytest.mark.parametrize("self_collision", [False, True], ids=["", "self-collision"])
+def test_every_untuned_creature_walks_the_same_on_rough_terrain_on_both_backends(
+        model_file, self_collision):
+    """Short trials and few networks, to keep the tests quick; long enough for every style
+    measure (the stride's lags reach 3 s after the 1 s warm-up)."""
+    model, _ = read_model(model_file)
+    genes, terrains = population(model, 3, seed=11)
+    reference, compiled = both(model, genes, terrains, 5.0,
+                               PhysicsParams(self_collision=self_collision), record_fps=30,
+                               fall_angle=45.0)
+    assert_agree(model, reference, compiled, 5.0)
+
+
+def assert_agree(model, reference, compiled, seconds):
+    """The two rollouts agree: positions, touch, falls (whether and when), distances, energies,
+    the style measures, the fitness with every style term on, and the final state."""
     assert np.all(np.isfinite(reference.frames))
     assert np.max(np.abs(compiled.frames - reference.frames)) <= AGREE_M
     np.testing.assert_array_equal(compiled.touch, reference.touch)
     np.testing.assert_array_equal(compiled.fell, reference.fell)
+    np.testing.assert_array_equal(compiled.fell_at, reference.fell_at)
     for field in ("distance", "travel", "energy", "spent"):
         np.testing.assert_allclose(getattr(compiled, field), getattr(reference, field),
                                    rtol=0, atol=AGREE_M, err_msg=field)
-    scores = [fitness(*trial_score(model, r, 10.0), 0.001) for r in (reference, compiled)]
+    assert set(compiled.style) == set(StyleWatch.MEASURES)
+    for name in StyleWatch.MEASURES:
+        assert np.all(np.isfinite(reference.style[name])), name
+        np.testing.assert_allclose(compiled.style[name], reference.style[name], rtol=0,
+                                   atol=AGREE_M, err_msg=name)
+    scores = [styled_fitness(*trial_score(model, r, seconds), trial_measures(model, r, seconds),
+                             0.001, EVERY_STYLE_TERM, seconds, model.body_length)
+              for r in (reference, compiled)]
     np.testing.assert_allclose(scores[1], scores[0], rtol=0, atol=AGREE_M)
     np.testing.assert_allclose(compiled.final.motion, reference.final.motion, rtol=0, atol=AGREE_M)
     np.testing.assert_array_equal(compiled.final.contact, reference.final.contact)
     np.testing.assert_array_equal(compiled.final.contact_line, reference.final.contact_line)
 
 
+EVERY_STYLE_TERM = StyleParams(target_speed=0.5, upright_weight=1.0, regularity_weight=2.0,
+                               smoothness_weight=0.5)
+
+
 @needs_numba
-def test_the_compiled_controller_uses_numpys_tanh_so_the_backends_agree_bit_for_bit():
-    """Where numpy's own tanh loop was found (CPython with a GIL), nothing rounds differently."""
+@pytest.mark.parametrize("model_file, self_collision", [
+    (os.path.join(ROOT, "models", "quadruped.txt"), False),
+    (os.path.join(ROOT, "tests", "creatures", "giant.txt"), True)], ids=["quadruped", "giant"])
+def test_the_compiled_controller_uses_numpys_tanh_so_the_backends_agree_bit_for_bit(
+        model_file, self_collision):
+    """Where numpy's own tanh loop was found (CPython with a GIL), nothing rounds differently:
+    not the trajectories, nor the energy, nor any style measure."""
     from creeper_addon import kernel_numba
     if not kernel_numba.EXACT_TANH:
         pytest.skip("numpy's tanh loop is not reachable here; the backends agree to rounding")
-    model, _ = read_model(os.path.join(ROOT, "models", "quadruped.txt"))
+    model, _ = read_model(model_file)
     genes, terrains = population(model, 8, seed=5)
-    reference, compiled = both(model, genes, terrains, 10.0, record_fps=60, fall_angle=60.0)
+    reference, compiled = both(model, genes, terrains, 10.0,
+                               PhysicsParams(self_collision=self_collision), record_fps=60,
+                               fall_angle=60.0)
     np.testing.assert_array_equal(compiled.frames, reference.frames)
     np.testing.assert_array_equal(compiled.energy, reference.energy)
+    for name in StyleWatch.MEASURES:
+        np.testing.assert_array_equal(compiled.style[name], reference.style[name], err_msg=name)
 
 
 @needs_numba
@@ -110,8 +157,8 @@ def test_the_backends_agree_when_muscles_hold_still_and_when_the_body_has_fixed_
         np.testing.assert_array_equal(runs[0].fell, runs[1].fell)
 
 
-def test_auto_is_numpy_until_the_kernel_records_the_style_measures():
-    assert backend.resolve("auto") == "numpy"
+def test_auto_is_numba_where_it_runs_else_numpy():
+    assert backend.resolve("auto") == ("numba" if backend.numba_available() else "numpy")
     assert backend.resolve("numpy") == "numpy"
     with pytest.raises(backend.BackendError, match="not one of"):
         backend.resolve("cuda")
@@ -195,6 +242,20 @@ def test_an_evolution_on_numba_is_the_same_for_any_worker_count_and_equals_numpy
     assert checkpoints[0] == checkpoints[1] == checkpoints[2]
     np.testing.assert_allclose(np.array(runs["numpy", 2].history),
                                np.array(runs["numba", 1].history), rtol=0, atol=AGREE_M)
+
+
+@needs_numba
+def test_an_evolution_with_every_style_term_on_scores_and_summarizes_the_same_on_both_backends():
+    from creeper_addon import evolve as ev
+    strider = read_model(os.path.join(ROOT, "tests", "creatures", "strider.txt"))[0]
+    runs = [ev.evolve(ev.Evolution.start(strider, small(
+        backend=name, seconds=2.5, generations=2, style=EVERY_STYLE_TERM,
+        physics=PhysicsParams(self_collision=True))), workers=1) for name in ("numpy", "numba")]
+    np.testing.assert_allclose(np.array(runs[1].history), np.array(runs[0].history), rtol=0,
+                               atol=AGREE_M)
+    assert runs[1].summaries == runs[0].summaries
+    assert all(s["champion"]["jerk"] > 0 and s["champion"]["closure"] > 0
+               for s in runs[1].summaries)
 
 
 @needs_numba
