@@ -240,7 +240,7 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
         for p in range(n_points):
             frames[0, n, p, 0], frames[0, n, p, 1] = motion[0, n, p], motion[1, n, p]
             touch[0, n, p] = contact[n, p] or contact_line[n, p] >= 0
-    next_frame = 1
+    next_frame = np.int64(1)     # not a literal, which would compile _record twice
     for s in range(n_steps):
         control_step = s % steps_per_control == 0
         if watch and control_step and standing:
@@ -313,7 +313,7 @@ def _neurons(weights, kind, constants, n, x, time_s, out, tanh):
     for j in range(1, n_in):
         for k in range(n_neurons):
             sums[k] += weights[n, k, j] * x[j]
-    count = 0
+    count = np.int64(0)          # not a literal: see _rollout_one's next_frame
     for k in range(n_neurons):
         u = sums[k]
         eq = kind[n, k]

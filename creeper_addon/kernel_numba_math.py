@@ -17,6 +17,8 @@ jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
 """Compiled once and cached (NUMBA_CACHE_DIR, see backend.set_cache_dir). No fastmath: LLVM then
 fuses no multiply-add and reorders no sum, so results do not change between machines. numpy's
 error model: a division by zero gives inf or NaN, as in numpy, instead of raising."""
+# A literal argument (a constant such as 0) compiles a function once more than its variable
+# twin, so the kernel passes its counters as np.int64: one signature each, a shorter first compile.
 uncounted = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, _nrt=False)
 """jit for a part run at every step, which allocates nothing: compiled without numba's reference
 counts, whose atomic increments, one per array at every call, cost more than the step's own
@@ -44,7 +46,7 @@ def pairwise_sum(a, start, n):
     a row sum equals numpy's. The halves are walked with a stack, not by recursion, which numba's
     cache does not load back."""
     if n <= _BLOCK:
-        return _block_sum(a, start, n)
+        return _block_sum(a, np.int64(start), n)     # one signature: see below
     first = np.empty(64, dtype=np.int64)        # a stack of halves being summed
     count = np.empty(64, dtype=np.int64)
     left = np.empty(64)

@@ -78,9 +78,11 @@ def let_go_and_collide(n, old, motion, inv_mass, free, side, contact_line, conta
              pairs, released_from, buffers)
 
 
-@inline
+@uncounted
 def _collide(n, old, motion, inv_mass, free, side, contact_line, contact_u, line_i, line_j,
              pairs, released_from, buffers):
+    # Called, not inlined: inlining this one costs a fifth of the kernel's compile for 3% of the
+    # speed with self-collision on (and none without).
     pair_p, pair_line = pairs
     n_points = old.shape[1]
     _, new, impulse, best = buffers[0], buffers[1], buffers[2], buffers[3]

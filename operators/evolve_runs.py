@@ -111,6 +111,8 @@ class LiveRun:
         self.best = obj.creeper.best
         self.eta = 0.0
         self.error = ""
+        self.compiling = ""
+        """While the engine compiles its kernel before the first generation, what to show."""
 
     def find_object(self):
         for obj in bpy.data.objects:
@@ -235,6 +237,10 @@ def _apply(run: LiveRun, event: dict) -> None:
     kind = event.get("event")
     if kind == "error":
         run.error = str(event.get("message", ""))
+    run.compiling = (f"Compiling the fast kernel (first run only, about {event.get('about_s')} s)"
+                     if kind == "compiling" else "")
+    if run.compiling and bpy.app.background:
+        print(f"Creeper {run.object_name}: {run.compiling.lower()}", flush=True)
     obj = run.find_object()
     if kind == "exit":
         _runs.pop(run.object_uid, None)

@@ -330,3 +330,52 @@ def test_simulate_refuses_an_unknown_backend_and_runs_on_numpy():
     good = subprocess.run([*run, "--backend", "numpy"], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
     assert good.returncode == 0 and "31 frames" in good.stdout
+
+
+# --- the first compile ----------------------------------------------------------------------------
+
+@needs_numba
+def test_one_compiled_kernel_serves_every_kind_of_rollout():
+    """With and without a network, frames, a fall rule or self-collision: one signature, so the
+    kernel compiles once per machine, not once per kind of run."""
+    from creeper_addon import kernel_numba
+    model, _ = read_model(CRAWLER)
+    genes, terrains = population(model, 2, seed=1)
+    for controller, fps, fall, self_collision in ((None, None, None, False),
+                                                  (network_for(model, genes), 30, 60.0, True),
+                                                  (network_for(model, genes), None, None, True)):
+        backend.rollout(model, controller, terrains, 0.2, PhysicsParams(
+            self_collision=self_collision), record_fps=fps, fall_angle=fall, backend="numba")
+    assert len(kernel_numba._run.signatures) == 1
+
+
+def first_line_of_evolve(tmp_path, cache, *options):
+    """The first line a small evolve on numba prints with compile cache `cache` (the process is
+    stopped there: a cold compile is not waited for)."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "creeper_addon", "evolve", CRAWLER, "--out", tmp_path / "run",
+         "--population", "4", "--generations", "1", "--seconds", "0.5", "--backend", "numba",
+         *options], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+    try:
+        return process.stdout.readline().strip()
+    finally:
+        process.kill()
+        process.communicate()
+
+
+@needs_numba
+def test_a_first_compile_is_announced_on_the_console_and_as_the_first_json_event(tmp_path):
+    empty = tmp_path / "empty-cache"
+    assert first_line_of_evolve(tmp_path, empty) == \
+        f"compiling the fast kernel (first run only, about {backend.COLD_COMPILE_S} s)"
+    event = json.loads(first_line_of_evolve(tmp_path, empty, "--json"))
+    assert event == {"event": "compiling", "backend": "numba",
+                     "about_s": backend.COLD_COMPILE_S}
+
+
+@needs_numba
+def test_a_kernel_in_the_cache_is_loaded_without_a_word(tmp_path):
+    backend.warm_up("numba")        # this process's cache holds the kernel now
+    line = first_line_of_evolve(tmp_path, os.environ["NUMBA_CACHE_DIR"], "--json")
+    assert json.loads(line)["event"] == "start"

@@ -89,6 +89,8 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
             col.label(text=f"Evaluating on {run.evaluation}" if run.evaluation
                       else f"Starting on {run.destination}",
                       icon='NETWORK_DRIVE' if run.remote else 'DESKTOP')
+            if run.compiling:
+                col.label(text=run.compiling, icon='SETTINGS')
         if settings.generation and settings.history:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
         elif settings.generation:
