@@ -1,8 +1,8 @@
 """Which code simulates a rollout: numpy (the reference, always there) or numba (compiled, optional).
 
 `rollout` is the one place that dispatches a rollout to a backend. numba is an optional dependency:
-nothing imports it until a rollout asks for the numba backend, so the engine
-installs, runs and passes its tests where numba is absent. The two backends give the same results
+nothing imports it until a rollout asks for the numba backend (or auto, which is numba where it
+runs), so the engine installs, runs and passes its tests where numba is absent. The two backends give the same results
 (kernel_numba says how exactly); within one backend, results never depend on how a population is
 split among workers.
 """

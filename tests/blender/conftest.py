@@ -8,6 +8,7 @@ touched and every session starts clean. Without bpy these tests are not collecte
 
 import importlib
 import os
+import subprocess
 import sys
 import tempfile
 
@@ -45,6 +46,19 @@ def installed(extension_zip):
     assert result == {'FINISHED'}
     assert PACKAGE in bpy.context.preferences.addons
     yield PACKAGE
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernel(installed):
+    """The installed engine's numba kernel compiled into the extension's cache once, before any
+    test, as an evolution process would (numba keys its cache by the source's path, and the
+    extension is installed afresh each session): the runs then load it, instead of the first
+    one compiling for up to a minute under its test's deadline. Nothing where numba is absent."""
+    runs = importlib.import_module(f"{installed}.operators.evolve_runs")
+    subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
+                    "from creeper_addon import backend; backend.warm_up('auto')",
+                    runs.ENGINE_PARENT], check=True, timeout=600,
+                   env={**os.environ, "NUMBA_CACHE_DIR": runs.numba_cache_dir()})
 
 
 @pytest.fixture
