@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
-import sys
 import time
 
 from . import simulate
@@ -23,6 +22,7 @@ from .physics import PhysicsParams
 from .settings import BACKENDS
 from .simulate import ControlParams, Rollout
 from .terrain import flat_terrain
+from .usercache import user_cache_dir
 NUMBA_PIN = "numba==0.68.1"
 """The numba the requirements files pin (with llvmlite 0.50.0): for numpy 1.22 to 2.5."""
 
@@ -48,15 +48,7 @@ def default_cache_dir() -> str:
     """Where compiled code is kept between runs: NUMBA_CACHE_DIR if set, else a per-user cache
     folder (~/.cache/creeper/numba on Linux, ~/Library/Caches/creeper/numba on macOS,
     %LOCALAPPDATA%\\creeper\\numba on Windows)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
-    if sys.platform == "win32":
-        base = os.environ.get("LOCALAPPDATA") or os.path.expanduser(r"~\AppData\Local")
-    elif sys.platform == "darwin":
-        base = os.path.expanduser("~/Library/Caches")
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
-    return os.path.join(base, "creeper", "numba")
+    return os.environ.get("NUMBA_CACHE_DIR") or user_cache_dir("numba")
 
 
 def set_cache_dir(path: str) -> None:
