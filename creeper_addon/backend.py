@@ -73,6 +73,11 @@ def kernel_cache_dir(root: str) -> str:
     return os.path.join(root, "kernel-" + digest.hexdigest()[:16])
 
 
+def compiling_message(about_s) -> str:
+    """The console's one line while the kernel compiles (see warm_up)."""
+    return f"compiling the fast kernel (first run only, about {about_s} s)"
+
+
 def warm_up(choice: str, announce=None) -> float | None:
     """Make the compiled kernel ready in this process, before any rollout (and before worker
     processes fork from it, so that they do not compile it too) if `choice` runs on numba here.

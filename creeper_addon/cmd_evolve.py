@@ -255,8 +255,7 @@ class _Output:
                   f"{_percent(event['unphysical'])}, backwards {_percent(event['backwards'])}",
                   flush=True)
         elif event["event"] == "compiling":
-            print(f"compiling the fast kernel (first run only, about {event['about_s']} s)",
-                  flush=True)
+            print(backend.compiling_message(event["about_s"]), flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, "
                   f"{_generations_to_go(event['generation'], event['generations'])}, into "

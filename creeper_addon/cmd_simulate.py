@@ -98,6 +98,8 @@ def run(args) -> int:
         backend.resolve(args.backend)
     except backend.BackendError as e:
         raise BadInput(str(e)) from None
+    backend.warm_up(args.backend, lambda about_s: print(backend.compiling_message(about_s),
+                                                        file=sys.stderr, flush=True))
     traj = simulate_trajectory(model, replay.controller, terrain, seconds, args.fps, physics,
                                replay.control, replay.fall_angle, replay.energy_weight,
                                replay.style,

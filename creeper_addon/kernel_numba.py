@@ -3,8 +3,9 @@
 `rollout` takes and returns what simulate.rollout does. The plan's constants (physics.Body, StepPlan,
 TerrainBatch, the network's decoded genes) are made by the numpy code, once per rollout, so both
 backends start from the same numbers; then one compiled call runs every individual, one after the
-other, through all its steps: the fall watch and the controller (eqs. 6-13) at each control step,
-the physics step (kernel_numba_step) at every step, and the recording of frames when asked.
+other, through all its steps: the fall watch, the style watch's samples (kernel_numba_style, into
+a style.StyleWatch that finishes them) and the controller (eqs. 6-13) at each control step, the
+physics step (kernel_numba_step) at every step, and the recording of frames when asked.
 
 Same equations in the same order as the numpy backend, and the same functions: eq. 12's tanh is
 numpy's own loop (kernel_numba_math.numpy_tanh_loop; numpy's SIMD tanh and the C library's differ

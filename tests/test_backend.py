@@ -352,23 +352,31 @@ def test_one_compiled_kernel_serves_every_kind_of_rollout():
 def first_line_of_evolve(tmp_path, cache, *options):
     """The first line a small evolve on numba prints with compile cache `cache` (the process is
     stopped there: a cold compile is not waited for)."""
+    return first_line_of(tmp_path, cache, "evolve", "--out", tmp_path / "run", "--population",
+                         "4", "--generations", "1", "--seconds", "0.5", *options, stream="stdout")
+
+
+def first_line_of(tmp_path, cache, command, *options, stream="stderr"):
+    """The first line a command on the crawler and numba prints on `stream`, then stopped."""
     process = subprocess.Popen(
-        [sys.executable, "-m", "creeper_addon", "evolve", CRAWLER, "--out", tmp_path / "run",
-         "--population", "4", "--generations", "1", "--seconds", "0.5", "--backend", "numba",
-         *options], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+        [sys.executable, "-m", "creeper_addon", command, CRAWLER, "--backend", "numba",
+         *map(str, options)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
     try:
-        return process.stdout.readline().strip()
+        return getattr(process, stream).readline().strip()
     finally:
         process.kill()
         process.communicate()
 
 
 @needs_numba
-def test_a_first_compile_is_announced_on_the_console_and_as_the_first_json_event(tmp_path):
+def test_a_first_compile_is_announced_on_the_console_as_the_first_json_event_and_by_simulate(
+        tmp_path):
     empty = tmp_path / "empty-cache"
     assert first_line_of_evolve(tmp_path, empty) == \
         f"compiling the fast kernel (first run only, about {backend.COLD_COMPILE_S} s)"
+    assert backend.compiling_message(backend.COLD_COMPILE_S) in first_line_of(
+        tmp_path, empty, "simulate", "--seconds", "0.5")
     event = json.loads(first_line_of_evolve(tmp_path, empty, "--json"))
     assert event == {"event": "compiling", "backend": "numba",
                      "about_s": backend.COLD_COMPILE_S}
