@@ -31,8 +31,9 @@ from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
-from .stride import (MIN_PERIOD_S, Recording, at_steps, best_start, body_frame_pose,
-                     centre_of_mass, find_period, first_fall, held_steps, pose_distance)
+from .stride import (MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps, best_return, best_start,
+                     body_frame_pose, centre_of_mass, find_period, first_fall, held_steps,
+                     pose_distance)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -241,13 +242,15 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     distance = pose_distance(model, rec, max_lag)
     period = find_period(distance, min_lag)
     if period is None:
-        best = min_lag + int(np.argmin(distance[min_lag:]))
+        best, share = best_return(distance, min_lag)
         com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
         raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
                          f"recording (best match {best * dt:.2f} s apart, "
-                         f"{100 * distance[best]:.1f}% of body length; it travels "
-                         f"{com_x[1] - com_x[0]:+.3f} m in {rec.seconds:g} s): the trajectory is "
-                         "shorter than two periods, or the gait has none")
+                         f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
+                         f"only to {100 * share:.0f}% of its distance so far and a stride needs "
+                         f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
+                         f"{rec.seconds:g} s): the trajectory is shorter than two periods, or the "
+                         "gait has none")
     match = float(np.interp(period, np.arange(len(distance)), distance))
     lag = strides * period
     window = int(round(WINDOW_S / dt))

@@ -16,7 +16,18 @@ MIN_PERIOD_S = 0.2
 """No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
 DEEP_SHARE = 0.25
 """A minimum of the pose distance is deep when it lies within this share of the way from the
-deepest minimum up to the median distance: the first such one is the period, not its multiples."""
+deepest return up to the median distance: the first such one is the period, not its multiples."""
+RETURN_SHARE = 0.75
+"""A minimum of the pose distance is a return of the pose only where the distance is at most this
+share of the largest it reached at any shorter lag: the pose went away and came back at least a
+quarter of the way. A pose that drifts slowly is close to itself at short lags (an evolved biped:
+98%), and a gait with no stride keeps about the same distance at every lag (an evolved strider:
+86%); neither has a period. A sine-driven quadruped, whose feet wander slowly, comes back to 63-65%
+at its drive's period."""
+HEIGHT_MIN_CORRELATION = 0.25
+"""height_period's peaks: the heights one period apart correlate at least this well."""
+HEIGHT_PEAK_SHARE = 0.1
+"""height_period takes the first peak within this (of a correlation of 1) of the highest."""
 TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
@@ -96,19 +107,70 @@ def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
 
 
 def find_period(distance: np.ndarray, min_lag: int) -> float | None:
-    """The first deep local minimum (see DEEP_SHARE) of `distance` at a lag >= min_lag, refined by
-    the parabola through it and its neighbours; None if no local minimum lies inside."""
+    """The period in steps: the first deep return (see RETURN_SHARE, DEEP_SHARE) of `distance`
+    at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that one, refined by
+    the parabola through it and its neighbours; None if the pose never comes back."""
     d = distance
     inner = np.arange(max(min_lag, 1), len(d) - 1)
     minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
+    minima = minima[d[minima] <= RETURN_SHARE * np.maximum.accumulate(d)[minima]]
     if not len(minima):
         return None
     deepest = d[minima].min()
-    deep = minima[d[minima] <= deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)]
-    k = int(deep[0])
+    threshold = deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)
+    first = minima[d[minima] <= threshold][0]
+    # The deepest return short of 1.5 first: a ragged valley (contacts make and break, a foot
+    # chatters) has many dips, and no multiple of the period lies this close.
+    near = minima[minima < 1.5 * first]
+    k = int(near[np.argmin(d[near])])
     left, mid, right = d[k - 1], d[k], d[k + 1]
     bend = left - 2 * mid + right
     return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
+
+
+def best_return(distance: np.ndarray, min_lag: int) -> tuple[int, float]:
+    """(lag, share): the lag >= min_lag at which the pose comes closest to coming back, and its
+    distance as a share of the largest at any shorter lag (RETURN_SHARE is what a period needs)."""
+    d = distance[max(min_lag, 1):]
+    share = d / np.maximum(np.maximum.accumulate(distance)[max(min_lag, 1):], 1e-300)
+    k = int(np.argmin(share))
+    return max(min_lag, 1) + k, float(share[k])
+
+
+def height_period(rec: Recording, min_lag: int) -> float | None:
+    """The period in steps by another road than find_period, to check it: the autocorrelation of
+    the heights of all points (as recorded: no centre of mass, no body frame, no touch), its first
+    peak at a lag >= min_lag within HEIGHT_PEAK_SHARE of the highest (or the highest short of 1.5
+    times its lag), refined by a parabola; None if no peak reaches HEIGHT_MIN_CORRELATION or is a return (as
+    RETURN_SHARE has it for the pose). One point's height
+    will not do: a foot that scuffs flickers on the ground, and one foot may step at another
+    rhythm than the whole body repeats."""
+    y = rec.positions[..., 1] - rec.positions[..., 1].mean(axis=0)
+    frames = len(y)
+    size = 1 << int(math.ceil(math.log2(2 * frames)))
+    spectrum = np.fft.rfft(y, size, axis=0)
+    lags = np.arange((frames - 1) // 2 + 1)
+    covariance = np.fft.irfft(np.abs(spectrum) ** 2, size, axis=0).sum(axis=1)[lags]
+    variance = (y * y).sum(axis=1).mean()
+    if variance <= 0:
+        return None
+    r = covariance / (frames - lags) / variance
+    inner = np.arange(max(min_lag, 1), len(r) - 1)
+    peaks = inner[(r[inner] > r[inner - 1]) & (r[inner] >= r[inner + 1])]
+    # A return, as find_period has one: 1 - r, which grows with the heights' mean squared
+    # distance, has come back to at most RETURN_SHARE of the largest it reached so far.
+    lowest = np.minimum.accumulate(r)
+    peaks = peaks[(r[peaks] >= HEIGHT_MIN_CORRELATION)
+                  & (1 - r[peaks] <= RETURN_SHARE * (1 - lowest[peaks]))]
+    if not len(peaks):
+        return None
+    threshold = r[peaks].max() - HEIGHT_PEAK_SHARE
+    first = peaks[r[peaks] >= threshold][0]
+    near = peaks[peaks < 1.5 * first]
+    k = int(near[np.argmax(r[near])])
+    left, mid, right = r[k - 1], r[k], r[k + 1]
+    bend = left - 2 * mid + right
+    return k + (0.5 * (left - right) / bend if bend < 0 else 0.0)
 
 
 def at_steps(values: np.ndarray, u) -> np.ndarray:

@@ -165,29 +165,49 @@ def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
     assert "\n" not in str(e.value)
 
 
-# --- independent estimate: the autocorrelation of one point's height -------------------------
+# --- independent estimate: the autocorrelation of every point's height -----------------------
 
-def height_period(rec, min_period=st.MIN_PERIOD_S):
-    """Seconds: the first autocorrelation peak, within 90% of the highest, of the height of the
-    busiest foot (the point whose touch sensor changes most often), refined by a parabola."""
-    foot = np.argmax((rec.touch[1:] != rec.touch[:-1]).sum(axis=0))
-    y = rec.positions[:, foot, 1]
-    y = y - y.mean()
-    n = len(y)
-    lags = np.arange(n // 2)
-    r = np.array([np.dot(y[:n - lag], y[lag:]) / (n - lag) for lag in lags]) / y.var()
-    low = int(math.ceil(min_period / rec.dt))
-    peaks = [k for k in range(low, len(r) - 1) if r[k] > r[k - 1] and r[k] >= r[k + 1]]
-    top = max(r[k] for k in peaks)
-    k = next(k for k in peaks if r[k] >= top - 0.1 * abs(top))
-    bend = r[k - 1] - 2 * r[k] + r[k + 1]
-    return (k + 0.5 * (r[k - 1] - r[k + 1]) / bend) * rec.dt
+def height_period(rec):
+    """Seconds: stride.height_period, the check on find_period (None if the heights never
+    correlate again)."""
+    lag = st.height_period(rec, int(math.ceil(st.MIN_PERIOD_S / rec.dt)))
+    return None if lag is None else lag * rec.dt
 
 
-def test_the_hand_made_walks_period_agrees_with_its_feet_heights(walker):
+def assert_period_agrees_with_the_heights(cycle, rec):
+    """The cycle's period against the heights' within one frame. The heights may repeat only at a
+    multiple of the pose's period (or the pose at a multiple of theirs: points that bob twice a
+    stride), so the two are compared at the multiple nearest their ratio, in frames."""
+    heights = height_period(rec)
+    assert heights is not None, "the heights never correlate again"
+    ratio = heights / cycle.period_s
+    if ratio >= 1:
+        miss = heights - round(ratio) * cycle.period_s
+    else:
+        miss = cycle.period_s - round(1 / ratio) * heights
+    assert abs(miss) * cycle.fps <= 1.0, (cycle.period_s, heights)
+
+
+def test_the_hand_made_walks_period_agrees_with_its_heights(walker):
     rec = walker_recording(period=0.85, stride=0.3, seconds=8.0)
-    assert height_period(rec) == pytest.approx(0.85, abs=DT)
-    assert cy.make_cycle(walker, rec).period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+    assert height_period(rec) == pytest.approx(0.85, abs=DT / 4)
+    assert_period_agrees_with_the_heights(cy.make_cycle(walker, rec, fps=FPS), rec)
+
+
+def test_a_pose_drifting_slowly_under_a_ripple_has_no_stride(walker):
+    """A pose close to itself at short lags only, as an evolved biped's that sags: the ripple's
+    dips on the rising pose distance are no returns of the pose (the first deep dip, taken for a
+    stride, made a loop of a gait that never repeats)."""
+    t = 2.0 + np.arange(int(round(8.0 / DT)) + 1) * DT
+    positions = np.repeat(walker.points[None], len(t), axis=0)
+    positions[..., 0] += 0.3 * (t - t[0])[:, None]               # glides on at 0.3 m/s
+    positions[:, 1, 1] += 0.1 * (t - t[0]) / 8.0                  # the chest rises, for good
+    positions[:, 2, 1] += 0.002 * (1 - np.cos(2 * np.pi * t / 0.25))
+    rec = st.Recording(DT, 2.0, positions, np.zeros(positions.shape[:2], bool), None)
+    with pytest.raises(cy.CycleError, match="no stride repeats") as e:
+        cy.make_cycle(walker, rec)
+    assert "\n" not in str(e.value) and "comes back only to" in str(e.value)
+    assert height_period(rec) is None
 
 
 class SineDrive:
@@ -230,7 +250,7 @@ def test_a_quadruped_driven_by_a_sine_loops_at_a_multiple_of_the_drives_period()
         looped += 1
         multiple = max(1, round(cycle.period_s / period))
         assert cycle.period_s == pytest.approx(multiple * period, abs=1 / FPS)
-        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert_period_agrees_with_the_heights(cycle, rec)
         assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
         assert cycle.planted.any()
         assert_loop(cycle, model)
