@@ -7,6 +7,14 @@ with bake_rig.bone_pose of the in-place frames lands on its line of the frames w
 motion added back: a child's pose is parent_pose · parent_rest⁻¹ · child_rest · child_basis, and
 parent_rest · T(location) · parent_rest⁻¹ is the translation by the root's rest rotation applied to
 its location.
+
+A line bone that turns an odd number of whole turns over the loop ends on the negated quaternion
+of its first key (q and -q are one rotation, and a path of rotations that turns once round cannot
+close on the quaternions, whose sphere covers the rotations twice): keyed so, a Cycles modifier
+would jump from -q to q at the seam, and Blender, which blends quaternion channels one by one
+(between keys, in the NLA), would swing the bone through another rotation there. Such a bone is
+keyed instead by its one angle about its local Z axis (the rig's bones are rolled so that Z is
+normal to the drawing plane), repeating with offset: the angle runs on by its whole turns each loop.
 """
 
 from __future__ import annotations
@@ -58,6 +66,26 @@ def forward_channel(rest_matrix) -> int:
     """The index of the root's location channel that carries the forward travel (local +X)."""
     rotation = np.asarray(rest_matrix, dtype=np.float64)[:3, :3]
     return int(np.argmax(np.abs(rotation[0])))
+
+
+def odd_turns(quaternion) -> np.ndarray:
+    """(B,) bool: the bones whose (F, B, 4) quaternion keys, continuous as bake_rig.bone_pose makes
+    them, end on the negation of their first key: an odd number of whole turns over the loop."""
+    quaternion = np.asarray(quaternion, dtype=np.float64)
+    return np.einsum("bi,bi->b", quaternion[0], quaternion[-1]) < 0
+
+
+def z_angles(quaternion, rest_matrices) -> np.ndarray:
+    """(F, B) radians: each bone's pose rotation as one angle about its local Z axis (its
+    rotation_euler[2]), continuous over the frames, from bake_rig.bone_pose's (F, B, 4) quaternions
+    and the bones' (B, 4, 4) rest matrices (Bone.matrix_local). A bone must be rolled so that its
+    local Z is the drawing plane's normal (±Y of the rig), about which every pose turns it."""
+    quaternion = np.asarray(quaternion, dtype=np.float64)
+    axis = np.asarray(rest_matrices, dtype=np.float64)[:, 1, :3]      # R^T (0, 1, 0)
+    if not np.allclose(np.abs(axis[:, 2]), 1.0, atol=1e-6):
+        raise ValueError("a bone's local Z is not normal to the drawing plane: roll it so")
+    # About an axis (0, 0, ±1), (w, x, y, z) = (cos φ/2, 0, 0, sin φ/2) for a turn φ about +Z.
+    return 2.0 * np.unwrap(np.arctan2(quaternion[..., 3], quaternion[..., 0]), axis=0)
 
 
 def cycle_figures(cycle: Cycle) -> dict:

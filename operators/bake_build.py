@@ -10,8 +10,8 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from ..creeper_addon.bake_camera import follow_camera, sun_location
-from ..creeper_addon.bake_cycle import (ROOT_BONE, forward_channel, loop_camera_path,
-                                        root_bone_ends, root_location)
+from ..creeper_addon.bake_cycle import (ROOT_BONE, forward_channel, loop_camera_path, odd_turns,
+                                        root_bone_ends, root_location, z_angles)
 from ..creeper_addon.bake_ground import ground_strip
 from ..creeper_addon.bake_rig import bone_names, bone_pose, vertex_owners
 from ..creeper_addon.bake_space import creature_size, to_local
@@ -113,14 +113,22 @@ def build_rig(creature, model, frames, start, loop=None, size=1.0):
     pose = bone_pose(model, frames if loop is None else loop.frames, rest)
     action, fcurves = fcurves_for(rig, f"{creature.name} {'Gait' if loop is None else 'Walk'}")
     tag(action, creature)
-    channels = []
+    channels, travelling = [], []
+    # A loop's bone that turns round an odd number of times is keyed by its angle (bake_cycle).
+    spinning = odd_turns(pose.quaternion) if loop is not None else np.zeros(len(names), bool)
+    angles = z_angles(pose.quaternion[:, spinning], rest[spinning]) if spinning.any() else None
     for b, name in enumerate(names):
         bone = f'pose.bones["{name}"]'
         channels += [(f"{bone}.location", k, pose.location[:, b, k]) for k in range(3)]
-        channels += [(f"{bone}.rotation_quaternion", k, pose.quaternion[:, b, k])
-                     for k in range(4)]
+        if spinning[b]:
+            rig.pose.bones[name].rotation_mode = 'XYZ'
+            channels.append((f"{bone}.rotation_euler", 2,
+                             angles[:, int(np.count_nonzero(spinning[:b]))]))
+            travelling.append((f"{bone}.rotation_euler", 2))
+        else:
+            channels += [(f"{bone}.rotation_quaternion", k, pose.quaternion[:, b, k])
+                         for k in range(4)]
         channels.append((f"{bone}.scale", 1, pose.stretch[:, b]))
-    travelling = []
     if loop is not None and loop.root.any():
         root_rest = np.array(data.bones[ROOT_BONE].matrix_local)
         location = root_location(loop.root, root_rest)

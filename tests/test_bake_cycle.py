@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from creeper_addon.bake_cycle import (cycle_figures, forward_channel, loop_camera_path, loop_frames,
-                                      root_bone_ends, root_location)
+                                      odd_turns, root_bone_ends, root_location, z_angles)
 from creeper_addon.bake_rig import bone_pose
 from creeper_addon.bake_space import to_local
 from creeper_addon.cycle import Cycle
@@ -70,6 +70,49 @@ def test_line_bones_under_the_root_land_on_their_lines_with_the_root_motion_adde
             length = np.linalg.norm(local[j] - local[i])
             assert np.allclose(posed[:3, 3], target[f, i])
             assert np.allclose((posed @ [0.0, length, 0.0, 1.0])[:3], target[f, j])
+
+
+def quaternion_matrix(q):
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def spinning_loop(turns, frame_count=24):
+    """A triangle whose corner 2 goes `turns` times round corner 1 over the loop (frames[-1] ==
+    frames[0]), its bones rolled as the rig rolls them; (model, rest, pose)."""
+    points = np.array([[0.0, 0.5], [0.4, 0.5], [0.6, 0.5]])
+    angle = 2 * np.pi * turns * np.arange(frame_count + 1) / frame_count
+    frames = np.repeat(points[None], frame_count + 1, axis=0)
+    frames[:, 2] = points[1] + 0.2 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    frames[-1] = frames[0]
+    model = Model(name="spin", points=points, lines=np.array([[0, 1], [1, 2]]),
+                  mass=np.ones(3), rigidity=np.ones(2), muscle=np.zeros(2, bool))
+    local = to_local(points)
+    rest = np.array([rolled_rest(local[i], local[j]) for i, j in model.lines])
+    return model, rest, bone_pose(model, frames, rest)
+
+
+def test_a_bone_turning_round_once_per_loop_is_keyed_by_an_angle_that_runs_on_a_turn():
+    model, rest, pose = spinning_loop(turns=1)
+    # As quaternions the loop cannot close: the spinning bone ends on its first key negated.
+    assert np.allclose(pose.quaternion[-1, 1], -pose.quaternion[0, 1])
+    assert list(odd_turns(pose.quaternion)) == [False, True]
+    angle = z_angles(pose.quaternion[:, [1]], rest[[1]])[:, 0]
+    assert abs(angle[-1] - angle[0]) == pytest.approx(2 * np.pi)
+    assert np.abs(np.diff(angle)).max() < 2 * np.pi / 24 + 1e-9      # continuous, one turn
+    for f in range(len(angle)):
+        c, s = np.cos(angle[f]), np.sin(angle[f])
+        about_z = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])   # Euler (0, 0, angle)
+        assert np.allclose(about_z, quaternion_matrix(pose.quaternion[f, 1]))
+
+
+@pytest.mark.parametrize("turns", [0, 2])
+def test_a_bone_turning_round_an_even_number_of_times_closes_on_its_quaternion(turns):
+    _, _, pose = spinning_loop(turns)
+    assert not odd_turns(pose.quaternion).any()
+    assert np.allclose(pose.quaternion[-1], pose.quaternion[0])
 
 
 def test_the_forward_travel_is_on_one_root_channel_and_in_place_has_none():

@@ -181,6 +181,82 @@ def test_in_place_the_loop_has_no_root_motion(champion, ext):
                       - expected_world(creature, expected.frames[frame - 1])).max() < TOLERANCE
 
 
+SPIN_FRAMES = 24
+
+
+def spinning_foot(cycle_module, model, fps):
+    """A hand-made loop of the biped, for the rig alone: its right foot (ankle 8, heel 9, toe 10)
+    goes once round its ankle per loop while its root travels 0.3 m; the walker of a gait that
+    spins a bone. Returns (cycle, world(t)): where the points are t frames into the bake."""
+    def world(t):
+        angle = 2 * np.pi * t / SPIN_FRAMES
+        points = model.points.copy()
+        c, s = np.cos(angle), np.sin(angle)
+        for k in (9, 10):
+            r = model.points[k] - model.points[8]
+            points[k] = model.points[8] + [c * r[0] - s * r[1], s * r[0] + c * r[1]]
+        return points + [0.3 * t / SPIN_FRAMES, 0.0]
+
+    frames = np.array([world(t) for t in range(SPIN_FRAMES + 1)])
+    root = np.zeros((SPIN_FRAMES + 1, 2))
+    root[:, 0] = frames[:, 0, 0] - frames[0, 0, 0]
+    frames = frames - root[:, None, :]
+    frames[-1] = frames[0]
+    none = np.zeros(frames.shape[:2], bool)
+    cycle = cycle_module.Cycle(
+        model_name=model.name, fps=fps, strides=1, period_s=SPIN_FRAMES / fps,
+        period_frames=float(SPIN_FRAMES), stride_m=0.3, speed_m_s=0.3 * fps / SPIN_FRAMES,
+        closure_error_pct=0.0, match_pct=0.0, slide_mm=0.0, start_time=3.0,
+        body_length=model.body_length, frames=frames, root=root, touch=none, planted=none)
+    return cycle, world
+
+
+def test_a_bone_turning_round_once_per_loop_ends_the_loop_on_its_first_key(champion, ext,
+                                                                            monkeypatch):
+    """Quaternion keys of a bone that turns round once per loop would end on -q of the first:
+    its bones are keyed by their angle about Z instead, which runs on a turn per loop, and the
+    loop plays on without a jump, between frames too."""
+    cycle_module, made = ext("creeper_addon.cycle"), {}
+
+    def walk_cycle(model, genome, strides=1, fps=FPS, **_):
+        made["cycle"], made["world"] = spinning_foot(cycle_module, model, fps)
+        return made["cycle"]
+
+    monkeypatch.setattr(ext("operators.bake"), "walk_cycle", walk_cycle)
+    creature = cycle_biped(champion)
+    rig = rig_of(creature)
+    model, _ = ext("operators.mesh_model").model_from_object(creature)
+    names = ext("creeper_addon.bake_rig").bone_names(model)
+    # The bones that turn round once: the foot's own, and a muscle from the knee, inside the toe's
+    # circle, to the toe.
+    path = np.array([made["world"](t) for t in np.linspace(0, SPIN_FRAMES, 97)])
+    along = path[:, model.lines[:, 1]] - path[:, model.lines[:, 0]]
+    turns = np.unwrap(np.arctan2(along[..., 1], along[..., 0]), axis=0)
+    turns = np.rint((turns[-1] - turns[0]) / (2 * np.pi)).astype(int)
+    foot = {name for name, turn in zip(names, turns) if turn % 2}
+    assert len(foot) == 4 and set(np.abs(turns)) == {0, 1}
+    for name in names:
+        assert rig.pose.bones[name].rotation_mode == ('XYZ' if name in foot else 'QUATERNION')
+    for fcurve in channels(rig.animation_data.action, rig):
+        keys = key_values(fcurve)
+        modes = [(m.type, m.mode_before, m.mode_after) for m in fcurve.modifiers]
+        if fcurve.data_path.endswith("rotation_euler"):
+            assert fcurve.array_index == 2 and fcurve.data_path.split('"')[1] in foot
+            assert modes == [('CYCLES', 'REPEAT_OFFSET', 'REPEAT_OFFSET')]
+            assert abs(keys[-1, 1] - keys[0, 1]) == pytest.approx(2 * np.pi, abs=1e-5)
+        elif fcurve.data_path != ROOT_FORWARD:
+            assert keys[-1, 1] == keys[0, 1], fcurve.data_path
+    scene = bpy.context.scene
+    for t in (0, 5, SPIN_FRAMES - 1, SPIN_FRAMES - 0.5, SPIN_FRAMES, SPIN_FRAMES + 0.5,
+              SPIN_FRAMES + 1, 2 * SPIN_FRAMES + 7.5):
+        scene.frame_set(1 + int(t), subframe=t - int(t))
+        seen = expected_world(creature, made["world"](t))
+        # Between keys a bone's head moves along the chord of its point's circle (15° of arc:
+        # within 3 mm); a bone swung through another rotation would miss by its length.
+        tolerance = TOLERANCE if t == int(t) else 3e-3
+        assert np.abs(evaluated_world(creature) - seen).max() < tolerance, t
+
+
 def test_strides_that_do_not_repeat_are_refused_and_change_nothing(champion):
     creature = add_biped(champion)
     before = scene_state(creature)
