@@ -54,6 +54,9 @@ MIN_STRIDE_SHARE = 0.02
 """body lengths a stride must carry the creature forward or back: less is twitching in place."""
 MAX_SLIDE_MM = 1.0
 """millimetres a planted point may move within one contact in the loop with root motion."""
+FALL_MARGIN_S = 1.0
+"""seconds before a fall that a loop may not use: a body tips over for a while before the fall
+rule sees it down."""
 MIN_MOTION_SHARE = 0.002
 """body lengths (RMS) the pose must vary by over the recording: less is standing still."""
 
@@ -219,16 +222,32 @@ def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
 
 
 def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
-    """The walk cycle of a recording, or CycleError if its gait has none (see the module)."""
+    """The walk cycle of a recording, or CycleError if its gait has none (see the module). Of a
+    creature that falls, the loop is sought in the steps up to FALL_MARGIN_S before the fall."""
     if not (isinstance(strides, (int, np.integer)) and not isinstance(strides, bool)
             and strides >= 1):
         raise CycleError(f"strides must be a whole number >= 1, not {strides!r}")
     if not (math.isfinite(fps) and fps > 0):
         raise CycleError(f"fps must be a number > 0, not {fps!r}")
+    name, dt = model.name, rec.dt
+    if rec.fell_at is None:
+        return _steady_cycle(model, rec, strides, fps)
+    # A gait that walks steadily for a while and falls late has its loop in the steps before.
+    steady = int(math.floor((rec.fell_at - FALL_MARGIN_S - rec.start_time) / dt))
+    fell = f"{name} falls over on flat ground after {rec.fell_at:.1f} s"
+    if steady * dt < 2 * MIN_PERIOD_S:
+        raise CycleError(f"{fell}, so its gait has no repeating stride")
+    before = rec._replace(positions=rec.positions[:steady + 1], touch=rec.touch[:steady + 1],
+                          fell_at=None)
+    try:
+        return _steady_cycle(model, before, strides, fps)
+    except CycleError as e:
+        raise CycleError(f"{fell}, and in the {steady * dt:.1f} s before: {e}") from None
+
+
+def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
+    """make_cycle of a recording in which the creature does not fall."""
     name, scale, dt = model.name, model.body_length, rec.dt
-    if rec.fell_at is not None:
-        raise CycleError(f"{name} falls over on flat ground after {rec.fell_at:.1f} s, so its "
-                         "gait has no repeating stride")
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / scale
     if motion < MIN_MOTION_SHARE:
@@ -249,7 +268,7 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
                          f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
                          f"only to {100 * share:.0f}% of its distance so far and a stride needs "
                          f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
-                         f"{rec.seconds:g} s): the trajectory is shorter than two periods, or the "
+                         f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
                          "gait has none")
     match = float(np.interp(period, np.arange(len(distance)), distance))
     lag = strides * period

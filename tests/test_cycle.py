@@ -142,6 +142,19 @@ def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
         assert d[key] == getattr(cycle, key)
 
 
+def test_a_gait_that_falls_late_loops_on_the_strides_before_the_fall(walker):
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)._replace(fell_at=8.5)
+    cycle = cy.make_cycle(walker, rec, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert cycle.start_time + cycle.period_s <= 8.5 - cy.FALL_MARGIN_S + DT
+    assert_loop(cycle, walker)
+    # Too little walk before the fall for two strides: refused, and the fall is why.
+    with pytest.raises(cy.CycleError, match=r"walker falls over on flat ground after 4.5 s, and "
+                                            r"in the 1.5 s before: .*shorter than two") as e:
+        cy.make_cycle(walker, rec._replace(fell_at=4.5))
+    assert "\n" not in str(e.value)
+
+
 def test_a_recording_shorter_than_two_periods_is_refused(walker):
     with pytest.raises(cy.CycleError, match="shorter than two") as e:
         cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=1.5))
