@@ -278,11 +278,17 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cyc
                          f"cycles of {strides} x {period * dt:.2f} s (best match "
                          f"{period * dt:.2f} s apart, {100 * match:.1f}% of body length): "
                          "record longer")
-    start, _, most = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
-    if start < 0:
-        raise CycleError(f"{name} twitches in place: at most {most / strides:.4f} m per stride "
-                         f"of {period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.4f} m)")
-    cycle = cut_cycle(model, rec, start, lag, fps, strides, 100 * match)
+    start = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
+    if start.step < 0 and start.most_travel < strides * MIN_STRIDE_SHARE * scale:
+        raise CycleError(f"{name} twitches in place: at most {start.most_travel / strides:.4f} m "
+                         f"per stride of {period * dt:.2f} s (a walk needs "
+                         f"{MIN_STRIDE_SHARE * scale:.4f} m)")
+    if start.step < 0:
+        raise CycleError(f"{name}: point {', '.join(map(str, np.flatnonzero(start.stuck)))} "
+                         f"stays on the ground through every loop of {strides} x "
+                         f"{period * dt:.2f} s that travels, so a loop would drag it: a foot "
+                         "that steps once in several strides needs as many strides per cycle")
+    cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "

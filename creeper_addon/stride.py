@@ -189,31 +189,53 @@ def in_place_pose(model: Model, positions) -> np.ndarray:
     return pose
 
 
+class Start(NamedTuple):
+    """best_start's answer."""
+
+    step: int
+    """the loop's first step s; -1 if no start qualifies."""
+    cost: np.ndarray
+    """(F,) the match cost of every start (inf where not a candidate)."""
+    most_travel: float
+    """metres: the most any loop of the recording travels, forward or back."""
+    stuck: np.ndarray
+    """(P,) bool: points held on the ground through the whole loop at every start that travels
+    far enough (a loop that travels cannot close on them without dragging them)."""
+
+
 def best_start(model: Model, rec: Recording, lag: float, window: int,
-               min_travel: float) -> tuple[int, np.ndarray, float]:
-    """(s, cost, most): the step s whose frames s-window..s+window best match those `lag` steps
-    later (mean over the window of the squared in-place pose difference, the velocity difference
-    times VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts
-    whose loop carries the creature at least `min_travel` metres, forward or back (s = -1 if
-    none does); cost[s] for every s (inf where not a candidate); the most any loop travels."""
+               min_travel: float) -> Start:
+    """The step s whose frames s-window..s+window best match those `lag` steps later (mean over
+    the window of the squared in-place pose difference, the velocity difference times
+    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
+    loop carries the creature at least `min_travel` metres, forward or back, and in which every
+    point leaves the ground or moves at least once (held_steps), so that the loop's closing can
+    move it then."""
     scale = model.body_length
     pose = in_place_pose(model, rec.positions) / scale
     velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
     d = np.concatenate([pose.reshape(len(pose), -1), velocity.reshape(len(pose), -1),
                         TOUCH_WEIGHT * rec.touch], axis=1)
-    n = len(d) - int(math.ceil(lag)) - 1       # frames t with t + lag inside the recording
+    span = int(math.ceil(lag))
+    n = len(d) - span - 1                      # frames t with t + lag inside the recording
     later = at_steps(d, np.arange(n) + lag)
     error = ((later - d[:n]) ** 2).sum(axis=1) / model.n_points
     summed = np.concatenate([[0.0], np.cumsum(error)])
     cost = np.full(len(d), np.inf)
     starts = np.arange(window, n - window)
     if not len(starts):
-        return -1, cost, 0.0
+        return Start(-1, cost, 0.0, np.zeros(model.n_points, bool))
     cost[starts] = (summed[starts + window + 1] - summed[starts - window]) / (2 * window + 1)
     com_x = centre_of_mass(model, rec.positions)[:, 0]
     travel = np.abs(at_steps(com_x, starts + lag) - com_x[starts])
-    cost[starts[travel < min_travel]] = np.inf
-    return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost, float(travel.max())
+    moved = np.concatenate([np.zeros((1, model.n_points)),
+                            np.cumsum(~held_steps(rec), axis=0)])
+    still = moved[starts + span] == moved[starts]             # (S, P) held all through
+    far = travel >= min_travel
+    cost[starts[~far | still.any(axis=1)]] = np.inf
+    stuck = still[far].all(axis=0) if far.any() else np.zeros(model.n_points, bool)
+    step = int(np.argmin(cost)) if np.isfinite(cost).any() else -1
+    return Start(step, cost, float(travel.max()), stuck)
 
 
 def first_fall(model: Model, positions, touch, fall_angle: float) -> int | None:

@@ -339,7 +339,7 @@ def test_a_short_champion_loops_or_is_refused_in_one_line_and_its_best_loop_is_s
         lag = st.find_period(distance, int(math.ceil(st.MIN_PERIOD_S / DT)))
         if lag is None or 2 * lag + 40 > len(rec.positions):
             return
-        start = int(np.argmin(st.best_start(model, rec, lag, 18, 0.0)[1]))
+        start = int(np.argmin(st.best_start(model, rec, lag, 18, 0.0).cost))
         cycle = cy.cut_cycle(model, rec, start, lag, FPS)
         cycle.planted[:, cycle.planted.all(axis=0)] = False
     else:
