@@ -24,10 +24,6 @@ quarter of the way. A pose that drifts slowly is close to itself at short lags (
 98%), and a gait with no stride keeps about the same distance at every lag (an evolved strider:
 86%); neither has a period. A sine-driven quadruped, whose feet wander slowly, comes back to 63-65%
 at its drive's period."""
-HEIGHT_MIN_CORRELATION = 0.25
-"""height_period's peaks: the heights one period apart correlate at least this well."""
-HEIGHT_PEAK_SHARE = 0.1
-"""height_period takes the first peak within this (of a correlation of 1) of the highest."""
 TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
@@ -90,11 +86,15 @@ def body_frame_pose(model: Model, positions) -> np.ndarray:
 def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
     """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
     of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
-    lengths. Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
-    n_points = model.n_points
+    lengths."""
     pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
     d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
-    d = d / math.sqrt(n_points)
+    return lag_distance(d / math.sqrt(model.n_points), max_lag)
+
+
+def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
+    """(max_lag + 1,): the RMS over pairs of rows `lag` apart of |d(t + lag) - d(t)|, for rows
+    d (F, C). Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
     frames = len(d)
     size = 1 << int(math.ceil(math.log2(2 * frames)))
     spectrum = np.fft.rfft(d, size, axis=0)
@@ -138,39 +138,13 @@ def best_return(distance: np.ndarray, min_lag: int) -> tuple[int, float]:
 
 
 def height_period(rec: Recording, min_lag: int) -> float | None:
-    """The period in steps by another road than find_period, to check it: the autocorrelation of
-    the heights of all points (as recorded: no centre of mass, no body frame, no touch), its first
-    peak at a lag >= min_lag within HEIGHT_PEAK_SHARE of the highest (or the highest short of 1.5
-    times its lag), refined by a parabola; None if no peak reaches HEIGHT_MIN_CORRELATION or is a return (as
-    RETURN_SHARE has it for the pose). One point's height
-    will not do: a foot that scuffs flickers on the ground, and one foot may step at another
-    rhythm than the whole body repeats."""
-    y = rec.positions[..., 1] - rec.positions[..., 1].mean(axis=0)
-    frames = len(y)
-    size = 1 << int(math.ceil(math.log2(2 * frames)))
-    spectrum = np.fft.rfft(y, size, axis=0)
-    lags = np.arange((frames - 1) // 2 + 1)
-    covariance = np.fft.irfft(np.abs(spectrum) ** 2, size, axis=0).sum(axis=1)[lags]
-    variance = (y * y).sum(axis=1).mean()
-    if variance <= 0:
-        return None
-    r = covariance / (frames - lags) / variance
-    inner = np.arange(max(min_lag, 1), len(r) - 1)
-    peaks = inner[(r[inner] > r[inner - 1]) & (r[inner] >= r[inner + 1])]
-    # A return, as find_period has one: 1 - r, which grows with the heights' mean squared
-    # distance, has come back to at most RETURN_SHARE of the largest it reached so far.
-    lowest = np.minimum.accumulate(r)
-    peaks = peaks[(r[peaks] >= HEIGHT_MIN_CORRELATION)
-                  & (1 - r[peaks] <= RETURN_SHARE * (1 - lowest[peaks]))]
-    if not len(peaks):
-        return None
-    threshold = r[peaks].max() - HEIGHT_PEAK_SHARE
-    first = peaks[r[peaks] >= threshold][0]
-    near = peaks[peaks < 1.5 * first]
-    k = int(near[np.argmax(r[near])])
-    left, mid, right = r[k - 1], r[k], r[k + 1]
-    bend = left - 2 * mid + right
-    return k + (0.5 * (left - right) / bend if bend < 0 else 0.0)
+    """The period in steps from another signal than the pose's, to check find_period by: the
+    heights of all points as recorded (no centre of mass, no body frame, no horizontal travel,
+    no touch), their RMS distance at every lag, and find_period's choice on it. One point's
+    height will not do: a foot that scuffs flickers on the ground, and one foot may step at
+    another rhythm than the whole body repeats."""
+    heights = rec.positions[..., 1]
+    return find_period(lag_distance(heights, (len(heights) - 1) // 2), min_lag)
 
 
 def at_steps(values: np.ndarray, u) -> np.ndarray:

@@ -344,6 +344,6 @@ def test_a_short_champion_loops_or_is_refused_in_one_line_and_its_best_loop_is_s
         cycle.planted[:, cycle.planted.all(axis=0)] = False
     else:
         assert np.array_equal(cycle.frames, cy.make_cycle(model, rec, fps=FPS).frames)
-        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert_period_agrees_with_the_heights(cycle, rec)
         assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
     assert_loop(cycle, model)
