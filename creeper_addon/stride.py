@@ -24,6 +24,9 @@ quarter of the way. A pose that drifts slowly is close to itself at short lags (
 98%), and a gait with no stride keeps about the same distance at every lag (an evolved strider:
 86%); neither has a period. A sine-driven quadruped, whose feet wander slowly, comes back to 63-65%
 at its drive's period."""
+REFINE_SHARE = 0.05
+"""find_period refines a return by a parabola fitted to the squared distance over lags within this
+share of its own (at least one step either side)."""
 TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
@@ -108,8 +111,8 @@ def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
 
 def find_period(distance: np.ndarray, min_lag: int) -> float | None:
     """The period in steps: the first deep return (see RETURN_SHARE, DEEP_SHARE) of `distance`
-    at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that one, refined by
-    the parabola through it and its neighbours; None if the pose never comes back."""
+    at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that one, refined to
+    a fraction of a step (REFINE_SHARE); None if the pose never comes back."""
     d = distance
     inner = np.arange(max(min_lag, 1), len(d) - 1)
     minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
@@ -123,9 +126,13 @@ def find_period(distance: np.ndarray, min_lag: int) -> float | None:
     # chatters) has many dips, and no multiple of the period lies this close.
     near = minima[minima < 1.5 * first]
     k = int(near[np.argmin(d[near])])
-    left, mid, right = d[k - 1], d[k], d[k + 1]
-    bend = left - 2 * mid + right
-    return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
+    # The parabola that best fits D² within REFINE_SHARE of k: D² is quadratic about a return
+    # (D is a V), and a ragged floor moves the vertex of three points by up to a frame or two.
+    half = max(1, int(round(REFINE_SHARE * k)))
+    lags = np.arange(max(1, k - half), min(len(d), k + half + 1))
+    bend, slope, _ = np.polyfit(lags - k, d[lags] ** 2, 2)
+    vertex = -slope / (2 * bend) if bend > 0 else 0.0
+    return k + (vertex if abs(vertex) <= half else 0.0)
 
 
 def best_return(distance: np.ndarray, min_lag: int) -> tuple[int, float]:

@@ -119,8 +119,11 @@ def test_the_closure_error_is_the_seam_jump_before_closing_and_the_ramp_spares_p
     rec = walker_recording(period=0.9, stride=0.3, seconds=8.0, drift=drift)
     cycle = cy.make_cycle(walker, rec, fps=FPS)
     assert cycle.closure_error_pct == pytest.approx(100 * drift / walker.body_length, rel=0.05)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
     assert_loop(cycle, walker)
-    # The feet repeat exactly, so the ramp leaves them as recorded, in the air and planted.
+    # The feet repeat exactly, so the ramp leaves them as recorded, in the air and planted, but
+    # for what the drift's bias on the period (a tenth of a step, 0.5 ms) leaves them to close:
+    # under a millimetre.
     times = cycle.start_time + np.arange(cycle.frame_count + 1) * cycle.period_s / 27
     recorded = rec.start_time + np.arange(len(rec.positions)) * DT
     world = cycle.with_root()
@@ -128,7 +131,7 @@ def test_the_closure_error_is_the_seam_jump_before_closing_and_the_ramp_spares_p
         for axis in (0, 1):
             expected = np.interp(times, recorded, rec.positions[:, foot, axis])
             assert np.allclose(world[:, foot, axis] - world[0, foot, axis],
-                               expected - expected[0], atol=1e-4)
+                               expected - expected[0], atol=1e-3)
 
 
 def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
