@@ -284,10 +284,10 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cyc
                          f"per stride of {period * dt:.2f} s (a walk needs "
                          f"{MIN_STRIDE_SHARE * scale:.4f} m)")
     if start.step < 0:
-        raise CycleError(f"{name}: point {', '.join(map(str, np.flatnonzero(start.stuck)))} "
-                         f"stays on the ground through every loop of {strides} x "
-                         f"{period * dt:.2f} s that travels, so a loop would drag it: a foot "
-                         "that steps once in several strides needs as many strides per cycle")
+        raise CycleError(f"{name}: wherever a loop of {strides} x {period * dt:.2f} s travels, "
+                         f"point {', '.join(map(str, np.flatnonzero(start.stuck)))} stays on the "
+                         "ground through all of it, so the loop would drag it: a foot that steps "
+                         "once in several strides needs as many strides per cycle")
     cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "

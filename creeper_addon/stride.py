@@ -180,8 +180,8 @@ class Start(NamedTuple):
     most_travel: float
     """metres: the most any loop of the recording travels, forward or back."""
     stuck: np.ndarray
-    """(P,) bool: points held on the ground through the whole loop at every start that travels
-    far enough (a loop that travels cannot close on them without dragging them)."""
+    """(P,) bool: points held on the ground through the whole loop at some start that travels far
+    enough (a loop that travels cannot close on them without dragging them)."""
 
 
 def best_start(model: Model, rec: Recording, lag: float, window: int,
@@ -214,7 +214,7 @@ def best_start(model: Model, rec: Recording, lag: float, window: int,
     still = moved[starts + span] == moved[starts]             # (S, P) held all through
     far = travel >= min_travel
     cost[starts[~far | still.any(axis=1)]] = np.inf
-    stuck = still[far].all(axis=0) if far.any() else np.zeros(model.n_points, bool)
+    stuck = still[far].any(axis=0) if far.any() else np.zeros(model.n_points, bool)
     step = int(np.argmin(cost)) if np.isfinite(cost).any() else -1
     return Start(step, cost, float(travel.max()), stuck)
 
