@@ -7,10 +7,12 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
    (frames are exact states, so a point held by its sticky contact does not move at all).
 2. `pose_distance` describes each step by the pose relative to the body (points minus the centre
    of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
-   between steps any lag apart; `find_period` takes the first deep minimum above MIN_PERIOD_S
-   and refines it to sub-step by a parabola.
+   between steps any lag apart; `find_period` takes the first deep return of the pose above
+   MIN_PERIOD_S and refines it to sub-step by a parabola (stride.height_period, the same choice
+   on the heights alone, is the tests' check on it).
 3. `best_start` picks the start s whose window matches the window one cycle later best
-   (positions and velocities of the in-place pose, touch).
+   (positions and velocities of the in-place pose, touch), among loops that travel and in which
+   every point moves or leaves the ground at least once.
 4. `cut_cycle` samples the cycle at the animation's frame rate, splits off the root
    r(t) = x(s) + stride (t - s) / P (horizontal only: the bob and the tilt stay in the pose) and
    closes the loop by a ramp that moves each point only while it is off the ground, so that a
