@@ -119,8 +119,11 @@ def test_the_closure_error_is_the_seam_jump_before_closing_and_the_ramp_spares_p
     rec = walker_recording(period=0.9, stride=0.3, seconds=8.0, drift=drift)
     cycle = cy.make_cycle(walker, rec, fps=FPS)
     assert cycle.closure_error_pct == pytest.approx(100 * drift / walker.body_length, rel=0.05)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
     assert_loop(cycle, walker)
-    # The feet repeat exactly, so the ramp leaves them as recorded, in the air and planted.
+    # The feet repeat exactly, so the ramp leaves them as recorded, in the air and planted, but
+    # for what the drift's bias on the period (a tenth of a step, 0.5 ms) leaves them to close:
+    # under a millimetre.
     times = cycle.start_time + np.arange(cycle.frame_count + 1) * cycle.period_s / 27
     recorded = rec.start_time + np.arange(len(rec.positions)) * DT
     world = cycle.with_root()
@@ -128,7 +131,7 @@ def test_the_closure_error_is_the_seam_jump_before_closing_and_the_ramp_spares_p
         for axis in (0, 1):
             expected = np.interp(times, recorded, rec.positions[:, foot, axis])
             assert np.allclose(world[:, foot, axis] - world[0, foot, axis],
-                               expected - expected[0], atol=1e-4)
+                               expected - expected[0], atol=1e-3)
 
 
 def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
@@ -140,6 +143,19 @@ def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
     assert np.allclose(np.array(d["frames"]).reshape(-1, 4, 2), cycle.frames)
     for key in ("period_s", "period_frames", "stride_m", "speed_m_s", "closure_error_pct"):
         assert d[key] == getattr(cycle, key)
+
+
+def test_a_gait_that_falls_late_loops_on_the_strides_before_the_fall(walker):
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)._replace(fell_at=8.5)
+    cycle = cy.make_cycle(walker, rec, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert cycle.start_time + cycle.period_s <= 8.5 - cy.FALL_MARGIN_S + DT
+    assert_loop(cycle, walker)
+    # Too little walk before the fall for two strides: refused, and the fall is why.
+    with pytest.raises(cy.CycleError, match=r"walker falls over on flat ground after 4.5 s, and "
+                                            r"in the 1.5 s before: .*shorter than two") as e:
+        cy.make_cycle(walker, rec._replace(fell_at=4.5))
+    assert "\n" not in str(e.value)
 
 
 def test_a_recording_shorter_than_two_periods_is_refused(walker):
@@ -165,29 +181,49 @@ def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
     assert "\n" not in str(e.value)
 
 
-# --- independent estimate: the autocorrelation of one point's height -------------------------
+# --- independent estimate: the autocorrelation of every point's height -----------------------
 
-def height_period(rec, min_period=st.MIN_PERIOD_S):
-    """Seconds: the first autocorrelation peak, within 90% of the highest, of the height of the
-    busiest foot (the point whose touch sensor changes most often), refined by a parabola."""
-    foot = np.argmax((rec.touch[1:] != rec.touch[:-1]).sum(axis=0))
-    y = rec.positions[:, foot, 1]
-    y = y - y.mean()
-    n = len(y)
-    lags = np.arange(n // 2)
-    r = np.array([np.dot(y[:n - lag], y[lag:]) / (n - lag) for lag in lags]) / y.var()
-    low = int(math.ceil(min_period / rec.dt))
-    peaks = [k for k in range(low, len(r) - 1) if r[k] > r[k - 1] and r[k] >= r[k + 1]]
-    top = max(r[k] for k in peaks)
-    k = next(k for k in peaks if r[k] >= top - 0.1 * abs(top))
-    bend = r[k - 1] - 2 * r[k] + r[k + 1]
-    return (k + 0.5 * (r[k - 1] - r[k + 1]) / bend) * rec.dt
+def height_period(rec):
+    """Seconds: stride.height_period, the check on find_period (None if the heights never
+    correlate again)."""
+    lag = st.height_period(rec, int(math.ceil(st.MIN_PERIOD_S / rec.dt)))
+    return None if lag is None else lag * rec.dt
 
 
-def test_the_hand_made_walks_period_agrees_with_its_feet_heights(walker):
+def assert_period_agrees_with_the_heights(cycle, rec):
+    """The cycle's period against the heights' within one frame. The heights may repeat only at a
+    multiple of the pose's period (or the pose at a multiple of theirs: points that bob twice a
+    stride), so the two are compared at the multiple nearest their ratio, in frames."""
+    heights = height_period(rec)
+    assert heights is not None, "the heights never correlate again"
+    ratio = heights / cycle.period_s
+    if ratio >= 1:
+        miss = heights - round(ratio) * cycle.period_s
+    else:
+        miss = cycle.period_s - round(1 / ratio) * heights
+    assert abs(miss) * cycle.fps <= 1.0, (cycle.period_s, heights)
+
+
+def test_the_hand_made_walks_period_agrees_with_its_heights(walker):
     rec = walker_recording(period=0.85, stride=0.3, seconds=8.0)
-    assert height_period(rec) == pytest.approx(0.85, abs=DT)
-    assert cy.make_cycle(walker, rec).period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+    assert height_period(rec) == pytest.approx(0.85, abs=DT / 4)
+    assert_period_agrees_with_the_heights(cy.make_cycle(walker, rec, fps=FPS), rec)
+
+
+def test_a_pose_drifting_slowly_under_a_ripple_has_no_stride(walker):
+    """A pose close to itself at short lags only, as an evolved biped's that sags: the ripple's
+    dips on the rising pose distance are no returns of the pose (the first deep dip, taken for a
+    stride, made a loop of a gait that never repeats)."""
+    t = 2.0 + np.arange(int(round(8.0 / DT)) + 1) * DT
+    positions = np.repeat(walker.points[None], len(t), axis=0)
+    positions[..., 0] += 0.3 * (t - t[0])[:, None]               # glides on at 0.3 m/s
+    positions[:, 1, 1] += 0.1 * (t - t[0]) / 8.0                  # the chest rises, for good
+    positions[:, 2, 1] += 0.002 * (1 - np.cos(2 * np.pi * t / 0.25))
+    rec = st.Recording(DT, 2.0, positions, np.zeros(positions.shape[:2], bool), None)
+    with pytest.raises(cy.CycleError, match="no stride repeats") as e:
+        cy.make_cycle(walker, rec)
+    assert "\n" not in str(e.value) and "comes back only to" in str(e.value)
+    assert height_period(rec) is None
 
 
 class SineDrive:
@@ -230,7 +266,7 @@ def test_a_quadruped_driven_by_a_sine_loops_at_a_multiple_of_the_drives_period()
         looped += 1
         multiple = max(1, round(cycle.period_s / period))
         assert cycle.period_s == pytest.approx(multiple * period, abs=1 / FPS)
-        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert_period_agrees_with_the_heights(cycle, rec)
         assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
         assert cycle.planted.any()
         assert_loop(cycle, model)
@@ -306,11 +342,11 @@ def test_a_short_champion_loops_or_is_refused_in_one_line_and_its_best_loop_is_s
         lag = st.find_period(distance, int(math.ceil(st.MIN_PERIOD_S / DT)))
         if lag is None or 2 * lag + 40 > len(rec.positions):
             return
-        start = int(np.argmin(st.best_start(model, rec, lag, 18, 0.0)[1]))
+        start = int(np.argmin(st.best_start(model, rec, lag, 18, 0.0).cost))
         cycle = cy.cut_cycle(model, rec, start, lag, FPS)
         cycle.planted[:, cycle.planted.all(axis=0)] = False
     else:
         assert np.array_equal(cycle.frames, cy.make_cycle(model, rec, fps=FPS).frames)
-        assert cycle.period_s == pytest.approx(height_period(rec), abs=1 / FPS)
+        assert_period_agrees_with_the_heights(cycle, rec)
         assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
     assert_loop(cycle, model)
