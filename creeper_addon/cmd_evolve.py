@@ -254,6 +254,8 @@ class _Output:
                   f"  | fell {_percent(event['fell'])}, broke physics "
                   f"{_percent(event['unphysical'])}, backwards {_percent(event['backwards'])}",
                   flush=True)
+        elif event["event"] == "compiling":
+            print(backend.compiling_message(event["about_s"]), flush=True)
         elif event["event"] == "start":
             print(f"evolving {event['model']}: population {event['population']}, "
                   f"{_generations_to_go(event['generation'], event['generations'])}, into "
