@@ -7,10 +7,12 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
    (frames are exact states, so a point held by its sticky contact does not move at all).
 2. `pose_distance` describes each step by the pose relative to the body (points minus the centre
    of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
-   between steps any lag apart; `find_period` takes the first deep minimum above MIN_PERIOD_S
-   and refines it to sub-step by a parabola.
+   between steps any lag apart; `find_period` takes the first deep return of the pose above
+   MIN_PERIOD_S and refines it to sub-step by a parabola (stride.height_period, the same choice
+   on the heights alone, is the tests' check on it).
 3. `best_start` picks the start s whose window matches the window one cycle later best
-   (positions and velocities of the in-place pose, touch).
+   (positions and velocities of the in-place pose, touch), among loops that travel and in which
+   every point moves or leaves the ground at least once.
 4. `cut_cycle` samples the cycle at the animation's frame rate, splits off the root
    r(t) = x(s) + stride (t - s) / P (horizontal only: the bob and the tilt stay in the pose) and
    closes the loop by a ramp that moves each point only while it is off the ground, so that a
@@ -31,8 +33,9 @@ from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
-from .stride import (MIN_PERIOD_S, Recording, at_steps, best_start, body_frame_pose,
-                     centre_of_mass, find_period, first_fall, held_steps, pose_distance)
+from .stride import (MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps, best_return, best_start,
+                     body_frame_pose, centre_of_mass, find_period, first_fall, held_steps,
+                     pose_distance)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -53,6 +56,9 @@ MIN_STRIDE_SHARE = 0.02
 """body lengths a stride must carry the creature forward or back: less is twitching in place."""
 MAX_SLIDE_MM = 1.0
 """millimetres a planted point may move within one contact in the loop with root motion."""
+FALL_MARGIN_S = 1.0
+"""seconds before a fall that a loop may not use: a body tips over for a while before the fall
+rule sees it down."""
 MIN_MOTION_SHARE = 0.002
 """body lengths (RMS) the pose must vary by over the recording: less is standing still."""
 
@@ -218,16 +224,32 @@ def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
 
 
 def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
-    """The walk cycle of a recording, or CycleError if its gait has none (see the module)."""
+    """The walk cycle of a recording, or CycleError if its gait has none (see the module). Of a
+    creature that falls, the loop is sought in the steps up to FALL_MARGIN_S before the fall."""
     if not (isinstance(strides, (int, np.integer)) and not isinstance(strides, bool)
             and strides >= 1):
         raise CycleError(f"strides must be a whole number >= 1, not {strides!r}")
     if not (math.isfinite(fps) and fps > 0):
         raise CycleError(f"fps must be a number > 0, not {fps!r}")
+    name, dt = model.name, rec.dt
+    if rec.fell_at is None:
+        return _steady_cycle(model, rec, strides, fps)
+    # A gait that walks steadily for a while and falls late has its loop in the steps before.
+    steady = int(math.floor((rec.fell_at - FALL_MARGIN_S - rec.start_time) / dt))
+    fell = f"{name} falls over on flat ground after {rec.fell_at:.1f} s"
+    if steady * dt < 2 * MIN_PERIOD_S:
+        raise CycleError(f"{fell}, so its gait has no repeating stride")
+    before = rec._replace(positions=rec.positions[:steady + 1], touch=rec.touch[:steady + 1],
+                          fell_at=None)
+    try:
+        return _steady_cycle(model, before, strides, fps)
+    except CycleError as e:
+        raise CycleError(f"{fell}, and in the {steady * dt:.1f} s before: {e}") from None
+
+
+def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
+    """make_cycle of a recording in which the creature does not fall."""
     name, scale, dt = model.name, model.body_length, rec.dt
-    if rec.fell_at is not None:
-        raise CycleError(f"{name} falls over on flat ground after {rec.fell_at:.1f} s, so its "
-                         "gait has no repeating stride")
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / scale
     if motion < MIN_MOTION_SHARE:
@@ -241,13 +263,15 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     distance = pose_distance(model, rec, max_lag)
     period = find_period(distance, min_lag)
     if period is None:
-        best = min_lag + int(np.argmin(distance[min_lag:]))
+        best, share = best_return(distance, min_lag)
         com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
         raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
                          f"recording (best match {best * dt:.2f} s apart, "
-                         f"{100 * distance[best]:.1f}% of body length; it travels "
-                         f"{com_x[1] - com_x[0]:+.3f} m in {rec.seconds:g} s): the trajectory is "
-                         "shorter than two periods, or the gait has none")
+                         f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
+                         f"only to {100 * share:.0f}% of its distance so far and a stride needs "
+                         f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
+                         f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
+                         "gait has none")
     match = float(np.interp(period, np.arange(len(distance)), distance))
     lag = strides * period
     window = int(round(WINDOW_S / dt))
@@ -256,11 +280,17 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
                          f"cycles of {strides} x {period * dt:.2f} s (best match "
                          f"{period * dt:.2f} s apart, {100 * match:.1f}% of body length): "
                          "record longer")
-    start, _, most = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
-    if start < 0:
-        raise CycleError(f"{name} twitches in place: at most {most / strides:.4f} m per stride "
-                         f"of {period * dt:.2f} s (a walk needs {MIN_STRIDE_SHARE * scale:.4f} m)")
-    cycle = cut_cycle(model, rec, start, lag, fps, strides, 100 * match)
+    start = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
+    if start.step < 0 and start.most_travel < strides * MIN_STRIDE_SHARE * scale:
+        raise CycleError(f"{name} twitches in place: at most {start.most_travel / strides:.4f} m "
+                         f"per stride of {period * dt:.2f} s (a walk needs "
+                         f"{MIN_STRIDE_SHARE * scale:.4f} m)")
+    if start.step < 0:
+        raise CycleError(f"{name}: wherever a loop of {strides} x {period * dt:.2f} s travels, "
+                         f"point {', '.join(map(str, np.flatnonzero(start.stuck)))} stays on the "
+                         "ground through all of it, so the loop would drag it: a foot that steps "
+                         "once in several strides needs as many strides per cycle")
+    cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "

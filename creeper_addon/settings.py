@@ -152,9 +152,6 @@ class EvolveSettings:
         need(isinstance(self.pairs, bool), f"pairs must be true or false, not {self.pairs!r}")
         need(self.backend in BACKENDS,
              f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
-        need(not (self.backend == "numba" and self.style.on),
-             "the numba backend does not compute the style terms yet: evolve with them on the "
-             "numpy backend, or turn them off")
         for params in (self.terrain, self.physics, self.control, self.style):
             try:
                 params.check()
