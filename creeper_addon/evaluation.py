@@ -48,9 +48,9 @@ class _Task:
         s = self.settings
         terrains = [random_terrain(s.terrain, terrain_seed(s.seed, generation, first + k))
                     for k in range(len(genes))]
-        result = backend.rollout(self.model, network_for(self.model, genes, s.hidden, s.pairs), terrains,
-                                 s.seconds, s.physics, s.control, fall_angle=s.fall_angle,
-                                 backend=s.backend)
+        network = network_for(self.model, genes, s.hidden, s.pairs)
+        result = backend.rollout(self.model, network, terrains, s.seconds, s.physics, s.control,
+                                 fall_angle=s.fall_angle, backend=s.backend)
         return (*trial_score(self.model, result, s.seconds),
                 trial_measures(self.model, result, s.seconds))
 
