@@ -275,7 +275,7 @@ def run(args, out, progress) -> int:
                              f"takes is {bound:g}")
         setattr(settings, name, value)
 
-    runs_root = importlib.import_module(package.__name__ + ".operators.evolve_runs").runs_root()
+    runs_root = importlib.import_module(package.__name__ + ".operators.run_setup").runs_root()
     before = set(os.listdir(runs_root))
     progress.say(f"evolving {args.generations} generations of {args.population} "
                  f"({args.trial_seconds:g} s per trial)")

@@ -24,8 +24,8 @@ from ..creeper_addon.terrain import TerrainError
 from ..properties.presets import PRESETS, SETTINGS_FLAGS, apply_preset, settings_flags
 from . import mesh_model
 from .checks import active_mesh, idle_creature_poll
-from .evolve_runs import (MODEL_FILE, Evaluation, end_run, new_run_dir, pump, redraw_all,
-                          run_of, start_run)
+from .evolve_runs import end_run, pump, redraw_all, run_of, start_run
+from .run_setup import MODEL_FILE, Evaluation, new_run_dir
 
 TIMER_SECONDS = 0.25
 

@@ -54,7 +54,7 @@ def compiled_kernel(installed):
     test, as an evolution process would (numba keys its cache by the source's path, and the
     extension is installed afresh each session): the runs then load it, instead of the first
     one compiling for up to a minute under its test's deadline. Nothing where numba is absent."""
-    runs = importlib.import_module(f"{installed}.operators.evolve_runs")
+    runs = importlib.import_module(f"{installed}.operators.run_setup")
     subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
                     "from creeper_addon import backend; backend.warm_up('auto')",
                     runs.ENGINE_PARENT], check=True, timeout=600,

@@ -39,10 +39,18 @@ def evolve_module(ext):
     return ext("operators.evolve_runs")
 
 
+def _package(obj) -> str:
+    return type(obj.creeper).__module__.split(".properties.")[0]
+
+
 def drawn_model(obj):
     """(model, warnings) of the creature as the operators read it, in the installed extension."""
-    package = type(obj.creeper).__module__.split(".properties.")[0]
-    return importlib.import_module(f"{package}.operators.mesh_model").model_from_object(obj)
+    return importlib.import_module(f"{_package(obj)}.operators.mesh_model").model_from_object(obj)
+
+
+def new_run_dir(obj) -> str:
+    """A new run folder, made where the evolve operator makes one."""
+    return importlib.import_module(f"{_package(obj)}.operators.run_setup").new_run_dir(obj)
 
 
 def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_module, capfd):
@@ -59,7 +67,7 @@ def test_background_evolution_fills_the_creatures_state(walker, ext, evolve_modu
     assert s.ran_on == recorded["settings"]["backend"] and s.ran_on in ("numpy", "numba")
 
     run_dir = s.run_dir
-    assert os.path.dirname(run_dir) == evolve_module.runs_root()
+    assert os.path.dirname(run_dir) == ext("operators.run_setup").runs_root()
     for name in ("checkpoint.json", "history.json", "best.json", "model.txt"):
         assert os.path.isfile(os.path.join(run_dir, name))
     model, _ = ext("operators.mesh_model").model_from_object(obj)
@@ -312,7 +320,7 @@ def test_a_failing_evolution_is_reported_with_the_engines_message(walker, evolve
     """What the child says when it refuses to run reaches the creature's state."""
     obj = tiny(walker(), elites=7)
     model, _ = drawn_model(obj)
-    run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+    run = evolve_module.start_run(obj, model, new_run_dir(obj))
     _pump_to_end(evolve_module, run)
     assert obj.creeper.status == 'ERROR'
     assert obj.creeper.message == ("Evolution failed (exit code 2): elites (7) cannot exceed "
@@ -323,7 +331,7 @@ def _long_run(evolve_module, obj, **settings):
     """A live run that goes on until stopped, started as the operator starts one."""
     tiny(obj, generations=100000, **settings)
     model, _ = drawn_model(obj)
-    return evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+    return evolve_module.start_run(obj, model, new_run_dir(obj))
 
 
 def _pump_until(evolve_module, run, reached, seconds=60.0):
@@ -440,6 +448,7 @@ def test_blender_leaves_no_evolution_process_behind(installed, how):
     body = f"""
     import importlib, signal
     evolve = importlib.import_module({installed!r} + ".operators.evolve_runs")
+    setup = importlib.import_module({installed!r} + ".operators.run_setup")
     mesh_model = importlib.import_module({installed!r} + ".operators.mesh_model")
     bpy.ops.creeper.add_model(model="biped")
     obj = bpy.context.active_object
@@ -448,7 +457,7 @@ def test_blender_leaves_no_evolution_process_behind(installed, how):
     for k, v in dict(population=6, generations=100000, seconds=3600.0, workers=1).items():
         setattr(obj.creeper, k, v)
     model = mesh_model.model_from_object(obj)[0]
-    run = evolve.start_run(obj, model, evolve.new_run_dir(obj))
+    run = evolve.start_run(obj, model, setup.new_run_dir(obj))
     while not os.path.exists(os.path.join(run.run_dir, "checkpoint.json")):
         evolve.pump(run, timeout=0.2)
     print(json.dumps(run.process.process.pid), flush=True)
@@ -585,7 +594,7 @@ def test_a_file_saved_during_a_run_that_then_finished_reopens_done(walker, evolv
                                                                    tmp_path):
     obj = tiny(walker(), generations=10)
     model, _ = drawn_model(obj)
-    run = evolve_module.start_run(obj, model, evolve_module.new_run_dir(obj))
+    run = evolve_module.start_run(obj, model, new_run_dir(obj))
     _pump_until(evolve_module, run, lambda: obj.creeper.generation >= 1)
     assert obj.creeper.status == 'RUNNING'
     blend = str(tmp_path / "busy.blend")

@@ -30,6 +30,12 @@ def runs(ext):
     return ext("operators.evolve_runs")
 
 
+@pytest.fixture
+def setup(ext):
+    """Where runs go and with what they run, from the preferences."""
+    return ext("operators.run_setup")
+
+
 def tiny(obj, generations=2):
     for name, value in dict(population=6, generations=generations, seconds=1.0, workers=1,
                             seed=3).items():
@@ -48,8 +54,8 @@ def pump_to_end(runs, run, seconds=120.0):
         assert time.monotonic() < deadline
 
 
-def test_evolve_runs_the_preferred_python_on_the_preferred_cluster(walker, runs, preferences,
-                                                                   tmp_path):
+def test_evolve_runs_the_preferred_python_on_the_preferred_cluster(walker, runs, setup,
+                                                                   preferences, tmp_path):
     # A studio's interpreter: here one that notes it ran, then is this Python.
     ran = tmp_path / "ran"
     studio = tmp_path / "studio-python"
@@ -58,7 +64,7 @@ def test_evolve_runs_the_preferred_python_on_the_preferred_cluster(walker, runs,
     preferences.evolution_python = str(studio)
     preferences.dask_scheduler = "local:1"
     obj = tiny(walker())
-    run = runs.start_run(obj, drawn_model(obj), runs.new_run_dir(obj))
+    run = runs.start_run(obj, drawn_model(obj), setup.new_run_dir(obj))
     assert run.destination == "a local Dask cluster of 1 worker processes"
     assert not run.remote and run.evaluation == ""
     seen = []
@@ -72,30 +78,30 @@ def test_evolve_runs_the_preferred_python_on_the_preferred_cluster(walker, runs,
     assert ran.exists(), "the preferred interpreter ran the engine"
 
 
-def test_a_scheduler_address_goes_to_the_engine_only_with_online_access(walker, runs,
+def test_a_scheduler_address_goes_to_the_engine_only_with_online_access(walker, setup,
                                                                          preferences):
     obj = tiny(walker())
-    assert "--dask" not in runs.evolve_args("m.txt", "run", obj.creeper, False,
-                                            runs.Evaluation())
+    assert "--dask" not in setup.evolve_args("m.txt", "run", obj.creeper, False,
+                                             setup.Evaluation())
     preferences.dask_scheduler = "tcp://127.0.0.1:8786"
     bpy.context.preferences.system.use_online_access = False
-    folders = set(os.listdir(runs.runs_root()))
+    folders = set(os.listdir(setup.runs_root()))
     with pytest.raises(RuntimeError, match="online access is off .* the Dask scheduler "
                                            "tcp://127.0.0.1:8786 is not used"):
         bpy.ops.creeper.evolve()
-    assert set(os.listdir(runs.runs_root())) == folders, "a refused run makes no folder"
+    assert set(os.listdir(setup.runs_root())) == folders, "a refused run makes no folder"
     bpy.context.preferences.system.use_online_access = True
-    evaluation = runs.Evaluation()
+    evaluation = setup.Evaluation()
     assert evaluation.remote and evaluation.destination == ("the Dask scheduler at "
                                                             "tcp://127.0.0.1:8786")
-    args = runs.evolve_args("m.txt", "run", obj.creeper, False, evaluation)
+    args = setup.evolve_args("m.txt", "run", obj.creeper, False, evaluation)
     assert args[-2:] == ["--dask", "tcp://127.0.0.1:8786"]
     preferences.dask_scheduler = "tls://farm:8786"
     with pytest.raises(RuntimeError, match="a tls:// scheduler needs --dask-tls-ca"):
         bpy.ops.creeper.evolve()
 
 
-def test_a_file_saved_with_a_scheduler_set_brings_none(walker, runs, preferences, tmp_path):
+def test_a_file_saved_with_a_scheduler_set_brings_none(walker, setup, preferences, tmp_path):
     tiny(walker())
     preferences.dask_scheduler = "local:2"
     blend = str(tmp_path / "farm.blend")
@@ -104,8 +110,8 @@ def test_a_file_saved_with_a_scheduler_set_brings_none(walker, runs, preferences
     bpy.ops.wm.open_mainfile(filepath=blend)
     assert preferences.dask_scheduler == ""
     obj = bpy.data.objects["walker"]
-    assert "--dask" not in runs.evolve_args("m.txt", "run", obj.creeper, False,
-                                            runs.Evaluation())
+    assert "--dask" not in setup.evolve_args("m.txt", "run", obj.creeper, False,
+                                             setup.Evaluation())
 
 
 def test_resume_refuses_a_run_folder_another_process_writes_naming_it(walker, ext):

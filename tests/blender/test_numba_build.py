@@ -65,7 +65,7 @@ IN_BLENDER = textwrap.dedent("""\
     # of them gone): it then keeps the wheels the top-level `wheels` lists, and removes the rest.
     os.remove(os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".cache", "compat.dat"))
     addon_utils.extensions_refresh(ensure_wheels=True)
-    site_packages = importlib.import_module(package + ".operators.evolve_runs").wheels_site_packages()
+    site_packages = importlib.import_module(package + ".operators.run_setup").wheels_site_packages()
     result["site_packages"] = site_packages
     result["installed"] = sorted(os.listdir(site_packages)) if site_packages else []
     bpy.ops.creeper.add_model(model="biped")

@@ -87,17 +87,17 @@ def test_run_folders_fall_back_to_blenders_user_data_outside_an_extension(tmp_pa
         module = importlib.util.module_from_spec(spec)
         sys.modules["creeper_plain"] = module
         spec.loader.exec_module(module)
-        evolve = importlib.import_module("creeper_plain.operators.evolve_runs")
+        setup = importlib.import_module("creeper_plain.operators.run_setup")
     finally:
         sys.dont_write_bytecode = False
-    root = evolve.runs_root()
+    root = setup.runs_root()
     assert os.path.isdir(root)
     expected = os.path.join(os.environ["BLENDER_USER_RESOURCES"], "datafiles", "creeper", "runs")
     assert os.path.samefile(root, expected)
 
 
 def test_the_extension_has_its_own_user_folder_for_runs(ext, installed):
-    root = ext("operators.evolve_runs").runs_root()
+    root = ext("operators.run_setup").runs_root()
     assert os.path.samefile(root, bpy.utils.extension_path_user(installed, path="runs"))
     extension_dir = os.path.dirname(importlib.import_module(installed).__file__)
     assert not os.path.realpath(root).startswith(os.path.realpath(extension_dir) + os.sep)
