@@ -16,7 +16,17 @@ MIN_PERIOD_S = 0.2
 """No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
 DEEP_SHARE = 0.25
 """A minimum of the pose distance is deep when it lies within this share of the way from the
-deepest minimum up to the median distance: the first such one is the period, not its multiples."""
+deepest return up to the median distance: the first such one is the period, not its multiples."""
+RETURN_SHARE = 0.75
+"""A minimum of the pose distance is a return of the pose only where the distance is at most this
+share of the largest it reached at any shorter lag: the pose went away and came back at least a
+quarter of the way. A pose that drifts slowly is close to itself at short lags (an evolved biped:
+98%), and a gait with no stride keeps about the same distance at every lag (an evolved strider:
+86%); neither has a period. A sine-driven quadruped, whose feet wander slowly, comes back to 63-65%
+at its drive's period."""
+REFINE_SHARE = 0.05
+"""find_period refines a return by a parabola fitted to the squared distance over lags within this
+share of its own (at least one step either side)."""
 TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
@@ -79,11 +89,15 @@ def body_frame_pose(model: Model, positions) -> np.ndarray:
 def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
     """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
     of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
-    lengths. Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
-    n_points = model.n_points
+    lengths."""
     pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
     d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
-    d = d / math.sqrt(n_points)
+    return lag_distance(d / math.sqrt(model.n_points), max_lag)
+
+
+def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
+    """(max_lag + 1,): the RMS over pairs of rows `lag` apart of |d(t + lag) - d(t)|, for rows
+    d (F, C). Sums by FFT: D²(l) = (Σ|d(t)|² + Σ|d(t+l)|² - 2 Σ d(t)·d(t+l)) / (F - l)."""
     frames = len(d)
     size = 1 << int(math.ceil(math.log2(2 * frames)))
     spectrum = np.fft.rfft(d, size, axis=0)
@@ -96,19 +110,48 @@ def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
 
 
 def find_period(distance: np.ndarray, min_lag: int) -> float | None:
-    """The first deep local minimum (see DEEP_SHARE) of `distance` at a lag >= min_lag, refined by
-    the parabola through it and its neighbours; None if no local minimum lies inside."""
+    """The period in steps: the first deep return (see RETURN_SHARE, DEEP_SHARE) of `distance`
+    at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that one, refined to
+    a fraction of a step (REFINE_SHARE); None if the pose never comes back."""
     d = distance
     inner = np.arange(max(min_lag, 1), len(d) - 1)
     minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
+    minima = minima[d[minima] <= RETURN_SHARE * np.maximum.accumulate(d)[minima]]
     if not len(minima):
         return None
     deepest = d[minima].min()
-    deep = minima[d[minima] <= deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)]
-    k = int(deep[0])
-    left, mid, right = d[k - 1], d[k], d[k + 1]
-    bend = left - 2 * mid + right
-    return k + (0.5 * (left - right) / bend if bend > 0 else 0.0)
+    threshold = deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)
+    first = minima[d[minima] <= threshold][0]
+    # The deepest return short of 1.5 first: a ragged valley (contacts make and break, a foot
+    # chatters) has many dips, and no multiple of the period lies this close.
+    near = minima[minima < 1.5 * first]
+    k = int(near[np.argmin(d[near])])
+    # The parabola that best fits D² within REFINE_SHARE of k: D² is quadratic about a return
+    # (D is a V), and a ragged floor moves the vertex of three points by up to a frame or two.
+    half = max(1, int(round(REFINE_SHARE * k)))
+    lags = np.arange(max(1, k - half), min(len(d), k + half + 1))
+    bend, slope, _ = np.polyfit(lags - k, d[lags] ** 2, 2)
+    vertex = -slope / (2 * bend) if bend > 0 else 0.0
+    return k + (vertex if abs(vertex) <= half else 0.0)
+
+
+def best_return(distance: np.ndarray, min_lag: int) -> tuple[int, float]:
+    """(lag, share): the lag >= min_lag at which the pose comes closest to coming back, and its
+    distance as a share of the largest at any shorter lag (RETURN_SHARE is what a period needs)."""
+    d = distance[max(min_lag, 1):]
+    share = d / np.maximum(np.maximum.accumulate(distance)[max(min_lag, 1):], 1e-300)
+    k = int(np.argmin(share))
+    return max(min_lag, 1) + k, float(share[k])
+
+
+def height_period(rec: Recording, min_lag: int) -> float | None:
+    """The period in steps from another signal than the pose's, to check find_period by: the
+    heights of all points as recorded (no centre of mass, no body frame, no horizontal travel,
+    no touch), their RMS distance at every lag, and find_period's choice on it. One point's
+    height will not do: a foot that scuffs flickers on the ground, and one foot may step at
+    another rhythm than the whole body repeats."""
+    heights = rec.positions[..., 1]
+    return find_period(lag_distance(heights, (len(heights) - 1) // 2), min_lag)
 
 
 def at_steps(values: np.ndarray, u) -> np.ndarray:
@@ -127,31 +170,53 @@ def in_place_pose(model: Model, positions) -> np.ndarray:
     return pose
 
 
+class Start(NamedTuple):
+    """best_start's answer."""
+
+    step: int
+    """the loop's first step s; -1 if no start qualifies."""
+    cost: np.ndarray
+    """(F,) the match cost of every start (inf where not a candidate)."""
+    most_travel: float
+    """metres: the most any loop of the recording travels, forward or back."""
+    stuck: np.ndarray
+    """(P,) bool: points held on the ground through the whole loop at some start that travels far
+    enough (a loop that travels cannot close on them without dragging them)."""
+
+
 def best_start(model: Model, rec: Recording, lag: float, window: int,
-               min_travel: float) -> tuple[int, np.ndarray, float]:
-    """(s, cost, most): the step s whose frames s-window..s+window best match those `lag` steps
-    later (mean over the window of the squared in-place pose difference, the velocity difference
-    times VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts
-    whose loop carries the creature at least `min_travel` metres, forward or back (s = -1 if
-    none does); cost[s] for every s (inf where not a candidate); the most any loop travels."""
+               min_travel: float) -> Start:
+    """The step s whose frames s-window..s+window best match those `lag` steps later (mean over
+    the window of the squared in-place pose difference, the velocity difference times
+    VELOCITY_TIME_S and TOUCH_WEIGHT per differing sensor, in body lengths²), among starts whose
+    loop carries the creature at least `min_travel` metres, forward or back, and in which every
+    point leaves the ground or moves at least once (held_steps), so that the loop's closing can
+    move it then."""
     scale = model.body_length
     pose = in_place_pose(model, rec.positions) / scale
     velocity = np.gradient(pose, rec.dt, axis=0) * VELOCITY_TIME_S
     d = np.concatenate([pose.reshape(len(pose), -1), velocity.reshape(len(pose), -1),
                         TOUCH_WEIGHT * rec.touch], axis=1)
-    n = len(d) - int(math.ceil(lag)) - 1       # frames t with t + lag inside the recording
+    span = int(math.ceil(lag))
+    n = len(d) - span - 1                      # frames t with t + lag inside the recording
     later = at_steps(d, np.arange(n) + lag)
     error = ((later - d[:n]) ** 2).sum(axis=1) / model.n_points
     summed = np.concatenate([[0.0], np.cumsum(error)])
     cost = np.full(len(d), np.inf)
     starts = np.arange(window, n - window)
     if not len(starts):
-        return -1, cost, 0.0
+        return Start(-1, cost, 0.0, np.zeros(model.n_points, bool))
     cost[starts] = (summed[starts + window + 1] - summed[starts - window]) / (2 * window + 1)
     com_x = centre_of_mass(model, rec.positions)[:, 0]
     travel = np.abs(at_steps(com_x, starts + lag) - com_x[starts])
-    cost[starts[travel < min_travel]] = np.inf
-    return (int(np.argmin(cost)) if np.isfinite(cost).any() else -1), cost, float(travel.max())
+    moved = np.concatenate([np.zeros((1, model.n_points)),
+                            np.cumsum(~held_steps(rec), axis=0)])
+    still = moved[starts + span] == moved[starts]             # (S, P) held all through
+    far = travel >= min_travel
+    cost[starts[~far | still.any(axis=1)]] = np.inf
+    stuck = still[far].any(axis=0) if far.any() else np.zeros(model.n_points, bool)
+    step = int(np.argmin(cost)) if np.isfinite(cost).any() else -1
+    return Start(step, cost, float(travel.max()), stuck)
 
 
 def first_fall(model: Model, positions, touch, fall_angle: float) -> int | None:

@@ -29,14 +29,19 @@ class CREEPER_PT_creature(_Panel, bpy.types.Panel):
         mesh = obj.data
         if not mesh.is_editmode:
             muscles = int(mesh_model.read_muscles(mesh).sum())
+            pairs = len(set(mesh_model.read_pairs(mesh).tolist()) - {0})
             layout.label(text=f"{len(mesh.vertices)} vertices, {len(mesh.edges)} edges, "
-                              f"{muscles} muscles", icon='MESH_DATA')
+                              f"{muscles} muscles" + (f", {pairs} pairs" if pairs else ""),
+                         icon='MESH_DATA')
         layout.prop(obj.creeper, "model_name", text="Name")
         layout.operator("creeper.check_model", icon='CHECKMARK')
         if context.mode == 'EDIT_MESH':
             row = layout.row(align=True)
             row.operator("creeper.mark_muscle")
             row.operator("creeper.clear_muscle")
+            row = layout.row(align=True)
+            row.operator("creeper.mark_pair")
+            row.operator("creeper.clear_pair")
 
 
 class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
@@ -89,6 +94,8 @@ class CREEPER_PT_evolve(_Panel, bpy.types.Panel):
             col.label(text=f"Evaluating on {run.evaluation}" if run.evaluation
                       else f"Starting on {run.destination}",
                       icon='NETWORK_DRIVE' if run.remote else 'DESKTOP')
+            if run.compiling:
+                col.label(text=run.compiling, icon='SETTINGS')
         if settings.generation and settings.history:
             col.label(text=f"Last generation: best {settings.best:.3f}, mean {settings.mean:.3f}")
         elif settings.generation:
@@ -166,7 +173,7 @@ class CREEPER_PT_evolve_style(_SettingsPanel, bpy.types.Panel):
 class CREEPER_PT_evolve_advanced(_SettingsPanel, bpy.types.Panel):
     bl_label = "Genetic Algorithm"
     settings = ("energy_weight", "fall_angle", "mutation", "crossover", "elites", "final_trials",
-                "hidden", "seed", "workers")
+                "hidden", "pairs", "seed", "workers")
 
 
 def _draw_status(self, context):
