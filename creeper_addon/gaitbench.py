@@ -54,13 +54,6 @@ def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS,
     settings = replace(run.settings, seconds=seconds)
     _, distance, _, measures = Evaluator(run.model, settings, workers=1).evaluate_trials(
         genes, FRESH_GENERATION)
-    if np.isnan(measures["worst_tilt"]).any():
-        # The backend took no style measures (the compiled kernel before it records them; a
-        # walk that left the physics reads 0, not NaN): numpy walks the same walks and takes
-        # them.
-        _, distance, _, measures = Evaluator(
-            run.model, replace(settings, backend="numpy"), workers=1).evaluate_trials(
-            genes, FRESH_GENERATION)
     fell = measures["fell"]
     return {"distance": distance,
             "body_speed": measures["travel"] / seconds / run.model.body_length,
