@@ -118,10 +118,12 @@ def test_resume_refuses_settings_its_run_was_not_made_with(walker, mesh_state):
     with pytest.raises(RuntimeError, match="walker: its run was made with Population 6, not 9: "
                                            "set it back to resume"):
         bpy.ops.creeper.evolve(resume=True)
-    obj.creeper.population, obj.creeper.mutation = 6, 0.2
-    with pytest.raises(RuntimeError, match="its run was made with Mutation 0.1, not 0.2"):
+    made_with = obj.creeper.mutation
+    obj.creeper.population, obj.creeper.mutation = 6, 0.3
+    with pytest.raises(RuntimeError, match=f"its run was made with Mutation {made_with:g}, "
+                                           "not 0.3"):
         bpy.ops.creeper.evolve(resume=True)
-    obj.creeper.mutation = 0.1
+    obj.creeper.mutation = made_with
     obj.creeper.population = 6
     for asked, than in ((2, "as many as"), (1, "more than")):
         obj.creeper.generations = asked

@@ -33,11 +33,13 @@ TOLERANCE = 1e-4
 
 @pytest.fixture(scope="module")
 def champion(tmp_path_factory):
-    """A genome whose gait has a stride: a 12 x 5 evolution of the biped in 8 s trials (seed 1
-    loops at about 0.41 s a stride with a closure error near 5%; seeds 2-4 fall over)."""
+    """A genome whose gait has a stride: a 12 x 5 evolution of the biped in 8 s trials with the
+    paper's GA (seed 1 loops at about 0.41 s a stride with a closure error near 5%; seeds 2-4 fall
+    over; the same as tests/cycle_creatures/champions/biped-12x5x8-seed1.json)."""
     out = tmp_path_factory.mktemp("evolved")
     engine("evolve", BIPED, "--out", str(out), "--population", "12", "--generations", "5",
-           "--seconds", "8", "--seed", "1", "--workers", "1")
+           "--seconds", "8", "--seed", "1", "--workers", "1", "--mutation", "0.1",
+           "--final-trials", "0")
     return out / "best.json"
 
 
