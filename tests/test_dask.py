@@ -73,7 +73,9 @@ def test_a_cluster_gives_the_fitnesses_of_a_local_run_bit_for_bit(cluster, biped
 
 
 def test_a_worker_killed_mid_generation_costs_time_not_results(cluster, biped):
-    settings = EvolveSettings(population=8, seconds=8.0, seed=4)
+    # numpy: a generation long enough (seconds, not the compiled kernel's tens of milliseconds)
+    # for a worker to be killed while it runs.
+    settings = EvolveSettings(population=8, seconds=8.0, seed=4, backend="numpy")
     run = ev.Evolution.start(biped, settings)
     undisturbed = local_fitnesses(biped, settings, run.genes, 0)
     client = distributed.Client(cluster, set_as_default=False)
