@@ -13,6 +13,7 @@ import os
 import bpy
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon.backend import compiling_message
 from ..creeper_addon.evolve import CHECKPOINT_FILE
 from ..creeper_addon.exit_codes import EXIT_STOPPED
 from ..creeper_addon.fileio import json_text
@@ -136,10 +137,10 @@ def _apply(run: LiveRun, event: dict) -> None:
     kind = event.get("event")
     if kind == "error":
         run.error = str(event.get("message", ""))
-    run.compiling = (f"Compiling the fast kernel (first run only, about {event.get('about_s')} s)"
-                     if kind == "compiling" else "")
-    if run.compiling and bpy.app.background:
-        print(f"Creeper {run.object_name}: {run.compiling.lower()}", flush=True)
+    compiling = compiling_message(event.get("about_s")) if kind == "compiling" else ""
+    run.compiling = compiling.capitalize()
+    if compiling and bpy.app.background:
+        print(f"Creeper {run.object_name}: {compiling}", flush=True)
     obj = run.find_object()
     if kind == "exit":
         _runs.pop(run.object_uid, None)
