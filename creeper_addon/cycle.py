@@ -9,7 +9,8 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
    of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
    between steps any lag apart; `find_period` takes the first deep return of the pose above
    MIN_PERIOD_S and refines it to sub-step by a parabola (stride.height_period, the same choice
-   on the heights alone, is the tests' check on it).
+   on the heights alone, is the tests' check on it). A gait whose pose does not come back over
+   the whole recording is looped on its steadiest stretch (make_cycle, STEADY_S).
 3. `best_start` picks the start s whose window matches the window one cycle later best
    (positions and velocities of the in-place pose, touch), among loops that travel and in which
    every point moves or leaves the ground at least once.
@@ -61,6 +62,16 @@ FALL_MARGIN_S = 1.0
 rule sees it down."""
 MIN_MOTION_SHARE = 0.002
 """body lengths (RMS) the pose must vary by over the recording: less is standing still."""
+STEADY_S = 5.0
+"""seconds: the shortest stretch of the recording a stride is sought in when it does not repeat
+over the whole. Evolved gaits change their stride as they go (a crawler's period is 2.04 s for
+seven seconds, then 1.41 s for nine, then 2.07 s), so that the mean over the whole recording
+comes back only to 79% while each stretch comes back to 55-65% and loops at 3-5%."""
+STRETCH_SHRINK = 0.75
+"""each shorter stretch tried is this share of the one before, down to STEADY_S."""
+STRETCH_STRIDES = 3
+"""strides a stretch must hold: over less of the recording, a stride must repeat more often
+than the two times the whole recording needs."""
 
 
 class CycleError(ValueError):
@@ -105,6 +116,10 @@ class Cycle:
     planted: np.ndarray
     """(F, P) bool: the point is held on the ground by its contact over every step from the
     frame before to the frame after (so it does not move between planted frames)."""
+    steady_from: float = math.nan
+    steady_to: float = math.nan
+    """simulated seconds of the stretch of the recording the stride was found to repeat over
+    (the whole recording, or the steadiest stretch of at least STEADY_S: see make_cycle)."""
 
     @property
     def frame_count(self) -> int:
@@ -119,7 +134,8 @@ class Cycle:
                 f"frames at {self.fps:g} fps, stride {self.stride_m:.3f} m, speed "
                 f"{self.speed_m_s:.3f} m/s, closure error {self.closure_error_pct:.2f}% of body "
                 f"length ({self.strides} stride{'s' if self.strides > 1 else ''}, "
-                f"{self.frame_count} frames)")
+                f"{self.frame_count} frames), repeating over t = {self.steady_from:.1f}-"
+                f"{self.steady_to:.1f} s")
 
     def to_dict(self) -> dict:
         """CYCLE.json: the loop's frames as TRAJ.json has them (one row [x0, y0, x1, y1, ...]
@@ -131,6 +147,7 @@ class Cycle:
                 "stride_m": self.stride_m, "speed_m_s": self.speed_m_s,
                 "closure_error_pct": self.closure_error_pct, "match_pct": self.match_pct,
                 "slide_mm": self.slide_mm, "start_time": self.start_time,
+                "steady_from": self.steady_from, "steady_to": self.steady_to,
                 "body_length": self.body_length, "names": [f"p{k}" for k in range(n)],
                 "frames": self.frames.reshape(len(self.frames), -1).tolist(),
                 "root": self.root.tolist(), "touch": self.touch.astype(int).tolist(),
@@ -202,7 +219,8 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
                   closure_error_pct=100 * float(np.hypot(*mismatch.T).max()) / model.body_length,
                   match_pct=match_pct, slide_mm=0.0,
                   start_time=rec.start_time + start * rec.dt, body_length=model.body_length,
-                  frames=closed, root=root, touch=rec.touch[nearest], planted=planted)
+                  frames=closed, root=root, touch=rec.touch[nearest], planted=planted,
+                  steady_from=rec.start_time, steady_to=rec.start_time + rec.seconds)
     cycle.slide_mm = 1000 * float(planted_slide(cycle.with_root(), planted).max())
     return cycle
 
@@ -225,7 +243,9 @@ def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
 
 def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a recording, or CycleError if its gait has none (see the module). Of a
-    creature that falls, the loop is sought in the steps up to FALL_MARGIN_S before the fall."""
+    creature that falls, the loop is sought in the steps up to FALL_MARGIN_S before the fall.
+    A gait whose stride does not repeat over the whole recording is sought in its stretches
+    (see STEADY_S): the loop of the one whose pose repeats best (least match_pct)."""
     if not (isinstance(strides, (int, np.integer)) and not isinstance(strides, bool)
             and strides >= 1):
         raise CycleError(f"strides must be a whole number >= 1, not {strides!r}")
@@ -233,7 +253,7 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
         raise CycleError(f"fps must be a number > 0, not {fps!r}")
     name, dt = model.name, rec.dt
     if rec.fell_at is None:
-        return _steady_cycle(model, rec, strides, fps)
+        return _stretch_cycle(model, rec, strides, fps)
     # A gait that walks steadily for a while and falls late has its loop in the steps before.
     steady = int(math.floor((rec.fell_at - FALL_MARGIN_S - rec.start_time) / dt))
     fell = f"{name} falls over on flat ground after {rec.fell_at:.1f} s"
@@ -242,19 +262,51 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
     before = rec._replace(positions=rec.positions[:steady + 1], touch=rec.touch[:steady + 1],
                           fell_at=None)
     try:
-        return _steady_cycle(model, before, strides, fps)
+        return _stretch_cycle(model, before, strides, fps)
     except CycleError as e:
         raise CycleError(f"{fell}, and in the {steady * dt:.1f} s before: {e}") from None
 
 
-def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
-    """make_cycle of a recording in which the creature does not fall."""
-    name, scale, dt = model.name, model.body_length, rec.dt
+def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
+    """make_cycle of a recording in which the creature does not fall: the loop of the whole
+    recording, or else of its steadiest stretch (the whole recording's refusal if none)."""
     pose = body_frame_pose(model, rec.positions)
-    motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / scale
+    motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / model.body_length
     if motion < MIN_MOTION_SHARE:
-        raise CycleError(f"{name} stands still on flat ground (its pose varies by "
+        raise CycleError(f"{model.name} stands still on flat ground (its pose varies by "
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
+    try:
+        return _steady_cycle(model, rec, strides, fps)
+    except CycleError as e:
+        whole = e
+    steps = len(rec.positions) - 1
+    length = int(STRETCH_SHRINK * steps)
+    if length * rec.dt < STEADY_S:
+        raise whole
+    loops = []
+    while length * rec.dt >= STEADY_S:
+        starts = np.linspace(0, steps - length, int(math.ceil(4 * (steps - length) / length)) + 1)
+        for first in np.rint(starts).astype(int):
+            stretch = rec._replace(positions=rec.positions[first:first + length + 1],
+                                   touch=rec.touch[first:first + length + 1],
+                                   start_time=rec.start_time + first * rec.dt)
+            try:
+                loops.append(_steady_cycle(model, stretch, strides, fps, STRETCH_STRIDES))
+            except CycleError:
+                continue
+        length = int(STRETCH_SHRINK * length)
+    if not loops:
+        raise CycleError(f"{whole}; nor in any stretch of {STEADY_S:g} s or more") from None
+    # The steadiest stretch: a stretch that takes in some of a gait's other strides finds a
+    # period between theirs.
+    return min(loops, key=lambda c: c.match_pct)
+
+
+def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
+                  min_strides: int = 2) -> Cycle:
+    """The loop of a steady recording in which the stride repeats, found among lags up to half
+    the recording and refused unless `min_strides` periods fit in it."""
+    name, scale, dt = model.name, model.body_length, rec.dt
     min_lag = int(math.ceil(MIN_PERIOD_S / dt))
     max_lag = (len(rec.positions) - 1) // 2
     if max_lag < min_lag + 2:
@@ -273,6 +325,9 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cyc
                          f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
                          "gait has none")
     match = float(np.interp(period, np.arange(len(distance)), distance))
+    if min_strides * period > len(rec.positions) - 1:
+        raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
+                         f"{min_strides} times in {rec.seconds:.1f} s")
     lag = strides * period
     window = int(round(WINDOW_S / dt))
     if 2 * lag + 2 * window > len(rec.positions) - 1:

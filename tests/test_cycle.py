@@ -181,6 +181,30 @@ def test_a_gait_that_never_repeats_is_refused_with_its_best_match(walker):
     assert "\n" not in str(e.value)
 
 
+def test_a_gait_that_finds_its_stride_late_loops_on_its_steady_stretch_and_says_where(walker):
+    """Evolved gaits change as they go: over the whole recording the pose does not come back,
+    over a steady stretch it does. The loop is cut from the stretch that repeats best, at its own
+    period; the wandering strides before it alone are still refused."""
+    rec = walker_recording(period=0.9, stride=0.3, seconds=20.0)
+    settled = int(round(13.0 / DT))                   # wanders for 13 s, then walks for 7
+    wander = np.cumsum(np.random.default_rng(3).normal(0, 0.006, rec.positions.shape), axis=0)
+    wander[:settled] -= wander[settled]
+    wander[settled:] = 0.0
+    late = rec._replace(positions=rec.positions + wander)
+    cycle = cy.make_cycle(walker, late, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert cycle.start_time >= 15.0 and cycle.closure_error_pct < 0.5
+    assert cy.STEADY_S <= cycle.steady_to - cycle.steady_from < rec.seconds
+    assert f"repeating over t = {cycle.steady_from:.1f}-22.0 s" in cycle.summary()
+    assert_loop(cycle, walker)
+    assert_period_agrees_with_the_heights(cycle, late)
+    wandering = late._replace(positions=late.positions[:settled], touch=late.touch[:settled])
+    with pytest.raises(cy.CycleError, match=r"no (repeating )?stride.*best match.*nor in any "
+                                            r"stretch of 5 s or more") as e:
+        cy.make_cycle(walker, wandering)
+    assert "\n" not in str(e.value)
+
+
 # --- independent estimate: the autocorrelation of every point's height -----------------------
 
 def height_period(rec):
@@ -193,8 +217,12 @@ def height_period(rec):
 def assert_period_agrees_with_the_heights(cycle, rec):
     """The cycle's period against the heights' within one frame. The heights may repeat only at a
     multiple of the pose's period (or the pose at a multiple of theirs: points that bob twice a
-    stride), so the two are compared at the multiple nearest their ratio, in frames."""
-    heights = height_period(rec)
+    stride), so the two are compared at the multiple nearest their ratio, in frames. Both over
+    the stretch of `rec` the cycle's stride was found to repeat over."""
+    first = int(round((cycle.steady_from - rec.start_time) / rec.dt))
+    last = int(round((cycle.steady_to - rec.start_time) / rec.dt))
+    heights = height_period(rec._replace(positions=rec.positions[first:last + 1],
+                                         start_time=cycle.steady_from))
     assert heights is not None, "the heights never correlate again"
     ratio = heights / cycle.period_s
     if ratio >= 1:
