@@ -13,16 +13,26 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
-jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
+jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, _nrt=True,
+                 forceinline=False)
 """Compiled once and cached (NUMBA_CACHE_DIR, see backend.set_cache_dir). No fastmath: LLVM then
 fuses no multiply-add and reorders no sum, so results do not change between machines. numpy's
 error model: a division by zero gives inf or NaN, as in numpy, instead of raising."""
 # A literal argument (a constant such as 0) compiles a function once more than its variable
 # twin, so the kernel passes its counters as np.int64: one signature each, a shorter first compile.
-uncounted = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, _nrt=False)
+# _nrt and forceinline are set on every decorator: numba hands an unset one down from the function
+# being compiled to every function first compiled within it, so that a function's code would
+# depend on which caller compiled it first (the step would inline the self-contact, say).
+uncounted = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, _nrt=False,
+                       forceinline=False)
 """jit for a part run at every step, which allocates nothing: compiled without numba's reference
 counts, whose atomic increments, one per array at every call, cost more than the step's own
 arithmetic (they took a quarter of the time)."""
+uncounted_inline = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True,
+                              _nrt=False, forceinline=True)
+"""uncounted, and inlined by LLVM into its caller, so that a call passes no arguments: numba
+passes every array as its ~10 fields, and the step's ~40 arrays took ~250 pushes per call, a
+seventh of the kernel's time. Compiled on its own still, unlike inline."""
 inline = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, inline="always")
 """jit for a small part of a step, inlined into it."""
 

@@ -16,7 +16,7 @@ import math
 
 from . import kernel_numba_selfcontact as selfcontact
 from . import physics
-from .kernel_numba_math import inline, maximum, minimum, uncounted
+from .kernel_numba_math import inline, maximum, minimum, uncounted_inline
 
 _NONZERO = 1e-300
 _EPS = 1e-9
@@ -42,7 +42,7 @@ def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
     return held and impulse_x * normal_x + impulse_y * normal_y <= 0.0
 
 
-@uncounted
+@uncounted_inline
 def step(n, motion, target, contact, normal, contact_line, contact_u, phys, ground, self_pairs,
          scratch):
     """Advance individual n by one time step in place: eqs. 1-3, then collisions and contacts."""
