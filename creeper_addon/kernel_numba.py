@@ -196,7 +196,7 @@ def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground,
     contact_scratch = (np.empty((3, 2, n_points)), np.empty((2, n_points)),
                        np.empty((2, n_points)), np.empty((4, n_points)))
     scratch = (np.empty((4, n_points)), np.empty((2, n_points)), np.empty(n_points),
-               np.empty(n_points, dtype=np.bool_), np.empty((2, n_lines)),
+               np.empty(n_points, dtype=np.bool_), np.empty((9, n_lines)),
                np.full(n_points, -1), contact_scratch)
     recorded = 1
     for n in range(motion.shape[1]):

@@ -57,34 +57,44 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
         inv_mass[p] = body_inv_mass[p] * (1.0 if free[p] else 0.0)
         impulse[0, p] = 0.0
         impulse[1, p] = gravity_y[p]
-    # Eq. 3 per line, as impulses (force × dt), and the turn brake.
+    # Eq. 3 per line, as impulses (force × dt), and the turn brake, in two passes: each line's
+    # ends gathered, with its share and its brake (rare, so a branch: f[2:8]); then the forces in
+    # a loop without gathers or branches, which LLVM runs four lines at a time in SIMD (the same
+    # IEEE operations, so the same bits), where a line's sqrt and divisions waited for the last.
     for k in range(n_lines):
         i, j = line_i[k], line_j[k]
         dx, dy = old[0, j] - old[0, i], old[1, j] - old[1, i]
         dvx, dvy = old[2, j] - old[2, i], old[3, j] - old[3, i]
         length2 = dx * dx + dy * dy
         spin2 = dvx * dvx + dvy * dvy
-        length = math.sqrt(length2)
-        ux, uy = dx / (length + _NONZERO), dy / (length + _NONZERO)
-        rate = dvx * ux + dvy * uy
         share = line_share(share_all[k], free[i] and free[j], inv_mass[i] + inv_mass[j])
-        error = minimum(maximum(target[n, k] - length, -error_high[k]), error_high[k])
-        force = gain[k] * (error - rate * dt) * share
-        fx, fy = force * ux, force * uy
         limit2 = turn_limit2 * length2
+        scale = -1.0            # no brake (a brake's scale is >= 0 or NaN)
         if spin2 > limit2:
             brake = maximum(1.0 - math.sqrt(limit2 / maximum(spin2, _NONZERO)), 0.0)
             scale = brake * brake_gain[k] * share
-            fx -= dvx * scale
-            fy -= dvy * scale
-        f[0, k], f[1, k] = fx, fy
+        f[2, k], f[3, k], f[4, k], f[5, k] = dx, dy, dvx, dvy
+        f[6, k], f[7, k], f[8, k] = length2, share, scale
+    for k in range(n_lines):
+        dx, dy, dvx, dvy, scale = f[2, k], f[3, k], f[4, k], f[5, k], f[8, k]
+        length = math.sqrt(f[6, k])
+        ux, uy = dx / (length + _NONZERO), dy / (length + _NONZERO)
+        rate = dvx * ux + dvy * uy
+        error = minimum(maximum(target[n, k] - length, -error_high[k]), error_high[k])
+        force = gain[k] * (error - rate * dt) * f[7, k]
+        fx, fy = force * ux, force * uy
+        braked = scale != -1.0
+        f[0, k] = fx - dvx * scale if braked else fx
+        f[1, k] = fy - dvy * scale if braked else fy
     # A line pulls its first end towards the second (-f) and the second towards the first (+f).
     for k in range(n_lines):
-        impulse[0, line_i[k]] -= f[0, k]
-        impulse[1, line_i[k]] -= f[1, k]
+        i = line_i[k]
+        impulse[0, i] -= f[0, k]
+        impulse[1, i] -= f[1, k]
     for k in range(n_lines):
-        impulse[0, line_j[k]] += f[0, k]
-        impulse[1, line_j[k]] += f[1, k]
+        j = line_j[k]
+        impulse[0, j] += f[0, k]
+        impulse[1, j] += f[1, k]
     if self_collision:
         selfcontact.hold(n, old, impulse, inv_mass, normal, contact_line, contact_u, line_i,
                          line_j, dt, released_from, contact_scratch)
