@@ -98,7 +98,9 @@ def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
     # physics.line_share of a line as if both its ends were free, the same division, made once.
     w = plan.line_inv_mass
     share_all = (w > 0) / np.maximum(w, 1e-300)
-    return (body.line_i.astype(np.int64), body.line_j.astype(np.int64), body.movable.copy(),
+    # Indices unsigned (here and in _control): numba wraps a signed one around if negative, at
+    # every gather.
+    return (body.line_i.astype(np.uint64), body.line_j.astype(np.uint64), body.movable.copy(),
             body.inv_mass.astype(np.float64), share_all, plan.gravity_impulse[1].copy(),
             plan.gain.copy(),
             plan.error_high.copy(), plan.brake_gain.astype(np.float64),
@@ -146,8 +148,8 @@ def _network(controller, n: int) -> tuple:
 def _control(body: Body, controller, control: ControlParams) -> tuple:
     muscles = body.muscle_lines
     rest = body.rest_length[muscles]
-    return (controller is not None and len(muscles) > 0, body.line_i[muscles].astype(np.int64),
-            body.line_j[muscles].astype(np.int64), muscles.astype(np.int64), rest,
+    return (controller is not None and len(muscles) > 0, body.line_i[muscles].astype(np.uint64),
+            body.line_j[muscles].astype(np.uint64), muscles.astype(np.uint64), rest,
             control.min_ratio * rest, control.max_ratio * rest,
             (control.max_ratio - 1.0) * rest, control.max_delta * rest,
             float(control.length_filter))
