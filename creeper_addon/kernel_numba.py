@@ -121,8 +121,9 @@ def _self_pairs(plan: StepPlan) -> tuple:
 
 
 def _layer(layer, n: int) -> tuple:
-    """A controller layer as (weights (N, K, J), kind (N, K), constants (N, K, 4)): each neuron's
-    transfer function (0-4: eqs. 9-13) and the constants the layer computed for it."""
+    """A controller layer as (weights (N, J, K), kind (N, K), constants (N, K, 4)): each neuron's
+    transfer function (0-4: eqs. 9-13) and the constants the layer computed for it; the weights
+    of one input to every neuron side by side, so that _neurons adds them in SIMD."""
     n_in, k, _ = layer.weights.shape
     kind = np.zeros(k * n, dtype=np.int64)
     constants = np.zeros((k * n, 4))
@@ -131,7 +132,7 @@ def _layer(layer, n: int) -> tuple:
         kind[chosen] = eq
         for c, v in enumerate(values):
             constants[chosen, c] = v
-    return (np.ascontiguousarray(layer.weights.transpose(2, 1, 0)),
+    return (np.ascontiguousarray(layer.weights.transpose(2, 0, 1)),
             np.ascontiguousarray(kind.reshape(k, n).T),
             np.ascontiguousarray(constants.reshape(k, n, 4).transpose(1, 0, 2)))
 
@@ -228,7 +229,7 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     _muscle_lengths(n, motion, first_end, second_end, filtered)
     measured = np.empty(n_muscles)
     inputs = np.empty(2 * n_muscles + n_points)
-    hidden = np.empty(net[0].shape[1])
+    hidden = np.empty(net[0].shape[2])
     out, previous_out = np.empty(n_muscles), np.empty(n_muscles)
     have_previous = False
     energy = spent = fall_distance = 0.0
@@ -308,14 +309,14 @@ def _neurons(weights, kind, constants, n, x, time_s, out, tanh):
     transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6). The tanh of
     eq. 12 is numpy's own (see kernel_numba_math.numpy_tanh_loop), on all such neurons at once."""
     values, which, loop, frame, sums = tanh
-    n_neurons, n_in = weights.shape[1], weights.shape[2]
+    n_in, n_neurons = weights.shape[1], weights.shape[2]
     # Every neuron's sum in input order, as numpy adds them; the neurons side by side, so that
     # their chains of additions overlap instead of waiting each for its last.
     for k in range(n_neurons):
-        sums[k] = weights[n, k, 0] * x[0]
+        sums[k] = weights[n, 0, k] * x[0]
     for j in range(1, n_in):
         for k in range(n_neurons):
-            sums[k] += weights[n, k, j] * x[j]
+            sums[k] += weights[n, j, k] * x[j]
     count = np.int64(0)          # not a literal: see _rollout_one's next_frame
     for k in range(n_neurons):
         u = sums[k]
