@@ -197,7 +197,8 @@ def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground,
     n_points, n_lines = motion.shape[2], target.shape[1]
     # The step's working arrays (kernel_numba_step.step), and the self-contact's.
     contact_scratch = (np.empty((3, 2, n_points)), np.empty((2, n_points)),
-                       np.empty((2, n_points)), np.empty((4, n_points)))
+                       np.empty((2, n_points)), np.empty((4, n_points)), np.empty((4, n_points)),
+                       np.empty((4, n_lines)))
     scratch = (np.empty((4, n_points)), np.empty((2, n_points)), np.empty(n_points),
                np.empty(n_points, dtype=np.bool_), np.empty((9, n_lines)),
                np.full(n_points, -1), contact_scratch)

@@ -85,24 +85,32 @@ def _collide(n, old, motion, inv_mass, free, side, contact_line, contact_u, line
     # speed with self-collision on (and none without).
     pair_p, pair_line = pairs
     n_points = old.shape[1]
-    _, new, impulse, best = buffers[0], buffers[1], buffers[2], buffers[3]
+    _, new, impulse, best, point_box, line_box = buffers
     best_t, best_u, best_c0, best_line = best[0], best[1], best[2], best[3]
     best_t[:] = math.inf
     best_line[:] = -1.0
+    # The boxes the step's motions sweep (rows: low x, high x, low y, high y), once per point
+    # and once per line, not once per pair: the pairs' broad phase took most of the step. A
+    # point that may not collide gets a NaN box, which meets none, as a NaN motion's does.
+    for p in range(n_points):
+        eligible = free[p] and contact_line[n, p] < 0 and released_from[p] < 0
+        for c in range(2):
+            point_box[2 * c, p] = minimum(old[c, p], motion[c, n, p]) if eligible else math.nan
+            point_box[2 * c + 1, p] = maximum(old[c, p], motion[c, n, p])
+    for line in range(line_i.size):
+        a, b = line_i[line], line_j[line]
+        for c in range(2):
+            a0, a1, b0, b1 = old[c, a], motion[c, n, a], old[c, b], motion[c, n, b]
+            line_box[2 * c, line] = minimum(minimum(a0, a1), minimum(b0, b1))
+            line_box[2 * c + 1, line] = maximum(maximum(a0, a1), maximum(b0, b1))
     for k in range(pair_p.size):
         p, line = pair_p[k], pair_line[k]
-        if not (free[p] and contact_line[n, p] < 0 and released_from[p] < 0):
+        # &, not and: one branch a pair, which mostly misses, instead of four unpredictable ones.
+        if not ((point_box[0, p] <= line_box[1, line]) & (point_box[1, p] >= line_box[0, line])
+                & (point_box[2, p] <= line_box[3, line])
+                & (point_box[3, p] >= line_box[2, line])):
             continue
         a, b = line_i[line], line_j[line]
-        meet = True
-        for c in range(2):
-            p0, p1, a0, a1 = old[c, p], motion[c, n, p], old[c, a], motion[c, n, a]
-            b0, b1 = old[c, b], motion[c, n, b]
-            low = minimum(minimum(a0, a1), minimum(b0, b1))
-            high = maximum(maximum(a0, a1), maximum(b0, b1))
-            meet = meet and minimum(p0, p1) <= high and maximum(p0, p1) >= low
-        if not meet:
-            continue
         wx, wy = old[0, p] - old[0, a], old[1, p] - old[1, a]
         ex, ey = old[0, b] - old[0, a], old[1, b] - old[1, a]
         dwx = (motion[0, n, p] - old[0, p]) - (motion[0, n, a] - old[0, a])
