@@ -63,7 +63,7 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     watch = StyleWatch(body, n, control.rate_hz, seconds)
     style, style_work = _style(watch, n, body.n_points)
     recorded = _run(motion, target, contact, normal, contact_line, contact_u,
-                    _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
+                    _physics(body, plan, physics), _ground(ground), _self_pairs(body, plan),
                     _network(controller, n), _control(body, controller, control),
                     _fall(body, fall_angle), (bool(watch.on), watch.every, style, style_work),
                     n_steps, steps_per_control, (float(record_fps or 0.0), frames, touch),
@@ -114,10 +114,12 @@ def _ground(g: TerrainBatch) -> tuple:
             float(g.reach), int(g.segments_per_cell))
 
 
-def _self_pairs(plan: StepPlan) -> tuple:
-    if plan.self_contact is None:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return plan.self_contact.pair_p.astype(np.int64), plan.self_contact.pair_line.astype(np.int64)
+def _self_pairs(body: Body, plan: StepPlan) -> np.ndarray:
+    """(P, L): which point self-collision tests against which line, as the plan pairs them."""
+    pairs = np.zeros((body.n_points, body.line_i.size), dtype=np.bool_)
+    if plan.self_contact is not None:
+        pairs[plan.self_contact.pair_p, plan.self_contact.pair_line] = True
+    return pairs
 
 
 def _layer(layer, n: int) -> tuple:
@@ -197,8 +199,8 @@ def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground,
     n_points, n_lines = motion.shape[2], target.shape[1]
     # The step's working arrays (kernel_numba_step.step), and the self-contact's.
     contact_scratch = (np.empty((3, 2, n_points)), np.empty((2, n_points)),
-                       np.empty((2, n_points)), np.empty((4, n_points)), np.empty((4, n_points)),
-                       np.empty((4, n_lines)))
+                       np.empty((2, n_points)), np.empty((4, n_points)), np.empty((4, n_lines)),
+                       np.empty(n_lines, dtype=np.bool_))
     scratch = (np.empty((4, n_points)), np.empty((2, n_points)), np.empty(n_points),
                np.empty(n_points, dtype=np.bool_), np.empty((9, n_lines)),
                np.full(n_points, -1), contact_scratch)

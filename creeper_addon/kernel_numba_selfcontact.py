@@ -83,50 +83,34 @@ def _collide(n, old, motion, inv_mass, free, side, contact_line, contact_u, line
              pairs, released_from, buffers):
     # Called, not inlined: inlining this one costs a fifth of the kernel's compile for 3% of the
     # speed with self-collision on (and none without).
-    pair_p, pair_line = pairs
-    n_points = old.shape[1]
-    _, new, impulse, best, point_box, line_box = buffers
+    n_points, n_lines = old.shape[1], line_i.size
+    _, new, impulse, best, line_box, meets = buffers
     best_t, best_u, best_c0, best_line = best[0], best[1], best[2], best[3]
     best_t[:] = math.inf
     best_line[:] = -1.0
-    # The boxes the step's motions sweep (rows: low x, high x, low y, high y), once per point
-    # and once per line, not once per pair: the pairs' broad phase took most of the step. A
-    # point that may not collide gets a NaN box, which meets none, as a NaN motion's does.
-    for p in range(n_points):
-        eligible = free[p] and contact_line[n, p] < 0 and released_from[p] < 0
-        for c in range(2):
-            point_box[2 * c, p] = minimum(old[c, p], motion[c, n, p]) if eligible else math.nan
-            point_box[2 * c + 1, p] = maximum(old[c, p], motion[c, n, p])
-    for line in range(line_i.size):
+    # The box each line's ends sweep this step (rows: low x, high x, low y, high y), once per
+    # line, not once per pair; then each point's pairs in their order (point by point, the
+    # lines in order, as np.nonzero lists them), the boxes compared in SIMD first: the pairs'
+    # broad phase took most of a self-colliding step.
+    for line in range(n_lines):
         a, b = line_i[line], line_j[line]
         for c in range(2):
             a0, a1, b0, b1 = old[c, a], motion[c, n, a], old[c, b], motion[c, n, b]
             line_box[2 * c, line] = minimum(minimum(a0, a1), minimum(b0, b1))
             line_box[2 * c + 1, line] = maximum(maximum(a0, a1), maximum(b0, b1))
-    for k in range(pair_p.size):
-        p, line = pair_p[k], pair_line[k]
-        # &, not and: one branch a pair, which mostly misses, instead of four unpredictable ones.
-        if not ((point_box[0, p] <= line_box[1, line]) & (point_box[1, p] >= line_box[0, line])
-                & (point_box[2, p] <= line_box[3, line])
-                & (point_box[3, p] >= line_box[2, line])):
+    for p in range(n_points):
+        if not (free[p] and contact_line[n, p] < 0 and released_from[p] < 0):
             continue
-        a, b = line_i[line], line_j[line]
-        wx, wy = old[0, p] - old[0, a], old[1, p] - old[1, a]
-        ex, ey = old[0, b] - old[0, a], old[1, b] - old[1, a]
-        dwx = (motion[0, n, p] - old[0, p]) - (motion[0, n, a] - old[0, a])
-        dwy = (motion[1, n, p] - old[1, p]) - (motion[1, n, a] - old[1, a])
-        dex = (motion[0, n, b] - old[0, b]) - (motion[0, n, a] - old[0, a])
-        dey = (motion[1, n, b] - old[1, b]) - (motion[1, n, a] - old[1, a])
-        # Eq. 4: cross(W + Dw t, E + De t) = 0, a quadratic in t.
-        c0 = wx * ey - wy * ex
-        c1 = (wx * dey - wy * dex) + (dwx * ey - dwy * ex)
-        c2 = dwx * dey - dwy * dex
-        t = first_root(c0, c1, c2)
-        wtx, wty = wx + dwx * t, wy + dwy * t
-        etx, ety = ex + dex * t, ey + dey * t
-        u = (wtx * etx + wty * ety) / maximum(etx * etx + ety * ety, 1e-300)
-        if c0 != 0 and t <= 1 and u >= -_EPS and u <= 1 + _EPS and t < best_t[p]:
-            best_t[p], best_u[p], best_c0[p], best_line[p] = t, u, c0, float(line)
+        low_x, high_x = minimum(old[0, p], motion[0, n, p]), maximum(old[0, p], motion[0, n, p])
+        low_y, high_y = minimum(old[1, p], motion[1, n, p]), maximum(old[1, p], motion[1, n, p])
+        for line in range(n_lines):
+            meets[line] = (pairs[p, line] & (low_x <= line_box[1, line])
+                           & (high_x >= line_box[0, line]) & (low_y <= line_box[3, line])
+                           & (high_y >= line_box[2, line]))
+        for line in range(n_lines):
+            if meets[line]:
+                _narrow(n, p, line, old, motion, line_i, line_j, best_t, best_u, best_c0,
+                        best_line)
     # Inelastic, infinite friction (selfcontact.collide), each assignment in its phase.
     for p in range(n_points):
         line = int(best_line[p])
@@ -179,6 +163,28 @@ def _collide(n, old, motion, inv_mass, free, side, contact_line, contact_u, line
             side[0, n, p], side[1, n, p] = nx / norm, ny / norm
             contact_line[n, p] = line
             contact_u[n, p] = best_u[p]
+
+
+@inline
+def _narrow(n, p, line, old, motion, line_i, line_j, best_t, best_u, best_c0, best_line):
+    """Point p against line `line`: its first hit this step, if before the best so far."""
+    a, b = line_i[line], line_j[line]
+    wx, wy = old[0, p] - old[0, a], old[1, p] - old[1, a]
+    ex, ey = old[0, b] - old[0, a], old[1, b] - old[1, a]
+    dwx = (motion[0, n, p] - old[0, p]) - (motion[0, n, a] - old[0, a])
+    dwy = (motion[1, n, p] - old[1, p]) - (motion[1, n, a] - old[1, a])
+    dex = (motion[0, n, b] - old[0, b]) - (motion[0, n, a] - old[0, a])
+    dey = (motion[1, n, b] - old[1, b]) - (motion[1, n, a] - old[1, a])
+    # Eq. 4: cross(W + Dw t, E + De t) = 0, a quadratic in t.
+    c0 = wx * ey - wy * ex
+    c1 = (wx * dey - wy * dex) + (dwx * ey - dwy * ex)
+    c2 = dwx * dey - dwy * dex
+    t = first_root(c0, c1, c2)
+    wtx, wty = wx + dwx * t, wy + dwy * t
+    etx, ety = ex + dex * t, ey + dey * t
+    u = (wtx * etx + wty * ety) / maximum(etx * etx + ety * ety, 1e-300)
+    if c0 != 0 and t <= 1 and u >= -_EPS and u <= 1 + _EPS and t < best_t[p]:
+        best_t[p], best_u[p], best_c0[p], best_line[p] = t, u, c0, float(line)
 
 
 @inline
