@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import math
 
-from .kernel_numba_math import inline, maximum, minimum, uncounted
+from .kernel_numba_math import inline, maximum, minimum, uncounted, uncounted_inline
 from .selfcontact import CONTACT_RIGIDITY, RELEASE_GAP
 
 _EPS = 1e-9
 
 
-@uncounted
+@uncounted_inline
 def hold(n, old, impulse, inv_mass, side, contact_line, contact_u, line_i, line_j, dt,
          released_from, buffers):
     """selfcontact.contact_forces and what step does with them: add the impulses that hold every
@@ -56,7 +56,7 @@ def hold(n, old, impulse, inv_mass, side, contact_line, contact_u, line_i, line_
             impulse[c, p] += (sums[0, c, p] - sums[1, c, p] - sums[2, c, p]) * dt
 
 
-@uncounted
+@uncounted_inline
 def let_go_and_collide(n, old, motion, inv_mass, free, side, contact_line, contact_u, line_i,
                        line_j, pairs, released_from, buffers):
     """selfcontact.release, then selfcontact.collide for the eligible points, on the stepped
