@@ -138,7 +138,7 @@ def add_argument(parser, default: str | None = "auto") -> None:
 def rollout(model, controller, terrains, seconds: float,
             physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
             record_fps: float | None = None, fall_angle: float | None = None,
-            backend: str = "auto") -> Rollout:
+            end_at_fall: bool = False, backend: str = "auto") -> Rollout:
     """simulate.rollout on `backend` (see resolve). The numba backend runs controller.Network
     controllers (and None); auto runs any other controller on numpy."""
     name = resolve(backend)
@@ -149,7 +149,7 @@ def rollout(model, controller, terrains, seconds: float,
         name = "numpy"
     run = _load_kernel().rollout if name == "numba" else simulate.rollout
     return run(model, controller, terrains, seconds, physics, control, record_fps=record_fps,
-               fall_angle=fall_angle)
+               fall_angle=fall_angle, end_at_fall=end_at_fall)
 
 
 def _compiled_can_drive(controller) -> bool:

@@ -50,7 +50,7 @@ class _Task:
                     for k in range(len(genes))]
         network = network_for(self.model, genes, s.hidden, s.pairs)
         result = backend.rollout(self.model, network, terrains, s.seconds, s.physics, s.control,
-                                 fall_angle=s.fall_angle, backend=s.backend)
+                                 fall_angle=s.fall_angle, end_at_fall=True, backend=s.backend)
         return (*trial_score(self.model, result, s.seconds),
                 trial_measures(self.model, result, s.seconds))
 

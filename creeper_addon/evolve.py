@@ -39,10 +39,12 @@ HISTORY_FORMAT = "creeper-history"
 VERSION = 3
 """Of history files; version 1 held genomes of genome version 1 (see genome.py), version 2 runs
 of the contact physics before §3.3's release by net force."""
-CHECKPOINT_VERSION = 4
-"""Version 4 names the generations of history.jsonl that are the run's (runfiles.py). Older
-checkpoints ran the contact physics before §3.3's release by net force, so their genomes would
-move differently now: they are refused, not resumed."""
+CHECKPOINT_VERSION = 5
+"""Version 5 runs end a trial at its fall (simulate.rollout's end_at_fall); version 4 ones went on
+to the end, and a fall that later left the physics scored 0. Version 4 names the generations of
+history.jsonl that are the run's (runfiles.py); older checkpoints ran the contact physics before
+§3.3's release by net force. A resume of any of these would not continue the run as it would have
+gone: they are refused, not resumed."""
 
 def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
     """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
@@ -164,7 +166,7 @@ class Evolution:
              f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
         need(d.get("version") == CHECKPOINT_VERSION,
              f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads "
-             f"{CHECKPOINT_VERSION}; older runs moved by other contact physics: evolve again)")
+             f"{CHECKPOINT_VERSION}; older runs scored their trials otherwise: evolve again)")
         info = d.get("model")
         need(isinstance(info, dict) and all(k in info for k in
                                             ("name", "points", "lines", "muscles", "hash")),

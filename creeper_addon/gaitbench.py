@@ -48,8 +48,9 @@ def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS,
                seconds: float = WALK_SECONDS) -> dict:
     """The run's champion on `n` fresh terrains for `seconds`, in the run's other settings, each
     (n,): "distance" (m, credited by the fall rule), "body_speed" (the centre of mass's whole
-    travel, body lengths per second), "worst_tilt" (degrees, the most its body turned from the
-    drawn pose) and "fell" (bool)."""
+    travel over `seconds`, body lengths per second), "worst_tilt" (degrees, the most its body
+    turned from the drawn pose) and "fell" (bool); as evolution judges a trial, which ends at
+    the fall: travel and tilt up to it."""
     genes = np.tile(run.best["genes"], (n, 1))
     settings = replace(run.settings, seconds=seconds)
     _, distance, _, measures = Evaluator(run.model, settings, workers=1).evaluate_trials(

@@ -27,7 +27,7 @@ from .controller import Network
 from .kernel_numba_math import (jit, maximum, minimum, numpy_tanh_loop, pairwise_sum,
                                 tanh_in_place, uncounted)
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state
-from .simulate import ControlParams, Rollout, upper_points
+from .simulate import ControlParams, Rollout, check_end_at_fall, upper_points
 from .style import StyleWatch, drawn_about_centre
 from .terrain import Terrain, TerrainBatch
 
@@ -39,8 +39,11 @@ EXACT_TANH = bool(_TANH_LOOP[0])
 
 def rollout(model, controller, terrains: list[Terrain], seconds: float,
             physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
-            record_fps: float | None = None, fall_angle: float | None = None) -> Rollout:
-    """simulate.rollout, compiled; `controller` is a controller.Network or None."""
+            record_fps: float | None = None, fall_angle: float | None = None,
+            end_at_fall: bool = False) -> Rollout:
+    """simulate.rollout, compiled; `controller` is a controller.Network or None. With
+    `end_at_fall`, an individual's rollout stops at its fall."""
+    check_end_at_fall(end_at_fall, record_fps)
     if controller is not None and not isinstance(controller, Network):
         raise TypeError("the numba backend runs controller.Network controllers only, not "
                         f"{type(controller).__name__}")
@@ -65,7 +68,8 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     recorded = _run(motion, target, contact, normal, contact_line, contact_u,
                     _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
                     _network(controller, n), _control(body, controller, control),
-                    _fall(body, fall_angle), (bool(watch.on), watch.every, style, style_work),
+                    _fall(body, fall_angle, end_at_fall),
+                    (bool(watch.on), watch.every, style, style_work, _style_counts(watch, n)),
                     n_steps, steps_per_control, (float(record_fps or 0.0), frames, touch),
                     results)
     final = State(motion=motion, target_length=target, contact=contact, contact_normal=normal,
@@ -75,7 +79,7 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     fell, fell_at = (fell > 0, fell_share * seconds) if watched else (None, None)
     frames, touch = (frames[:recorded], touch[:recorded]) if record_fps else (None, None)
     return Rollout(distance, travel, energy, spent, final, frames, touch, fell, fell_at,
-                   _style_result(watch, style_work, n))
+                   watch.result(n))
 
 
 def ready() -> bool:
@@ -153,13 +157,14 @@ def _control(body: Body, controller, control: ControlParams) -> tuple:
             float(control.length_filter))
 
 
-def _fall(body: Body, fall_angle) -> tuple:
+def _fall(body: Body, fall_angle, end_at_fall: bool) -> tuple:
     total = body.mass.sum()
-    return (bool(fall_angle) and total > 0, math.radians(fall_angle) if fall_angle else 0.0,
+    watched = bool(fall_angle) and bool(total > 0)
+    return (watched, math.radians(fall_angle) if fall_angle else 0.0,
             body.mass.astype(np.float64), float(total),
             np.ascontiguousarray(drawn_about_centre(body) if total > 0 else body.model.points,
                                  dtype=np.float64),
-            upper_points(body.model).astype(np.int64))
+            upper_points(body.model).astype(np.int64), bool(end_at_fall) and watched)
 
 
 def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
@@ -177,14 +182,11 @@ def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
     return sums, work
 
 
-def _style_result(watch: StyleWatch, work: tuple, n: int) -> dict:
-    """StyleWatch.result, the counts taken from the last individual's watch (every individual
-    samples at the same steps)."""
+def _style_counts(watch: StyleWatch, n: int) -> tuple:
+    """The watch's per-individual counts, which each individual's rollout fills in its row."""
     if watch.on:
-        counts, lag_count = work[3], work[4]
-        watch.count, watch.jerk_count = int(counts[0]), int(counts[2])
-        watch.closure_count = lag_count.copy()
-    return watch.result(n)
+        return watch.count, watch.jerk_count, watch.closure_count
+    return (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros((0, n)))
 
 
 @jit
@@ -215,9 +217,9 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     watch's sums (kernel_numba_style) in its row n."""
     (driven, first_end, second_end, muscles, rest, low, high, length_scale, delta_scale,
      length_filter) = ctrl
-    watch, max_tilt, mass, mass_total, drawn, upper = fall
+    watch, max_tilt, mass, mass_total, drawn, upper, ends = fall
     fps, frames, touch = record
-    styled, style_every, style_sums, style_work = style
+    styled, style_every, style_sums, style_work, style_counts = style
     kstyle.start(style_work)
     dt = phys[10]
     n_points, n_muscles = motion.shape[2], muscles.size
@@ -254,6 +256,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
                                  - start_x) * stood
                 fell_share = stood
                 standing = False
+                if ends:
+                    break
         if styled and control_step and (s // steps_per_control) % style_every == 0:
             kstyle.look(n, motion, mass, mass_total, drawn, weighted, s * dt, style_sums,
                         style_work)
@@ -297,6 +301,12 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     results[3, n] = spent
     results[4, n] = 0.0 if standing else 1.0
     results[5, n] = fell_share
+    if styled:
+        count, jerk_count, closure_count = style_counts
+        counts, lag_count = style_work[3], style_work[4]
+        count[n], jerk_count[n] = counts[0], counts[2]
+        for m in range(lag_count.size):
+            closure_count[m, n] = lag_count[m]
     return next_frame
 
 

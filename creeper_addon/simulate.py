@@ -57,13 +57,15 @@ class Rollout:
     """(N,) metres: forward (x) travel of the centre of mass from start to end (eq. 14), or with
     the fall rule the distance credited to a fallen individual (see rollout)."""
     travel: np.ndarray
-    """(N,) metres: forward (x) travel of the centre of mass from start to end, fallen or not."""
+    """(N,) metres: forward (x) travel of the centre of mass from start to end, fallen or not
+    (to the fall, where the trial ended there)."""
     energy: np.ndarray
     """(N,): Σ over control steps and outputs of |Δ output| (eq. 14's energy term), with the fall
     rule only up to the fall."""
     spent: np.ndarray
-    """(N,): the same Σ over the whole trial, fallen or not."""
+    """(N,): the same Σ over the whole trial, fallen or not (to the fall, where it ended there)."""
     final: State
+    """The state at the end: for an individual whose trial ended at its fall, at the fall."""
     frames: np.ndarray | None = None
     """(F, N, P, 2) metres: positions at each recorded frame, frame 0 = the start."""
     touch: np.ndarray | None = None
@@ -73,12 +75,14 @@ class Rollout:
     fell_at: np.ndarray | None = None
     """(N,) seconds into the trial at which each fell (NaN: it did not); None if not watched."""
     style: dict | None = None
-    """(N,) arrays of the style measures (style.StyleWatch.result), over the whole trial."""
+    """(N,) arrays of the style measures (style.StyleWatch.result), over the whole trial (to the
+    fall, where it ended there)."""
 
 
 def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
             physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
-            record_fps: float | None = None, fall_angle: float | None = None) -> Rollout:
+            record_fps: float | None = None, fall_angle: float | None = None,
+            end_at_fall: bool = False) -> Rollout:
     """Simulate len(terrains) individuals for `seconds`; `controller.forward(inputs, t)` drives
     the muscles of all of them at once (None: muscles hold their drawn length).
 
@@ -86,8 +90,11 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     from its drawn pose (see tilt) or when a point drawn in the upper half of its height (see
     upper_points) touches the ground: its energy is the one at the control step it fell, and
     its distance the one it had made by then times the share of the trial it stayed up, so that a
-    gait that lasts beats a dash that ends on the ground (it is not stopped, so recorded frames
-    go on)."""
+    gait that lasts beats a dash that ends on the ground. It is not stopped, so recorded frames go
+    on; with `end_at_fall` (as evolution scores a trial, and no frames) its trial ends there:
+    its final state, travel, spent energy and style measures are those at the fall, so that the
+    compiled backend need not simulate what nothing reads."""
+    check_end_at_fall(end_at_fall, record_fps)
     body = Body(model)
     ground = TerrainBatch(terrains)
     n = ground.n
@@ -101,7 +108,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     energy = np.zeros(n)
     spent = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
-    falls = FallWatch(body, n, fall_angle, start_x)
+    falls = FallWatch(body, n, fall_angle, start_x, end_at_fall)
     style = StyleWatch(body, n, control.rate_hz, seconds)
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
@@ -110,12 +117,12 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         if falls.on and control_step:
             falls.look(state, s / n_steps)
         if control_step:
-            style.look(state, s * dt)
+            style.look(state, s * dt, falls.live)
         if controller is not None and muscles.count and control_step:
             out = controller.forward(muscles.inputs(state), s * dt)
             if previous_out is not None:
                 step_energy = output_change(out, previous_out)
-                spent += step_energy
+                spent += step_energy * falls.live
                 energy += step_energy * falls.standing
             previous_out = out
             muscles.apply(state, out)
@@ -123,6 +130,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
         state = step(state, plan, ground, physics)
         if recorder:
             recorder.add(s, previous, state)
+    state = falls.ended(state)
     travel = body.centre_of_mass_x(state.x) - start_x
     distance = np.where(falls.standing, travel, falls.fall_distance)
     fell = ~falls.standing if falls.on else None
@@ -181,13 +189,22 @@ def output_change(out, previous_out) -> np.ndarray:
     return sum_in_order(np.abs(out - previous_out).T)
 
 
+def check_end_at_fall(end_at_fall: bool, record_fps) -> None:
+    if end_at_fall and record_fps:
+        raise ValueError("a recorded rollout runs to its end: end_at_fall takes no record_fps")
+
+
 class FallWatch:
     """The fall rule (not in the paper; see settings.DEFAULT_FALL_ANGLE) for a batch of `n`:
-    `standing` says who has not fallen, `fall_distance` what the fallen are credited."""
+    `standing` says who has not fallen, `fall_distance` what the fallen are credited; with `end`
+    (rollout's end_at_fall), `live` who is still in the trial and `ended` the state each left it
+    in (else every one is live to the end)."""
 
-    def __init__(self, body: Body, n: int, fall_angle: float | None, start_x):
+    def __init__(self, body: Body, n: int, fall_angle: float | None, start_x, end: bool = False):
         self.body, self.start_x = body, start_x
         self.on = bool(fall_angle) and body.mass.sum() > 0
+        self.end = end and self.on
+        self.at_fall: State | None = None
         self.standing = np.ones(n, dtype=bool)
         self.fall_distance = np.zeros(n)
         self.fall_share = np.full(n, np.nan)
@@ -207,6 +224,33 @@ class FallWatch:
             self.fall_distance[fell] = (body.centre_of_mass_x(state.x) - self.start_x)[fell] * stood
             self.fall_share[fell] = stood
             self.standing &= ~fell
+            if self.end:
+                self._keep(state, fell)
+
+    @property
+    def live(self):
+        """(N,) bool, who is still in the trial (True for all without `end`)."""
+        return self.standing if self.end else True
+
+    def _keep(self, state: State, rows) -> None:
+        if self.at_fall is None:
+            self.at_fall = State(**{k: v.copy() for k, v in vars(state).items()})
+            return
+        for name, value in vars(state).items():
+            kept = getattr(self.at_fall, name)
+            # (2, N, P) and (4, N, P) arrays have the batch second, the others first.
+            if value.ndim == 3:
+                kept[:, rows] = value[:, rows]
+            else:
+                kept[rows] = value[rows]
+
+    def ended(self, state: State) -> State:
+        """The state at the trial's end: `state`, with the fallen's rows as they fell if the
+        trial ends at a fall."""
+        if self.at_fall is None:
+            return state
+        self._keep(state, self.standing)
+        return self.at_fall
 
 
 MAX_SPEED = 10.0
@@ -317,8 +361,11 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                  fall_angle=fall_angle)
     score = None
     if energy_weight is not None:
-        score = float(styled_fitness(*trial_score(model, result, seconds),
-                                     trial_measures(model, result, seconds), energy_weight,
+        # Scored as evolution scores it: a second rollout, whose trial ends at the fall.
+        trial = run(model, controller, [terrain], seconds, physics, control,
+                    fall_angle=fall_angle, end_at_fall=True)
+        score = float(styled_fitness(*trial_score(model, trial, seconds),
+                                     trial_measures(model, trial, seconds), energy_weight,
                                      style, seconds, model.body_length)[0])
     frames = result.frames[:, 0].reshape(len(result.frames), -1)
     return {

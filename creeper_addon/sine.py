@@ -62,7 +62,7 @@ def sine_baseline(model, n: int = 200, seconds: float = 20.0, seed: int = 0,
     drives = random_drives(np.random.default_rng(seed), n, model.n_muscles, control)
     ground = terrain if terrain is not None else flat_terrain(model)
     result = rollout(model, drives, [ground] * n, seconds, physics, control,
-                     fall_angle=fall_angle)
+                     fall_angle=fall_angle, end_at_fall=True)
     distance, _ = trial_score(model, result, seconds)
     return distance
 

@@ -107,7 +107,8 @@ class StyleWatch:
     """The style measures of a batch of `n`, sampled at SAMPLE_HZ while it runs and kept as
     running sums (memory does not grow with the trial): mean and worst |tilt|, the stride's
     closure error and the centre of mass's rms jerk. `look` on every control step; `result`
-    at the end."""
+    at the end. Each individual keeps its own counts, so that one whose trial ended (it fell, see
+    simulate.rollout's end_at_fall) is measured over the samples it lived."""
 
     MEASURES = ("tilt", "worst_tilt", "closure", "jerk")
 
@@ -116,8 +117,8 @@ class StyleWatch:
         self.every = max(1, int(round(control_hz / SAMPLE_HZ)))
         self.h = self.every / control_hz
         self.warmup = min(WARMUP_S, seconds / 4)
-        self.count = 0
         self.looks = 0
+        self.count = np.zeros(n, dtype=np.int64)
         if not self.on:
             return
         self.mass, self.total = body.mass, body.mass.sum()
@@ -129,20 +130,22 @@ class StyleWatch:
         self.lags = lags[lags > 0]
         self.poses = np.zeros((int(self.lags.max(initial=0)) + 1, n, body.n_points, 2))
         self.closure_sum = np.zeros((len(self.lags), n))
-        self.closure_count = np.zeros(len(self.lags))
+        self.closure_count = np.zeros((len(self.lags), n))
         self.centres = np.zeros((4, n, 2))
-        self.jerk_sum, self.jerk_count = np.zeros(n), 0
+        self.jerk_sum, self.jerk_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         self.steady = 0          # samples taken after the warm-up
 
-    def look(self, state: State, t: float) -> None:
-        """Sample the bodies at time t (s) if this control step is one of every k-th."""
+    def look(self, state: State, t: float, live=True) -> None:
+        """Sample the bodies at time t (s) if this control step is one of every k-th; only those
+        `live` ((N,) bool) add to their sums."""
         self.looks += 1
         if not self.on or (self.looks - 1) % self.every:
             return
+        live = np.broadcast_to(live, self.count.shape)
         angle = np.abs(tilt(state, self.mass, self.drawn))
-        self.tilt_sum += angle
-        np.maximum(self.tilt_max, angle, out=self.tilt_max)
-        self.count += 1
+        np.add(self.tilt_sum, angle, out=self.tilt_sum, where=live)
+        np.maximum(self.tilt_max, angle, out=self.tilt_max, where=live)
+        self.count += live
         if t < self.warmup:
             return
         with np.errstate(all="ignore"):
@@ -154,36 +157,37 @@ class StyleWatch:
             ready = self.lags <= k
             if ready.any():
                 past = self.poses[(k - self.lags[ready]) % ring]
-                self.closure_sum[ready] += ((pose[None] - past) ** 2).sum(axis=(2, 3))
-                self.closure_count[ready] += 1
+                squares = ((pose[None] - past) ** 2).sum(axis=(2, 3))
+                self.closure_sum[ready] += np.where(live, squares, 0.0)
+                self.closure_count[ready] += live
             self.poses[k % ring] = pose
             c = self.centres
             c[k % 4] = centre
             if k >= 3:
                 jerk = (c[k % 4] - 3 * c[(k - 1) % 4] + 3 * c[(k - 2) % 4] - c[(k - 3) % 4]
                         ) / self.h ** 3
-                self.jerk_sum += (jerk ** 2).sum(axis=1)
-                self.jerk_count += 1
+                np.add(self.jerk_sum, (jerk ** 2).sum(axis=1), out=self.jerk_sum, where=live)
+                self.jerk_count += live
         self.steady += 1
 
     def result(self, n: int) -> dict:
         """(N,) arrays: "tilt", "worst_tilt" (radians), "closure" (body lengths), "jerk" (units
         of sqrt(g³/L)); 0 where nothing could be measured (a trial too short, no mass)."""
         zeros = np.zeros(n)
-        if not self.on or not self.count:
+        if not self.on:
             return dict.fromkeys(self.MEASURES, zeros)
         with np.errstate(all="ignore"):
             measured = self.closure_count > 0
-            closure = zeros
-            if measured.any():
-                mean_sq = (self.closure_sum[measured] / self.closure_count[measured, None]
-                           / self.poses.shape[2])
-                closure = np.sqrt(mean_sq.min(axis=0)) / self.length
-            jerk = zeros
-            if self.jerk_count:
-                scale = math.sqrt(STANDARD_GRAVITY ** 3 / self.length)
-                jerk = np.sqrt(self.jerk_sum / self.jerk_count) / scale
-        return {"tilt": self.tilt_sum / self.count, "worst_tilt": self.tilt_max.copy(),
+            # The lags an individual never measured cannot be its best.
+            mean_sq = np.where(measured, self.closure_sum / self.closure_count
+                               / self.poses.shape[2], np.inf)
+            closure = np.where(measured.any(axis=0),
+                               np.sqrt(mean_sq.min(axis=0, initial=np.inf)) / self.length, 0.0)
+            scale = math.sqrt(STANDARD_GRAVITY ** 3 / self.length)
+            jerk = np.where(self.jerk_count > 0,
+                            np.sqrt(self.jerk_sum / self.jerk_count) / scale, 0.0)
+            tilt_mean = np.where(self.count > 0, self.tilt_sum / self.count, 0.0)
+        return {"tilt": tilt_mean, "worst_tilt": self.tilt_max.copy(),
                 "closure": closure, "jerk": jerk}
 
 

@@ -76,12 +76,25 @@ def test_every_untuned_creature_walks_the_same_on_rough_terrain_on_both_backends
     assert_agree(model, reference, compiled, 5.0)
 
 
+@needs_numba
+@pytest.mark.parametrize("model_file", MODELS + UNTUNED, ids=os.path.basename)
+def test_trials_that_end_at_the_fall_end_the_same_on_both_backends(model_file):
+    """As evolution runs them: the compiled rollout of the fallen stops there."""
+    model, _ = read_model(model_file)
+    genes, terrains = population(model, 6, seed=5)
+    reference, compiled = both(model, genes, terrains, 5.0, fall_angle=45.0, end_at_fall=True)
+    assert reference.fell.any()
+    assert_agree(model, reference, compiled, 5.0)
+
+
 def assert_agree(model, reference, compiled, seconds):
-    """The two rollouts agree: positions, touch, falls (whether and when), distances, energies,
-    the style measures, the fitness with every style term on, and the final state."""
-    assert np.all(np.isfinite(reference.frames))
-    assert np.max(np.abs(compiled.frames - reference.frames)) <= AGREE_M
-    np.testing.assert_array_equal(compiled.touch, reference.touch)
+    """The two rollouts agree: positions and touch (if recorded), falls (whether and when),
+    distances, energies, the style measures, the fitness with every style term on, and the
+    final state."""
+    if reference.frames is not None:
+        assert np.all(np.isfinite(reference.frames))
+        assert np.max(np.abs(compiled.frames - reference.frames)) <= AGREE_M
+        np.testing.assert_array_equal(compiled.touch, reference.touch)
     np.testing.assert_array_equal(compiled.fell, reference.fell)
     np.testing.assert_array_equal(compiled.fell_at, reference.fell_at)
     for field in ("distance", "travel", "energy", "spent"):
@@ -336,16 +349,19 @@ def test_simulate_refuses_an_unknown_backend_and_runs_on_numpy():
 
 @needs_numba
 def test_one_compiled_kernel_serves_every_kind_of_rollout():
-    """With and without a network, frames, a fall rule or self-collision: one signature, so the
-    kernel compiles once per machine, not once per kind of run."""
+    """With and without a network, frames, a fall rule (ending the trial or not) or
+    self-collision: one signature, so the kernel compiles once per machine, not once per kind
+    of run."""
     from creeper_addon import kernel_numba
     model, _ = read_model(CRAWLER)
     genes, terrains = population(model, 2, seed=1)
-    for controller, fps, fall, self_collision in ((None, None, None, False),
-                                                  (network_for(model, genes), 30, 60.0, True),
-                                                  (network_for(model, genes), None, None, True)):
+    for controller, fps, fall, end, self_collision in (
+            (None, None, None, False, False), (network_for(model, genes), 30, 60.0, False, True),
+            (network_for(model, genes), None, None, False, True),
+            (network_for(model, genes), None, 60.0, True, False)):
         backend.rollout(model, controller, terrains, 0.2, PhysicsParams(
-            self_collision=self_collision), record_fps=fps, fall_angle=fall, backend="numba")
+            self_collision=self_collision), record_fps=fps, fall_angle=fall, end_at_fall=end,
+            backend="numba")
     assert len(kernel_numba._run.signatures) == 1
 
 

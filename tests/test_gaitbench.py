@@ -78,8 +78,9 @@ def test_a_creature_that_topples_shows_its_falls_and_a_tilt_past_the_fall_angle(
     header, row = [line for line in out.splitlines() if line.startswith(("creature", "tower "))]
     assert header.split()[5:8] == ["BL/s", "tilt°", "falls"]
     speed, tilt, falls = row.split()[4:7]
-    # It lies on its side (a fall by its upper half on the ground, or by the tilt test).
-    assert float(tilt) > 45 and falls == str(gaitbench.FRESH_TERRAINS)
+    # It falls (by its upper half on the ground, or by the tilt test), its trial ending there:
+    # the worst tilt is the one it fell with.
+    assert float(tilt) > 30 and falls == str(gaitbench.FRESH_TERRAINS)
     summary, = [line for line in out.splitlines() if line.startswith("tower: ")]
     assert summary.startswith("tower: of 1 seeds, 0 >= 5, 0 >= 10 body lengths")
     assert f"{float(speed):.3f} body lengths/s, worst tilt {tilt}°" in summary
