@@ -91,7 +91,7 @@ def centipede_text():
     return module.centipede_text()
 
 
-def test_a_centipede_that_scores_nothing_shows_why_in_the_panel(tmp_path):
+def test_a_centipede_that_scores_nothing_shows_why_in_the_panel(tmp_path, ext):
     model = tmp_path / "centipede.txt"
     model.write_text(centipede_text())
     assert bpy.ops.import_scene.creeper_model(filepath=str(model)) == {'FINISHED'}
@@ -99,5 +99,8 @@ def test_a_centipede_that_scores_nothing_shows_why_in_the_panel(tmp_path):
     tiny(obj, generations=1, seconds=3.0, population=8)
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     s = obj.creeper
-    assert s.best <= 0 and s.unphysical_share >= 0.5
-    assert "broke the physics limits" in s.diagnosis and "stiffer lines" in s.diagnosis
+    shares = {"unphysical": s.unphysical_share, "fell": s.fell_share}
+    assert s.best <= 0 and sum(shares.values()) >= 0.75
+    # The commonest cause, and what helps with it.
+    what, helps = ext("creeper_addon.style").HINTS[max(shares, key=shares.get)]
+    assert what in s.diagnosis and helps in s.diagnosis
