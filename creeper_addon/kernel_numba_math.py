@@ -31,8 +31,8 @@ arithmetic (they took a quarter of the time)."""
 uncounted_inline = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True,
                               _nrt=False, forceinline=True)
 """uncounted, and inlined by LLVM into its caller, so that a call passes no arguments: numba
-passes every array as its ~10 fields, and the step's ~40 arrays took ~250 pushes per call, a
-seventh of the kernel's time. Compiled on its own still, unlike inline."""
+passes every array as its ~10 fields, and the step's ~40 arrays took ~250 pushes per call, an
+eighth of the kernel's time. Compiled on its own still, unlike inline."""
 inline = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True, inline="always")
 """jit for a small part of a step, inlined into it."""
 
