@@ -27,7 +27,7 @@ from .controller import Network
 from .kernel_numba_math import (jit, maximum, minimum, numpy_tanh_loop, pairwise_sum,
                                 tanh_in_place, uncounted)
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state
-from .simulate import ControlParams, Rollout, upper_points
+from .simulate import ControlParams, Rollout, check_end_at_fall, upper_points
 from .style import StyleWatch, drawn_about_centre
 from .terrain import Terrain, TerrainBatch
 
@@ -39,8 +39,11 @@ EXACT_TANH = bool(_TANH_LOOP[0])
 
 def rollout(model, controller, terrains: list[Terrain], seconds: float,
             physics: PhysicsParams = PhysicsParams(), control: ControlParams = ControlParams(),
-            record_fps: float | None = None, fall_angle: float | None = None) -> Rollout:
-    """simulate.rollout, compiled; `controller` is a controller.Network or None."""
+            record_fps: float | None = None, fall_angle: float | None = None,
+            end_at_fall: bool = False) -> Rollout:
+    """simulate.rollout, compiled; `controller` is a controller.Network or None. With
+    `end_at_fall`, an individual's rollout stops at its fall."""
+    check_end_at_fall(end_at_fall, record_fps)
     if controller is not None and not isinstance(controller, Network):
         raise TypeError("the numba backend runs controller.Network controllers only, not "
                         f"{type(controller).__name__}")
@@ -63,9 +66,10 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     watch = StyleWatch(body, n, control.rate_hz, seconds)
     style, style_work = _style(watch, n, body.n_points)
     recorded = _run(motion, target, contact, normal, contact_line, contact_u,
-                    _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
+                    _physics(body, plan, physics), _ground(ground), _self_pairs(body, plan),
                     _network(controller, n), _control(body, controller, control),
-                    _fall(body, fall_angle), (bool(watch.on), watch.every, style, style_work),
+                    _fall(body, fall_angle, end_at_fall),
+                    (bool(watch.on), watch.every, style, style_work, _style_counts(watch, n)),
                     n_steps, steps_per_control, (float(record_fps or 0.0), frames, touch),
                     results)
     final = State(motion=motion, target_length=target, contact=contact, contact_normal=normal,
@@ -75,7 +79,7 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     fell, fell_at = (fell > 0, fell_share * seconds) if watched else (None, None)
     frames, touch = (frames[:recorded], touch[:recorded]) if record_fps else (None, None)
     return Rollout(distance, travel, energy, spent, final, frames, touch, fell, fell_at,
-                   _style_result(watch, style_work, n))
+                   watch.result(n))
 
 
 def ready() -> bool:
@@ -98,7 +102,9 @@ def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
     # physics.line_share of a line as if both its ends were free, the same division, made once.
     w = plan.line_inv_mass
     share_all = (w > 0) / np.maximum(w, 1e-300)
-    return (body.line_i.astype(np.int64), body.line_j.astype(np.int64), body.movable.copy(),
+    # Indices unsigned (here and in _control): numba wraps a signed one around if negative, at
+    # every gather.
+    return (body.line_i.astype(np.uint64), body.line_j.astype(np.uint64), body.movable.copy(),
             body.inv_mass.astype(np.float64), share_all, plan.gravity_impulse[1].copy(),
             plan.gain.copy(),
             plan.error_high.copy(), plan.brake_gain.astype(np.float64),
@@ -112,15 +118,18 @@ def _ground(g: TerrainBatch) -> tuple:
             float(g.reach), int(g.segments_per_cell))
 
 
-def _self_pairs(plan: StepPlan) -> tuple:
-    if plan.self_contact is None:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return plan.self_contact.pair_p.astype(np.int64), plan.self_contact.pair_line.astype(np.int64)
+def _self_pairs(body: Body, plan: StepPlan) -> np.ndarray:
+    """(P, L): which point self-collision tests against which line, as the plan pairs them."""
+    pairs = np.zeros((body.n_points, body.line_i.size), dtype=np.bool_)
+    if plan.self_contact is not None:
+        pairs[plan.self_contact.pair_p, plan.self_contact.pair_line] = True
+    return pairs
 
 
 def _layer(layer, n: int) -> tuple:
-    """A controller layer as (weights (N, K, J), kind (N, K), constants (N, K, 4)): each neuron's
-    transfer function (0-4: eqs. 9-13) and the constants the layer computed for it."""
+    """A controller layer as (weights (N, J, K), kind (N, K), constants (N, K, 4)): each neuron's
+    transfer function (0-4: eqs. 9-13) and the constants the layer computed for it; the weights
+    of one input to every neuron side by side, so that _neurons adds them in SIMD."""
     n_in, k, _ = layer.weights.shape
     kind = np.zeros(k * n, dtype=np.int64)
     constants = np.zeros((k * n, 4))
@@ -129,7 +138,7 @@ def _layer(layer, n: int) -> tuple:
         kind[chosen] = eq
         for c, v in enumerate(values):
             constants[chosen, c] = v
-    return (np.ascontiguousarray(layer.weights.transpose(2, 1, 0)),
+    return (np.ascontiguousarray(layer.weights.transpose(2, 0, 1)),
             np.ascontiguousarray(kind.reshape(k, n).T),
             np.ascontiguousarray(constants.reshape(k, n, 4).transpose(1, 0, 2)))
 
@@ -146,20 +155,21 @@ def _network(controller, n: int) -> tuple:
 def _control(body: Body, controller, control: ControlParams) -> tuple:
     muscles = body.muscle_lines
     rest = body.rest_length[muscles]
-    return (controller is not None and len(muscles) > 0, body.line_i[muscles].astype(np.int64),
-            body.line_j[muscles].astype(np.int64), muscles.astype(np.int64), rest,
+    return (controller is not None and len(muscles) > 0, body.line_i[muscles].astype(np.uint64),
+            body.line_j[muscles].astype(np.uint64), muscles.astype(np.uint64), rest,
             control.min_ratio * rest, control.max_ratio * rest,
             (control.max_ratio - 1.0) * rest, control.max_delta * rest,
             float(control.length_filter))
 
 
-def _fall(body: Body, fall_angle) -> tuple:
+def _fall(body: Body, fall_angle, end_at_fall: bool) -> tuple:
     total = body.mass.sum()
-    return (bool(fall_angle) and total > 0, math.radians(fall_angle) if fall_angle else 0.0,
+    watched = bool(fall_angle) and bool(total > 0)
+    return (watched, math.radians(fall_angle) if fall_angle else 0.0,
             body.mass.astype(np.float64), float(total),
             np.ascontiguousarray(drawn_about_centre(body) if total > 0 else body.model.points,
                                  dtype=np.float64),
-            upper_points(body.model).astype(np.int64))
+            upper_points(body.model).astype(np.int64), bool(end_at_fall) and watched)
 
 
 def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
@@ -177,14 +187,11 @@ def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
     return sums, work
 
 
-def _style_result(watch: StyleWatch, work: tuple, n: int) -> dict:
-    """StyleWatch.result, the counts taken from the last individual's watch (every individual
-    samples at the same steps)."""
+def _style_counts(watch: StyleWatch, n: int) -> tuple:
+    """The watch's per-individual counts, which each individual's rollout fills in its row."""
     if watch.on:
-        counts, lag_count = work[3], work[4]
-        watch.count, watch.jerk_count = int(counts[0]), int(counts[2])
-        watch.closure_count = lag_count.copy()
-    return watch.result(n)
+        return watch.count, watch.jerk_count, watch.closure_count
+    return (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros((0, n)))
 
 
 @jit
@@ -194,9 +201,10 @@ def _run(motion, target, contact, normal, contact_line, contact_u, phys, ground,
     n_points, n_lines = motion.shape[2], target.shape[1]
     # The step's working arrays (kernel_numba_step.step), and the self-contact's.
     contact_scratch = (np.empty((3, 2, n_points)), np.empty((2, n_points)),
-                       np.empty((2, n_points)), np.empty((4, n_points)))
+                       np.empty((2, n_points)), np.empty((4, n_points)), np.empty((4, n_lines)),
+                       np.empty(n_lines, dtype=np.bool_))
     scratch = (np.empty((4, n_points)), np.empty((2, n_points)), np.empty(n_points),
-               np.empty(n_points, dtype=np.bool_), np.empty((2, n_lines)),
+               np.empty(n_points, dtype=np.bool_), np.empty((9, n_lines)),
                np.full(n_points, -1), contact_scratch)
     recorded = 1
     for n in range(motion.shape[1]):
@@ -215,9 +223,9 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     watch's sums (kernel_numba_style) in its row n."""
     (driven, first_end, second_end, muscles, rest, low, high, length_scale, delta_scale,
      length_filter) = ctrl
-    watch, max_tilt, mass, mass_total, drawn, upper = fall
+    watch, max_tilt, mass, mass_total, drawn, upper, ends = fall
     fps, frames, touch = record
-    styled, style_every, style_sums, style_work = style
+    styled, style_every, style_sums, style_work, style_counts = style
     kstyle.start(style_work)
     dt = phys[10]
     n_points, n_muscles = motion.shape[2], muscles.size
@@ -226,7 +234,7 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     _muscle_lengths(n, motion, first_end, second_end, filtered)
     measured = np.empty(n_muscles)
     inputs = np.empty(2 * n_muscles + n_points)
-    hidden = np.empty(net[0].shape[1])
+    hidden = np.empty(net[0].shape[2])
     out, previous_out = np.empty(n_muscles), np.empty(n_muscles)
     have_previous = False
     energy = spent = fall_distance = 0.0
@@ -254,6 +262,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
                                  - start_x) * stood
                 fell_share = stood
                 standing = False
+                if ends:
+                    break
         if styled and control_step and (s // steps_per_control) % style_every == 0:
             kstyle.look(n, motion, mass, mass_total, drawn, weighted, s * dt, style_sums,
                         style_work)
@@ -297,6 +307,12 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     results[3, n] = spent
     results[4, n] = 0.0 if standing else 1.0
     results[5, n] = fell_share
+    if styled:
+        count, jerk_count, closure_count = style_counts
+        counts, lag_count = style_work[3], style_work[4]
+        count[n], jerk_count[n] = counts[0], counts[2]
+        for m in range(lag_count.size):
+            closure_count[m, n] = lag_count[m]
     return next_frame
 
 
@@ -306,14 +322,14 @@ def _neurons(weights, kind, constants, n, x, time_s, out, tanh):
     transfer function its genes chose (eqs. 9-13), clipped to [-1, 1] (eq. 6). The tanh of
     eq. 12 is numpy's own (see kernel_numba_math.numpy_tanh_loop), on all such neurons at once."""
     values, which, loop, frame, sums = tanh
-    n_neurons, n_in = weights.shape[1], weights.shape[2]
+    n_in, n_neurons = weights.shape[1], weights.shape[2]
     # Every neuron's sum in input order, as numpy adds them; the neurons side by side, so that
     # their chains of additions overlap instead of waiting each for its last.
     for k in range(n_neurons):
-        sums[k] = weights[n, k, 0] * x[0]
+        sums[k] = weights[n, 0, k] * x[0]
     for j in range(1, n_in):
         for k in range(n_neurons):
-            sums[k] += weights[n, k, j] * x[j]
+            sums[k] += weights[n, j, k] * x[j]
     count = np.int64(0)          # not a literal: see _rollout_one's next_frame
     for k in range(n_neurons):
         u = sums[k]
