@@ -66,7 +66,7 @@ STEADY_S = 5.0
 """seconds: the shortest stretch of the recording a stride is sought in when it does not repeat
 over the whole. Evolved gaits change their stride as they go (a crawler's period is 2.04 s for
 seven seconds, then 1.41 s for nine, then 2.07 s), so that the mean over the whole recording
-comes back only to 79% while each stretch comes back to 55-65% and loops at 3-5%."""
+comes back only to 79% while each stretch comes back to 55-65% and loops at 3-6%."""
 STRETCH_SHRINK = 0.75
 """each shorter stretch tried is this share of the one before, down to STEADY_S."""
 STRETCH_STRIDES = 3
