@@ -143,6 +143,8 @@ def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
     assert np.allclose(np.array(d["frames"]).reshape(-1, 4, 2), cycle.frames)
     for key in ("period_s", "period_frames", "stride_m", "speed_m_s", "closure_error_pct"):
         assert d[key] == getattr(cycle, key)
+    # A gait that repeats all through: its stride repeats over the whole recording.
+    assert (d["steady_from"], d["steady_to"]) == pytest.approx((2.0, 10.0))
 
 
 def test_a_gait_that_falls_late_loops_on_the_strides_before_the_fall(walker):
