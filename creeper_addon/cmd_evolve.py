@@ -41,7 +41,7 @@ _OPTIONS = (
      f"w_e of eq. 14 (default {_NEW.energy_weight:g})"),
     ("--fall-angle", "fall_angle", float,
      f"degrees a body may turn from its drawn pose before it has fallen and its trial stops "
-     f"counting; so has one whose upper half touches the ground (default "
+     f"counting; so has one whose upper half rests on the ground for 1 s (default "
      f"{_NEW.fall_angle:g}; 0 = no fall rule)"),
     ("--mutation", "mu_mut", float, f"per-weight mutation probability (default {_NEW.mu_mut:g})"),
     ("--crossover", "mu_cross", float,

@@ -155,7 +155,7 @@ def record(model: Model, controller, physics: PhysicsParams = PhysicsParams(),
     positions, touch = result.frames[:, 0], result.touch[:, 0]
     fell_at = None
     if result.fell is not None and result.fell[0]:
-        fell = first_fall(model, positions, touch, fall_angle)
+        fell = first_fall(model, positions, touch, fall_angle, dt)
         fell_at = (warmup_s + seconds) if fell is None else fell * dt
     first = int(round(warmup_s / dt))
     return Recording(dt, first * dt, positions[first:], touch[first:], fell_at)

@@ -39,10 +39,11 @@ HISTORY_FORMAT = "creeper-history"
 VERSION = 3
 """Of history files; version 1 held genomes of genome version 1 (see genome.py), version 2 runs
 of the contact physics before §3.3's release by net force."""
-CHECKPOINT_VERSION = 4
-"""Version 4 names the generations of history.jsonl that are the run's (runfiles.py). Older
-checkpoints ran the contact physics before §3.3's release by net force, so their genomes would
-move differently now: they are refused, not resumed."""
+CHECKPOINT_VERSION = 5
+"""Version 5 scores falls by a body resting on the ground (simulate.FALL_REST_S), not touching
+it; version 4 named the generations of history.jsonl that are the run's (runfiles.py). Older
+checkpoints ran the contact physics before §3.3's release by net force, or another fall rule,
+so their fitnesses would differ now: they are refused, not resumed."""
 
 def check_ground(model: Model, settings: EvolveSettings, near: str = "x = 0") -> None:
     """TerrainError unless the random terrain of `settings` (every seed's spans the same x)
@@ -164,7 +165,8 @@ class Evolution:
              f"not a Creeper checkpoint (expected \"format\": \"{CHECKPOINT_FORMAT}\")")
         need(d.get("version") == CHECKPOINT_VERSION,
              f"checkpoint version {d.get('version')!r} is not supported (this Creeper reads "
-             f"{CHECKPOINT_VERSION}; older runs moved by other contact physics: evolve again)")
+             f"{CHECKPOINT_VERSION}; older runs moved by other contact physics or were scored by "
+             "another fall rule: evolve again)")
         info = d.get("model")
         need(isinstance(info, dict) and all(k in info for k in
                                             ("name", "points", "lines", "muscles", "hash")),

@@ -27,7 +27,7 @@ from .controller import Network
 from .kernel_numba_math import (jit, maximum, minimum, numpy_tanh_loop, pairwise_sum,
                                 tanh_in_place, uncounted)
 from .physics import Body, PhysicsParams, State, StepPlan, initial_state
-from .simulate import ControlParams, Rollout, upper_points
+from .simulate import ControlParams, Rollout, rest_looks, upper_points
 from .style import StyleWatch, drawn_about_centre
 from .terrain import Terrain, TerrainBatch
 
@@ -65,7 +65,8 @@ def rollout(model, controller, terrains: list[Terrain], seconds: float,
     recorded = _run(motion, target, contact, normal, contact_line, contact_u,
                     _physics(body, plan, physics), _ground(ground), _self_pairs(plan),
                     _network(controller, n), _control(body, controller, control),
-                    _fall(body, fall_angle), (bool(watch.on), watch.every, style, style_work),
+                    _fall(body, fall_angle, *rest_looks(steps_per_control, dt)),
+                    (bool(watch.on), watch.every, style, style_work),
                     n_steps, steps_per_control, (float(record_fps or 0.0), frames, touch),
                     results)
     final = State(motion=motion, target_length=target, contact=contact, contact_normal=normal,
@@ -153,13 +154,13 @@ def _control(body: Body, controller, control: ControlParams) -> tuple:
             float(control.length_filter))
 
 
-def _fall(body: Body, fall_angle) -> tuple:
+def _fall(body: Body, fall_angle, rest: int, gap: int) -> tuple:
     total = body.mass.sum()
     return (bool(fall_angle) and total > 0, math.radians(fall_angle) if fall_angle else 0.0,
             body.mass.astype(np.float64), float(total),
             np.ascontiguousarray(drawn_about_centre(body) if total > 0 else body.model.points,
                                  dtype=np.float64),
-            upper_points(body.model).astype(np.int64))
+            upper_points(body.model).astype(np.int64), np.int64(rest), np.int64(gap))
 
 
 def _style(watch: StyleWatch, n: int, n_points: int) -> tuple:
@@ -215,7 +216,7 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     watch's sums (kernel_numba_style) in its row n."""
     (driven, first_end, second_end, muscles, rest, low, high, length_scale, delta_scale,
      length_filter) = ctrl
-    watch, max_tilt, mass, mass_total, drawn, upper = fall
+    watch, max_tilt, mass, mass_total, drawn, upper, fall_rest, fall_gap = fall
     fps, frames, touch = record
     styled, style_every, style_sums, style_work = style
     kstyle.start(style_work)
@@ -233,6 +234,8 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
     fell_share = math.nan
     start_x = kstyle.centre_of_mass(n, motion, 0, mass, mass_total, weighted)
     standing = True
+    rest_from = np.zeros(upper.size, dtype=np.int64)     # simulate.FallWatch's
+    last_on = np.full(upper.size, -1 - fall_gap, dtype=np.int64)
     touch_before = np.empty(n_points, dtype=np.bool_)
     widest = max(hidden.size, n_muscles)
     tanh = (np.empty(widest), np.empty(widest, dtype=np.int64), net[6],
@@ -246,8 +249,13 @@ def _rollout_one(n, motion, target, contact, normal, contact_line, contact_u, ph
         control_step = s % steps_per_control == 0
         if watch and control_step and standing:
             fell = abs(kstyle.tilt(n, motion, mass, mass_total, drawn, weighted)) > max_tilt
+            look = s // steps_per_control
             for k in range(upper.size):
-                fell = fell or contact[n, upper[k]]
+                if contact[n, upper[k]]:
+                    if look - last_on[k] > fall_gap + 1:
+                        rest_from[k] = look
+                    last_on[k] = look
+                    fell = fell or look - rest_from[k] >= fall_rest
             if fell:
                 stood = s / n_steps
                 fall_distance = (kstyle.centre_of_mass(n, motion, 0, mass, mass_total, weighted)

@@ -78,8 +78,9 @@ class EvolveSettings:
     energy_weight: float = DEFAULT_ENERGY_WEIGHT
     fall_angle: float = DEFAULT_FALL_ANGLE
     """degrees: a creature whose body turns further than this from its drawn pose, or whose
-    upper half touches the ground, has fallen; its trial counts the energy up to then and the
-    distance made by then times the share of the trial it stayed up (0: no fall rule)."""
+    upper half rests on the ground (for simulate.FALL_REST_S), has fallen; its trial counts the
+    energy up to then and the distance made by then times the share of the trial it stayed up
+    (0: no fall rule)."""
     mu_cross: float = ga.MU_CROSS
     mu_mut: float = DEFAULT_MUTATION
     elites: int = ga.ELITES

@@ -83,11 +83,11 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     the muscles of all of them at once (None: muscles hold their drawn length).
 
     With `fall_angle` (degrees), an individual has fallen when its body turns further than that
-    from its drawn pose (see tilt) or when a point drawn in the upper half of its height (see
-    upper_points) touches the ground: its energy is the one at the control step it fell, and
-    its distance the one it had made by then times the share of the trial it stayed up, so that a
-    gait that lasts beats a dash that ends on the ground (it is not stopped, so recorded frames
-    go on)."""
+    from its drawn pose (see tilt) or when a point drawn in the upper half of its height
+    (upper_points) rests on the ground for FALL_REST_S (rest_looks): its energy is the one at
+    the control step it fell, and its distance the one it had made by then times the share of
+    the trial it stayed up, so that a gait that lasts beats a dash that ends on the ground (it
+    is not stopped, so recorded frames go on)."""
     body = Body(model)
     ground = TerrainBatch(terrains)
     n = ground.n
@@ -101,7 +101,7 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     energy = np.zeros(n)
     spent = np.zeros(n)
     start_x = body.centre_of_mass_x(state.x)
-    falls = FallWatch(body, n, fall_angle, start_x)
+    falls = FallWatch(body, n, fall_angle, start_x, *rest_looks(steps_per_control, dt))
     style = StyleWatch(body, n, control.rate_hz, seconds)
 
     recorder = _Recorder(record_fps, dt, n_steps, state) if record_fps else None
@@ -183,10 +183,15 @@ def output_change(out, previous_out) -> np.ndarray:
 
 class FallWatch:
     """The fall rule (not in the paper; see settings.DEFAULT_FALL_ANGLE) for a batch of `n`:
-    `standing` says who has not fallen, `fall_distance` what the fallen are credited."""
+    `standing` says who has not fallen, `fall_distance` what the fallen are credited. A body
+    point counts once it has rested on the ground for `rest` control steps (looks), off it for
+    no more than `gap` looks at a time (see rest_looks)."""
 
-    def __init__(self, body: Body, n: int, fall_angle: float | None, start_x):
-        self.body, self.start_x = body, start_x
+    def __init__(self, body: Body, n: int, fall_angle: float | None, start_x, rest: int = 0,
+                 gap: int = 0):
+        self.body, self.start_x, self.rest, self.gap = body, start_x, rest, gap
+        self.looked = 0
+        """control steps looked at so far."""
         self.on = bool(fall_angle) and body.mass.sum() > 0
         self.standing = np.ones(n, dtype=bool)
         self.fall_distance = np.zeros(n)
@@ -196,13 +201,21 @@ class FallWatch:
             self.max_tilt = math.radians(fall_angle)
             self.drawn = drawn_about_centre(body)
             self.upper = upper_points(body.model)
+            self.rest_from = np.zeros((n, len(self.upper)), dtype=np.int64)
+            self.last_on = np.full((n, len(self.upper)), -1 - gap, dtype=np.int64)
+            """the look each upper point's present rest began, and the last look it was on."""
 
     def look(self, state: State, stood: float) -> None:
-        """Mark who fell by now (turned past the angle, or an upper point on the ground), and
-        credit them their distance so far times `stood`, the share of the trial gone by."""
+        """Mark who fell by now (turned past the angle, or an upper point resting on the
+        ground), and credit them their distance so far times `stood`, the share of the trial
+        gone by."""
         body = self.body
+        k, on = self.looked, state.contact[:, self.upper]
+        self.looked += 1
+        self.rest_from = np.where(on & (k - self.last_on > self.gap + 1), k, self.rest_from)
+        self.last_on = np.where(on, k, self.last_on)
         fell = self.standing & ((np.abs(tilt(state, body.mass, self.drawn)) > self.max_tilt)
-                                | state.contact[:, self.upper].any(axis=1))
+                                | (on & (k - self.rest_from >= self.rest)).any(axis=1))
         if fell.any():
             self.fall_distance[fell] = (body.centre_of_mass_x(state.x) - self.start_x)[fell] * stood
             self.fall_share[fell] = stood
@@ -252,6 +265,28 @@ def trial_measures(model: Model, result: Rollout, seconds: float) -> dict:
 UPPER_SHARE = 0.5
 """Points drawn higher than this share of a model's height above its lowest point are its body:
 a biped's hip and body, a quadruped's back, a crawler's hips. Feet, and knees drawn low, may."""
+
+
+FALL_REST_S = 1.0
+"""seconds a body point (upper_points) must rest on the ground before the fall rule counts it,
+off it for no more than FALL_GAP_S at a time (held, let go and caught again, it still lies):
+a nod of the head, hips that sag onto the ground for a stride, a back that brushes it, are not a
+fall; a body sitting or lying on the ground is. With a touch counted at once, 199 of 200 random
+sine drives of the untuned bug "fell" (its head nods to the ground; 156 of them by the head
+first) and all 200 of the crawler's (its rear hip, 140), none by turning; the best of them
+walked 0.12 and 0.13 body lengths in 20 s, and 3.11 and 2.79 counted after 1 s (the same as
+with no body test for the crawler). docs/benchmarks.md, issue 17."""
+
+
+FALL_GAP_S = 0.2
+"""seconds: the longest a body point may be off the ground within one rest (see FALL_REST_S)."""
+
+
+def rest_looks(steps_per_control: int, dt: float) -> tuple[int, int]:
+    """FALL_REST_S and FALL_GAP_S in control steps (looks of the fall watch) of
+    `steps_per_control` physics steps of `dt` s each."""
+    look_s = steps_per_control * dt
+    return int(round(FALL_REST_S / look_s)), int(round(FALL_GAP_S / look_s))
 
 
 def upper_points(model: Model) -> np.ndarray:

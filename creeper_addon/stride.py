@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .model import Model
-from .simulate import tilt, upper_points
+from .simulate import FALL_GAP_S, FALL_REST_S, tilt, upper_points
 
 MIN_PERIOD_S = 0.2
 """No stride is shorter: the fastest clock of eq. 13 has a period of 1/3 s."""
@@ -219,12 +219,23 @@ def best_start(model: Model, rec: Recording, lag: float, window: int,
     return Start(step, cost, float(travel.max()), stuck)
 
 
-def first_fall(model: Model, positions, touch, fall_angle: float) -> int | None:
-    """The first of (F, P, 2) frames in which the fall rule of simulate.rollout sees the creature
-    down: turned further than `fall_angle` degrees, or touching the ground with its body."""
+def first_fall(model: Model, positions, touch, fall_angle: float,
+               frame_s: float) -> int | None:
+    """The first of (F, P, 2) frames, `frame_s` seconds apart, in which the fall rule of
+    simulate.rollout sees the creature down: turned further than `fall_angle` degrees, or with
+    a body point resting on the ground (off it for FALL_GAP_S at most) for FALL_REST_S."""
     turned = np.abs(tilt(_Positions(positions[..., 0], positions[..., 1]), _body_mass(model),
                          _drawn_pose(model)))
-    down = (turned > math.radians(fall_angle)) | touch[:, upper_points(model)].any(axis=1)
+    on = touch[:, upper_points(model)]
+    rest_from = np.full(on.shape[1], -math.inf)
+    last_on = np.full(on.shape[1], -math.inf)
+    rested = np.zeros(len(on), dtype=bool)
+    for f, now in enumerate(on):
+        t = f * frame_s
+        rest_from = np.where(now & (t - last_on > FALL_GAP_S + frame_s * 1.5), t, rest_from)
+        last_on = np.where(now, t, last_on)
+        rested[f] = (now & (t - rest_from >= FALL_REST_S - frame_s / 2)).any()
+    down = (turned > math.radians(fall_angle)) | rested
     return int(np.argmax(down)) if down.any() else None
 
 

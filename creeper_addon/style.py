@@ -250,7 +250,7 @@ HINTS = {
                    "the body moved faster than 10 m/s)",
                    "stiffer lines (rigidity nearer 1), fewer or weaker muscles, or lines that "
                    "brace the body"),
-    "fell": ("fell (the body turned past the fall angle, or its upper half touched the ground)",
+    "fell": ("fell (the body turned past the fall angle, or its upper half rested on the ground)",
              "a lower body (shorter legs, a wider stance), or a larger fall angle"),
     "backwards": ("went backwards",
                   "drawing the creature facing +x (forward), more generations or a larger "

@@ -68,8 +68,8 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
     fall_angle: FloatProperty(
         name="Fall Angle", default=_DEFAULT.fall_angle, min=0.0, max=180.0, precision=0,
         description="Degrees the body may turn from its drawn pose before the creature has "
-                    "fallen (so has one whose upper half touches the ground); its trial then "
-                    "counts the distance up to the fall (0: no fall rule)")
+                    "fallen (so has one whose upper half rests on the ground for 1 s); its trial "
+                    "then counts the distance up to the fall (0: no fall rule)")
     bump_height: FloatProperty(
         name="Bump Height", default=_TERRAIN.bump_height, min=0.0, max=MAX_BUMP_HEIGHT,
         soft_max=0.5,
