@@ -67,11 +67,11 @@ def test_the_backends_agree_on_bodies_that_brush_the_ground_and_bodies_that_rest
 
 
 def test_a_run_scored_by_the_touch_at_once_fall_rule_is_refused_not_resumed():
-    """Checkpoint version 4 counted a body point on the ground as a fall at once: its fitnesses
+    """Checkpoint version 5 counted a body point on the ground as a fall at once: its fitnesses
     are not this rule's, so a resume is refused with a message that says what to do."""
     model, _ = parse_model(NODDER)
     run = Evolution.start(model, EvolveSettings(population=4, generations=1))
     run.advance(np.arange(4.0))
-    with pytest.raises(CheckpointError, match="checkpoint version 4 is not supported .*another "
-                                              "fall rule: evolve again"):
-        Evolution.from_checkpoint({**run.checkpoint({}), "version": 4}, model)
+    with pytest.raises(CheckpointError, match="checkpoint version 5 is not supported .*scored "
+                                              "their trials otherwise: evolve again"):
+        Evolution.from_checkpoint({**run.checkpoint({}), "version": 5}, model)
