@@ -320,8 +320,8 @@ a nod of the head, hips that sag onto the ground for a stride, a back that brush
 fall; a body sitting or lying on the ground is. With a touch counted at once, 199 of 200 random
 sine drives of the untuned bug "fell" (its head nods to the ground; 156 of them by the head
 first) and all 200 of the crawler's (its rear hip, 140), none by turning; the best of them
-walked 0.12 and 0.13 body lengths in 20 s, and 3.11 and 2.79 counted after 1 s (the same as
-with no body test for the crawler). docs/benchmarks.md, issue 17."""
+walked 0.12 and 0.13 body lengths in 20 s, and 0.66 and 2.79 with this rule (the tripod 0.76
+and 2.16; issue 17, docs/benchmarks.md)."""
 
 
 FALL_GAP_S = 0.2
