@@ -91,10 +91,10 @@ def rollout(model: Model, controller, terrains: list[Terrain], seconds: float,
     (upper_points) rests on the ground for FALL_REST_S (rest_looks): its energy is the one at
     the control step it fell, and its distance the one it had made by then times the share of
     the trial it stayed up, so that a gait that lasts beats a dash that ends on the ground. It
-    is not stopped, so recorded frames go
-    on; with `end_at_fall` (as evolution scores a trial, and no frames) its trial ends there:
-    its final state, travel, spent energy and style measures are those at the fall, so that the
-    compiled backend need not simulate what nothing reads."""
+    is not stopped, so recorded frames go on; with `end_at_fall` (as evolution scores a trial,
+    and no frames) its trial ends there: its final state, travel, spent energy and style
+    measures are those at the fall, so that the compiled backend need not simulate what nothing
+    reads."""
     check_end_at_fall(end_at_fall, record_fps)
     body = Body(model)
     ground = TerrainBatch(terrains)
