@@ -79,9 +79,10 @@ def test_every_untuned_creature_walks_the_same_on_rough_terrain_on_both_backends
 @needs_numba
 @pytest.mark.parametrize("model_file", MODELS + UNTUNED, ids=os.path.basename)
 def test_trials_that_end_at_the_fall_end_the_same_on_both_backends(model_file):
-    """As evolution runs them: the compiled rollout of the fallen stops there."""
+    """As evolution runs them: the compiled rollout of the fallen stops there. (12 networks: of
+    6, none of the seal's rests its back on the ground for a second.)"""
     model, _ = read_model(model_file)
-    genes, terrains = population(model, 6, seed=5)
+    genes, terrains = population(model, 12, seed=5)
     reference, compiled = both(model, genes, terrains, 5.0, fall_angle=45.0, end_at_fall=True)
     assert reference.fell.any()
     assert_agree(model, reference, compiled, 5.0)
