@@ -29,7 +29,10 @@ from .terrain import TerrainParams, random_terrain
 
 POPULATION = 100
 SECONDS = 10.0
-REPEATS = 3
+REPEATS = 7
+"""Runs of each figure, the best kept: a compiled rollout of this size takes a tenth of a second,
+and on the project's shared 2-core machine three runs in a row moved one figure by up to 40%
+(13.1-18.8 M particle-steps/s within five minutes of an idle hour)."""
 
 
 def _rollout_timing(job: tuple) -> dict:
