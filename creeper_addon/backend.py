@@ -27,9 +27,9 @@ NUMBA_PIN = "numba==0.68.1"
 """The numba the requirements files pin (with llvmlite 0.50.0): for numpy 1.22 to 2.5."""
 
 
-COLD_COMPILE_S = 30
-"""About how long the kernel takes to compile in a new cache, as announced (measured on a shared
-2-core machine: 17 s idle, 55 s under load)."""
+COLD_COMPILE_S = 40
+"""About how long the kernel takes to compile in a new cache, as announced (measured on the
+project's 2-core machine: 29-38 s idle, 39-46 s under load, since the step is inlined)."""
 KERNEL_SOURCES = ("kernel_numba.py", "kernel_numba_math.py", "kernel_numba_selfcontact.py",
                   "kernel_numba_step.py", "kernel_numba_style.py", "physics.py", "selfcontact.py")
 """The files whose code or constants the compiled kernel holds (see kernel_cache_dir)."""
