@@ -398,9 +398,12 @@ def simulate_trajectory(model: Model, controller, terrain: Terrain, seconds: flo
                  fall_angle=fall_angle)
     score = None
     if energy_weight is not None:
-        # Scored as evolution scores it: a second rollout, whose trial ends at the fall.
-        trial = run(model, controller, [terrain], seconds, physics, control,
-                    fall_angle=fall_angle, end_at_fall=True)
+        # Scored as evolution scores it, the trial ending at the fall: a rollout of its own if
+        # it fell (the take goes on), else the take itself, the same to the last bit.
+        trial = result
+        if result.fell is not None and result.fell[0]:
+            trial = run(model, controller, [terrain], seconds, physics, control,
+                        fall_angle=fall_angle, end_at_fall=True)
         score = float(styled_fitness(*trial_score(model, trial, seconds),
                                      trial_measures(model, trial, seconds), energy_weight,
                                      style, seconds, model.body_length)[0])

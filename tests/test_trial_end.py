@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 
 from creeper_addon.bundled import bundled_model_path
+from creeper_addon.controller import DEFAULT_HIDDEN, genome_length_for, network_for, random_genes
 from creeper_addon.evolve import CheckpointError, Evolution
 from creeper_addon.model import read_model
 from creeper_addon.replay import random_network
 from creeper_addon.settings import EvolveSettings
-from creeper_addon.simulate import rollout
-from creeper_addon.style import StyleWatch
+from creeper_addon.simulate import (rollout, simulate_trajectory, trial_measures,
+                                    trial_score)
+from creeper_addon.style import StyleParams, StyleWatch, styled_fitness
 from creeper_addon.terrain import TerrainParams, random_terrain
 
 SECONDS = 4.0
@@ -72,3 +74,21 @@ def test_a_run_that_scored_trials_to_their_end_is_refused_not_resumed():
     old_run = {**run.checkpoint({}), "version": 4}
     with pytest.raises(CheckpointError, match="version 4 is not supported.*scored their trials"):
         Evolution.from_checkpoint(old_run, model)
+
+
+def test_simulate_scores_a_take_as_evolution_scores_its_trial_fallen_or_not(bipeds):
+    """The replay's fitness is the trial's that ends at the fall, whether the take fell or not."""
+    model, _, terrains, whole, _ = bipeds
+    genes = random_genes(np.random.default_rng(5), 16, genome_length_for(model, DEFAULT_HIDDEN))
+    fell = []
+    for k in (int(np.flatnonzero(whole.fell)[0]), int(np.flatnonzero(~whole.fell)[0])):
+        one = network_for(model, genes[k:k + 1], DEFAULT_HIDDEN)
+        take = simulate_trajectory(model, one, terrains[k], SECONDS, 30, fall_angle=45.0,
+                                   energy_weight=0.001)
+        trial = rollout(model, one, [terrains[k]], SECONDS, fall_angle=45.0, end_at_fall=True)
+        expected = styled_fitness(*trial_score(model, trial, SECONDS),
+                                  trial_measures(model, trial, SECONDS), 0.001, StyleParams(),
+                                  SECONDS, model.body_length)[0]
+        assert take["fitness"] == expected
+        fell.append(take["fell"])
+    assert fell == [True, False]
