@@ -34,9 +34,10 @@ from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
-from .stride import (MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps, best_return, best_start,
-                     body_frame_pose, centre_of_mass, find_period, first_fall, held_steps,
-                     pose_distance)
+from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps,
+                     best_return, best_start, body_frame_pose, centre_of_mass, find_period,
+                     first_fall, height_period, held_steps, multiple_miss, planted_slide,
+                     pose_distance, touch_period)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -120,6 +121,17 @@ class Cycle:
     steady_to: float = math.nan
     """simulated seconds of the stretch of the recording the stride was found to repeat over
     (the whole recording, or the steadiest stretch of at least STEADY_S: see make_cycle)."""
+    heights_period_s: float | None = None
+    touch_period_s: float | None = None
+    """independent estimates of the period over that stretch (stride.height_period,
+    stride.touch_period), None where that signal never comes back."""
+
+    def period_misses(self) -> tuple[float | None, float | None]:
+        """Frames (at fps) between the period and the heights' and the touch sensors' estimates,
+        each at the nearest whole multiple (stride.multiple_miss); None without an estimate."""
+        return tuple(None if miss is None else miss * self.fps
+                     for miss in (multiple_miss(self.period_s, self.heights_period_s),
+                                  multiple_miss(self.period_s, self.touch_period_s)))
 
     @property
     def frame_count(self) -> int:
@@ -148,6 +160,8 @@ class Cycle:
                 "closure_error_pct": self.closure_error_pct, "match_pct": self.match_pct,
                 "slide_mm": self.slide_mm, "start_time": self.start_time,
                 "steady_from": self.steady_from, "steady_to": self.steady_to,
+                "heights_period_s": self.heights_period_s,
+                "touch_period_s": self.touch_period_s,
                 "body_length": self.body_length, "names": [f"p{k}" for k in range(n)],
                 "frames": self.frames.reshape(len(self.frames), -1).tolist(),
                 "root": self.root.tolist(), "touch": self.touch.astype(int).tolist(),
@@ -225,22 +239,6 @@ def cut_cycle(model: Model, rec: Recording, start: int, lag: float, fps: float,
     return cycle
 
 
-def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
-    """(P,) metres: the furthest each point moves from where it was at the start of a run of
-    frames in which it is planted; world (F, P, 2), planted (F, P) bool."""
-    worst = np.zeros(planted.shape[1])
-    for k in range(planted.shape[1]):
-        run_start = None
-        for f in range(len(planted)):
-            if not planted[f, k]:
-                run_start = None
-                continue
-            if run_start is None:
-                run_start = f
-            worst[k] = max(worst[k], np.hypot(*(world[f, k] - world[run_start, k])))
-    return worst
-
-
 def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a recording, or CycleError if its gait has none (see the module). Of a
     creature that falls, the loop is sought in the steps up to FALL_MARGIN_S before the fall.
@@ -268,21 +266,41 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
 
 
 def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
-    """make_cycle of a recording in which the creature does not fall: the loop of the whole
-    recording, or else of its steadiest stretch (the whole recording's refusal if none)."""
+    """make_cycle of a recording in which the creature does not fall (see _steadiest_loop), with
+    the independent estimates of its period over the stretch it repeats in."""
+    cycle = _steadiest_loop(model, rec, strides, fps)
+    first = int(round((cycle.steady_from - rec.start_time) / rec.dt))
+    last = int(round((cycle.steady_to - rec.start_time) / rec.dt))
+    steady = rec._replace(positions=rec.positions[first:last + 1],
+                          touch=rec.touch[first:last + 1])
+    min_lag = int(math.ceil(MIN_PERIOD_S / rec.dt))
+    heights, touch = height_period(steady, min_lag), touch_period(steady, min_lag)
+    cycle.heights_period_s = None if heights is None else heights * rec.dt
+    cycle.touch_period_s = None if touch is None else touch * rec.dt
+    return cycle
+
+
+def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
+    """The loop of a recording in which the creature does not fall: the loop of the whole
+    recording if its stride fits STRETCH_STRIDES times in it; else the loop of its steadiest
+    stretch (least match_pct), unless the whole recording's loop repeats better than it by more
+    than DEEP_TOLERANCE (the whole recording's refusal if neither loops)."""
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / model.body_length
     if motion < MIN_MOTION_SHARE:
         raise CycleError(f"{model.name} stands still on flat ground (its pose varies by "
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
     try:
-        return _steady_cycle(model, rec, strides, fps)
+        whole, refusal = _steady_cycle(model, rec, strides, fps), None
     except CycleError as e:
-        whole = e
+        whole, refusal = None, e
     steps = len(rec.positions) - 1
     length = int(STRETCH_SHRINK * steps)
-    if length * rec.dt < STEADY_S:
-        raise whole
+    if length * rec.dt < STEADY_S or (
+            whole is not None and STRETCH_STRIDES * whole.period_s <= rec.seconds):
+        if whole is None:
+            raise refusal
+        return whole
     loops = []
     while length * rec.dt >= STEADY_S:
         starts = np.linspace(0, steps - length, int(math.ceil(4 * (steps - length) / length)) + 1)
@@ -295,17 +313,25 @@ def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cy
             except CycleError:
                 continue
         length = int(STRETCH_SHRINK * length)
-    if not loops:
-        raise CycleError(f"{whole}; nor in any stretch of {STEADY_S:g} s or more") from None
+    if not loops and whole is None:
+        raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
     # The steadiest stretch: a stretch that takes in some of a gait's other strides finds a
     # period between theirs.
-    return min(loops, key=lambda c: c.match_pct)
+    steadiest = min(loops, key=lambda c: c.match_pct, default=whole)
+    # The whole recording's return fits in it fewer than STRETCH_STRIDES times: often a run of
+    # strides (6.5-9.8 s holding 10-25 steps) that repeats barely better than a stretch's one.
+    # As find_period prefers the first deep return, it is kept only if it repeats clearly
+    # better than the stretch's stride.
+    if whole is None or steadiest.match_pct <= (1 + DEEP_TOLERANCE) * whole.match_pct:
+        return steadiest
+    return whole
 
 
 def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
                   min_strides: int = 2) -> Cycle:
     """The loop of a steady recording in which the stride repeats, found among lags up to half
-    the recording and refused unless `min_strides` periods fit in it."""
+    the recording and refused unless `min_strides` periods and the loop of `strides` of them
+    fit in it."""
     name, scale, dt = model.name, model.body_length, rec.dt
     min_lag = int(math.ceil(MIN_PERIOD_S / dt))
     max_lag = (len(rec.positions) - 1) // 2
@@ -328,13 +354,15 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
     if min_strides * period > len(rec.positions) - 1:
         raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
                          f"{min_strides} times in {rec.seconds:.1f} s")
+    # The stride's repeats are the period's to show; a loop of several strides need only fit
+    # once (with its windows), so that 1 and N strides per cycle loop the same stride.
     lag = strides * period
     window = int(round(WINDOW_S / dt))
-    if 2 * lag + 2 * window > len(rec.positions) - 1:
-        raise CycleError(f"{name}: the recording of {rec.seconds:g} s is shorter than two "
-                         f"cycles of {strides} x {period * dt:.2f} s (best match "
-                         f"{period * dt:.2f} s apart, {100 * match:.1f}% of body length): "
-                         "record longer")
+    if math.ceil(lag) + 2 * window >= len(rec.positions) - 1:
+        raise CycleError(f"{name}: the recording of {rec.seconds:g} s is shorter than a "
+                         f"cycle of {strides} x {period * dt:.2f} s and {WINDOW_S:g} s either "
+                         f"side (best match {period * dt:.2f} s apart, {100 * match:.1f}% of "
+                         "body length): record longer")
     start = best_start(model, rec, lag, window, strides * MIN_STRIDE_SHARE * scale)
     if start.step < 0 and start.most_travel < strides * MIN_STRIDE_SHARE * scale:
         raise CycleError(f"{name} twitches in place: at most {start.most_travel / strides:.4f} m "

@@ -17,6 +17,12 @@ MIN_PERIOD_S = 0.2
 DEEP_SHARE = 0.25
 """A minimum of the pose distance is deep when it lies within this share of the way from the
 deepest return up to the median distance: the first such one is the period, not its multiples."""
+DEEP_TOLERANCE = 0.15
+"""A minimum of the pose distance is deep, too, when it is at most this share above the deepest
+return's: a stride that repeats nearly as well as a run of several does is the period. Evolved
+gaits drift, so that over a whole recording a lag of several strides may match a little better
+than one (a tripod's 4.84 s against its 1.59 s stride, 12% apart; a quadruped's 9.16 s against
+2.16 s, 10%), and the loop of that lag holds 10-25 steps, not a stride."""
 RETURN_SHARE = 0.75
 """A minimum of the pose distance is a return of the pose only where the distance is at most this
 share of the largest it reached at any shorter lag: the pose went away and came back at least a
@@ -31,6 +37,10 @@ TOUCH_WEIGHT = 0.05
 """A touch sensor that differs counts like a point this many body lengths away."""
 VELOCITY_TIME_S = 0.1
 """Velocities enter the match cost times this: a mismatch of 1 m/s weighs like 0.1 m."""
+TOUCH_SMOOTH_S = 0.1
+"""seconds over which touch_period averages each touch sensor: half the shortest stride, so a
+foot's taps within one stance (evolved feet tap down 2-6 times a stride) count as one stance
+while a stride of MIN_PERIOD_S still shows."""
 HELD_TOLERANCE_M = 1e-9
 """metres a touching point may move in one step and still count as held (rounding)."""
 
@@ -110,9 +120,9 @@ def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
 
 
 def find_period(distance: np.ndarray, min_lag: int) -> float | None:
-    """The period in steps: the first deep return (see RETURN_SHARE, DEEP_SHARE) of `distance`
-    at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that one, refined to
-    a fraction of a step (REFINE_SHARE); None if the pose never comes back."""
+    """The period in steps: the first deep return (see RETURN_SHARE, DEEP_SHARE, DEEP_TOLERANCE)
+    of `distance` at a lag >= min_lag, or the deepest return at a lag less than 1.5 times that
+    one, refined to a fraction of a step (REFINE_SHARE); None if the pose never comes back."""
     d = distance
     inner = np.arange(max(min_lag, 1), len(d) - 1)
     minima = inner[(d[inner] < d[inner - 1]) & (d[inner] <= d[inner + 1])]
@@ -120,7 +130,8 @@ def find_period(distance: np.ndarray, min_lag: int) -> float | None:
     if not len(minima):
         return None
     deepest = d[minima].min()
-    threshold = deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest)
+    threshold = max(deepest + DEEP_SHARE * (np.median(d[min_lag:]) - deepest),
+                    (1 + DEEP_TOLERANCE) * deepest)
     first = minima[d[minima] <= threshold][0]
     # The deepest return short of 1.5 first: a ragged valley (contacts make and break, a foot
     # chatters) has many dips, and no multiple of the period lies this close.
@@ -152,6 +163,31 @@ def height_period(rec: Recording, min_lag: int) -> float | None:
     another rhythm than the whole body repeats."""
     heights = rec.positions[..., 1]
     return find_period(lag_distance(heights, (len(heights) - 1) // 2), min_lag)
+
+
+def touch_period(rec: Recording, min_lag: int) -> float | None:
+    """The period in steps from the touch sensors alone, a check on find_period that does not
+    see the body's pitch (the heights do: a body that pitches on a slower clock than its stride
+    repeats its heights only at that clock): each sensor's share of time on the ground over
+    TOUCH_SMOOTH_S, their RMS distance at every lag, and find_period's choice on it."""
+    width = max(1, int(round(TOUCH_SMOOTH_S / rec.dt)))
+    summed = np.concatenate([np.zeros((1, rec.touch.shape[1])),
+                             np.cumsum(rec.touch, axis=0, dtype=np.float64)])
+    share = (summed[width:] - summed[:-width]) / width        # the window ending at each step
+    return find_period(lag_distance(share, (len(share) - 1) // 2), min_lag)
+
+
+def multiple_miss(period: float, estimate: float | None) -> float | None:
+    """How far (in the units given) a period lies from an independent estimate of it, at the
+    whole multiple nearest their ratio: the estimate may repeat only every few strides (a body
+    that pitches on a slower clock), or twice a stride (points that bob twice); None without an
+    estimate. A miss at a multiple of many strides says little: a return of the heights lies
+    near some multiple of the stride whenever the stride repeats."""
+    if estimate is None:
+        return None
+    if estimate >= period:
+        return estimate - round(estimate / period) * period
+    return period - round(period / estimate) * estimate
 
 
 def at_steps(values: np.ndarray, u) -> np.ndarray:
@@ -247,3 +283,17 @@ def held_steps(rec: Recording) -> np.ndarray:
     return rec.touch[:-1] & rec.touch[1:] & (moved <= HELD_TOLERANCE_M)
 
 
+def planted_slide(world: np.ndarray, planted: np.ndarray) -> np.ndarray:
+    """(P,) metres: the furthest each point moves from where it was at the start of a run of
+    frames in which it is planted; world (F, P, 2), planted (F, P) bool."""
+    worst = np.zeros(planted.shape[1])
+    for k in range(planted.shape[1]):
+        run_start = None
+        for f in range(len(planted)):
+            if not planted[f, k]:
+                run_start = None
+                continue
+            if run_start is None:
+                run_start = f
+            worst[k] = max(worst[k], np.hypot(*(world[f, k] - world[run_start, k])))
+    return worst

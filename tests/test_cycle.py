@@ -141,7 +141,8 @@ def test_cycle_json_holds_frames_in_place_root_and_figures(walker):
     assert len(d["frames"]) == len(d["root"]) == len(d["touch"]) == d["frame_count"] + 1
     assert len(d["frames"][0]) == 2 * walker.n_points
     assert np.allclose(np.array(d["frames"]).reshape(-1, 4, 2), cycle.frames)
-    for key in ("period_s", "period_frames", "stride_m", "speed_m_s", "closure_error_pct"):
+    for key in ("period_s", "period_frames", "stride_m", "speed_m_s", "closure_error_pct",
+                "heights_period_s", "touch_period_s"):
         assert d[key] == getattr(cycle, key)
     # A gait that repeats all through: its stride repeats over the whole recording.
     assert (d["steady_from"], d["steady_to"]) == pytest.approx((2.0, 10.0))
@@ -166,10 +167,20 @@ def test_a_recording_shorter_than_two_periods_is_refused(walker):
     assert "\n" not in str(e.value)
 
 
-def test_more_strides_than_half_the_recording_holds_are_refused_with_the_period_found(walker):
-    with pytest.raises(cy.CycleError, match=r"shorter than two cycles of 5 x 0.90 s \(best "
-                                            r"match 0.90 s apart") as e:
-        cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=8.0), strides=5)
+def test_a_loop_of_many_strides_needs_only_fit_once_and_loops_the_stride_of_one(walker):
+    """The stride's repeats are the period's to show (it fits twice); a loop of 5 strides of
+    0.9 s fits once in 8 s and loops the stride that one stride per cycle loops."""
+    rec = walker_recording(period=0.9, stride=0.3, seconds=8.0)
+    one, five = cy.make_cycle(walker, rec, fps=FPS), cy.make_cycle(walker, rec, strides=5, fps=FPS)
+    assert five.period_s == pytest.approx(one.period_s, abs=DT / 4)
+    assert five.frame_count == 135 and five.root[-1, 0] == pytest.approx(1.5, abs=5e-3)
+    assert_loop(five, walker)
+
+
+def test_more_strides_than_the_recording_holds_are_refused_with_the_period_found(walker):
+    with pytest.raises(cy.CycleError, match=r"shorter than a cycle of 9 x 0.90 s and 0.1 s "
+                                            r"either side \(best match 0.90 s apart") as e:
+        cy.make_cycle(walker, walker_recording(period=0.9, stride=0.3, seconds=8.0), strides=9)
     assert "\n" not in str(e.value)
 
 
@@ -226,6 +237,7 @@ def assert_period_agrees_with_the_heights(cycle, rec):
     heights = height_period(rec._replace(positions=rec.positions[first:last + 1],
                                          start_time=cycle.steady_from))
     assert heights is not None, "the heights never correlate again"
+    assert cycle.heights_period_s == pytest.approx(heights, abs=1e-9)     # what it reports
     ratio = heights / cycle.period_s
     if ratio >= 1:
         miss = heights - round(ratio) * cycle.period_s
