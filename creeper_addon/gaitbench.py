@@ -8,9 +8,10 @@ counts the share of the trial before its fall; see EvolveSettings.fall_angle), i
 lengths per second and its worst tilt from the drawn pose. Beside it stands the creature's floor
 (issue 17): the best of --sine random open-loop sine drives (sine.py) on flat ground, trials as
 long and scored as evolution's. Each champion's walk cycle on flat ground (cycle.py: period,
-stride, speed and the closure error before closing) goes into the table too, or the reason it has
-none. Then time a paper-scale run (population 100, 30 s, 150 generations, the biped) and report
-generations per minute. The bench's own wall and CPU time (and the machine's load) close the
+stride, speed, the closure error before closing, and how far the period is from the heights' and
+the touch sensors' estimates) goes into the table too, or the reason it has none. Then time a
+paper-scale run (population 100, 30 s, 150 generations, the biped) and report generations per
+minute. The bench's own wall and CPU time (and the machine's load) close the
 report: it is part of the job.
 """
 
@@ -62,7 +63,10 @@ def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS,
             "fell": np.zeros(n, dtype=bool) if fell is None else fell & ~measures["unphysical"]}
 
 
-CYCLE_FIGURES = ("period_s", "stride_m", "speed_m_s", "closure_error_pct")
+CYCLE_FIGURES = ("period_s", "stride_m", "speed_m_s", "closure_error_pct", "heights_period_s",
+                 "touch_period_s")
+CYCLE_MISSES = ("heights_miss_frames", "touch_miss_frames")
+"""Frames between the period and the heights' and touch sensors' estimates (Cycle.period_misses)."""
 
 
 def cycle_figures(model, genome) -> dict:
@@ -71,8 +75,9 @@ def cycle_figures(model, genome) -> dict:
     try:
         cycle = walk_cycle(model, genome)
     except CycleError as e:
-        return {**dict.fromkeys(CYCLE_FIGURES), "cycle_refused": str(e)}
-    return {**{k: getattr(cycle, k) for k in CYCLE_FIGURES}, "cycle_refused": None}
+        return {**dict.fromkeys(CYCLE_FIGURES + CYCLE_MISSES), "cycle_refused": str(e)}
+    return {**{k: getattr(cycle, k) for k in CYCLE_FIGURES},
+            **dict(zip(CYCLE_MISSES, cycle.period_misses())), "cycle_refused": None}
 
 
 def _parser():
@@ -260,11 +265,14 @@ def _check_runs(args, models, settings: EvolveSettings) -> None:
 
 
 def _cycle_text(row) -> str:
-    """The row's walk cycle: period s, stride m, speed m/s, closure error %; or "no cycle"."""
+    """The row's walk cycle: period s, stride m, speed m/s, closure error %, the frames to the
+    heights' and the touch sensors' estimates ("-" for none); or "no cycle"."""
     if row["cycle_refused"] is not None:
         return f"{'no cycle':>30}"
+    misses = " ".join(f"{'-' if m is None else f'{m:+.2f}':>7}"
+                      for m in (row["heights_miss_frames"], row["touch_miss_frames"]))
     return (f"{row['period_s']:7.3f} {row['stride_m']:7.3f} {row['speed_m_s']:6.3f} "
-            f"{row['closure_error_pct']:8.2f}")
+            f"{row['closure_error_pct']:8.2f} {misses}")
 
 
 def folder_models(folder: str | None) -> list[str]:
@@ -282,7 +290,10 @@ def folder_models(folder: str | None) -> list[str]:
 def _row_text(row) -> str:
     cycle = (f"no walk cycle ({row['cycle_refused']})" if row["cycle_refused"] is not None else
              f"walk cycle {row['period_s']:.3f} s, {row['stride_m']:.3f} m, "
-             f"{row['speed_m_s']:.3f} m/s, closure error {row['closure_error_pct']:.2f}%")
+             f"{row['speed_m_s']:.3f} m/s, closure error {row['closure_error_pct']:.2f}%, "
+             "heights / touch " + " / ".join("none" if m is None else f"{m:+.2f}" for m in
+                                             (row["heights_miss_frames"],
+                                              row["touch_miss_frames"])) + " frames off")
     return (f"{row['model']:<10} seed {row['seed']}: {row['distance']:6.2f} m = "
             f"{row['body_lengths']:5.1f} body lengths (min {row['distance_min']:.2f} m), "
             f"{row['body_speed']:.3f} body lengths/s, worst tilt {row['worst_tilt_deg']:.0f}°, "
@@ -299,12 +310,14 @@ def _table(rows, generations, population, seconds, drives, walk_seconds=WALK_SEC
              f"terrains (mean) by the champion after {generations} generations of {population} "
              f"({seconds:g} s trials), its speed (mean, body lengths per second), worst tilt "
              "(degrees, the most of the walks) and falls, and its walk cycle on flat ground "
-             "(period, stride, speed, closure error before closing)",
+             "(period, stride, speed, closure error before closing, and the frames from the "
+             "period to the heights' and the touch sensors' estimates at the nearest multiple)",
              f"{'creature':<10} {'seed':>4} {'metres':>7} {'body lengths':>12} "
              f"{'BL/s':>6} {'tilt°':>5} {'falls':>5} "
              f"{'floor BL':>8} {'best fitness':>13} {'mean fitness':>13}  "
              f">= {TARGET_BODY_LENGTHS:g} BL "
-             f"{'period s':>8} {'stride m':>7} {'m/s':>6} {'closure %':>8}"]
+             f"{'period s':>8} {'stride m':>7} {'m/s':>6} {'closure %':>8} "
+             f"{'Δh fr':>7} {'Δt fr':>7}"]
     for r in rows:
         floor = r["floor_body_lengths"]
         lines.append(f"{r['model']:<10} {r['seed']:>4} {r['distance']:7.2f} "

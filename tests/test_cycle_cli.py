@@ -118,6 +118,8 @@ def test_the_gait_bench_tabulates_each_champions_walk_cycle(walking, tmp_path, c
     assert looped["period_s"] == pytest.approx(0.8, abs=1 / 30)
     assert looped["speed_m_s"] == pytest.approx(looped["stride_m"] / looped["period_s"])
     assert 0 <= looped["closure_error_pct"] <= 10
+    # The independent estimates, as frames from the period at the nearest multiple.
+    assert abs(looped["heights_miss_frames"]) <= 1 and abs(looped["touch_miss_frames"]) <= 1
     # A real bench run: a two-generation champion of a worm has no stride, and says why.
     worm = tmp_path / "worm.txt"
     worm.write_text("name worm\npoint 0 0\npoint 0.3 0.15\npoint 0.6 0\npoint 0.3 0.4\n"
@@ -129,7 +131,8 @@ def test_the_gait_bench_tabulates_each_champions_walk_cycle(walking, tmp_path, c
     assert row["period_s"] is None and "worm" in row["cycle_refused"]
     assert "\n" not in row["cycle_refused"]
     table = gaitbench._table([{**row, **looped}, row], 2, 4, 4.0, 0)
-    assert "period s stride m    m/s closure %" in table
+    assert "period s stride m    m/s closure %   Δh fr   Δt fr" in table
     assert (f"{looped['period_s']:7.3f} {looped['stride_m']:7.3f} {looped['speed_m_s']:6.3f} "
-            f"{looped['closure_error_pct']:8.2f}") in table
+            f"{looped['closure_error_pct']:8.2f} {looped['heights_miss_frames']:+7.2f} "
+            f"{looped['touch_miss_frames']:+7.2f}") in table
     assert f"no walk cycle for worm seed 1: {row['cycle_refused']}" in table
