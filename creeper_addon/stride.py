@@ -167,8 +167,8 @@ def height_period(rec: Recording, min_lag: int) -> float | None:
 
 def touch_period(rec: Recording, min_lag: int) -> float | None:
     """The period in steps from the touch sensors alone, a check on find_period that does not
-    see the body's pitch (the heights do: a body that pitches on a slower clock than its stride
-    repeats its heights only at that clock): each sensor's share of time on the ground over
+    see the body's pitch (the heights do: a body that pitches on a clock of its own repeats its
+    heights with the pitch, off any multiple of the stride): each sensor's share of time on the ground over
     TOUCH_SMOOTH_S, their RMS distance at every lag, and find_period's choice on it."""
     width = max(1, int(round(TOUCH_SMOOTH_S / rec.dt)))
     summed = np.concatenate([np.zeros((1, rec.touch.shape[1])),
@@ -180,9 +180,10 @@ def touch_period(rec: Recording, min_lag: int) -> float | None:
 def multiple_miss(period: float, estimate: float | None) -> float | None:
     """How far (in the units given) a period lies from an independent estimate of it, at the
     whole multiple nearest their ratio: the estimate may repeat only every few strides (a body
-    that pitches on a slower clock), or twice a stride (points that bob twice); None without an
-    estimate. A miss at a multiple of many strides says little: a return of the heights lies
-    near some multiple of the stride whenever the stride repeats."""
+    that pitches on a slower clock), or several times a stride (feet that touch down three
+    times a stride); None without an estimate. A miss at a multiple of many strides says
+    little: a return of the heights lies near some multiple of the stride whenever the stride
+    repeats."""
     if estimate is None:
         return None
     if estimate >= period:

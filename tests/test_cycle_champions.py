@@ -2,7 +2,8 @@
 command its README gives): bundled creatures and creatures nobody tuned for. Each is checked to be
 what evolution made of it under today's physics (its own trial replays to the fitness evolution
 scored), then its loop keeps every promise: seamless, planted feet put, period that of the
-heights within a frame."""
+heights within a frame (or, for a body that pitches on a clock of its own, that of the touch
+sensors)."""
 
 import glob
 import importlib.util
@@ -32,6 +33,23 @@ _spec.loader.exec_module(_cycle_tests)
 assert_loop = _cycle_tests.assert_loop
 assert_period_agrees_with_the_heights = _cycle_tests.assert_period_agrees_with_the_heights
 
+PITCHING = {"crawler-150-seed3"}
+"""Champions whose heights repeat only with the body's pitch, off any multiple of the stride: the
+touch sensors confirm their period."""
+
+
+def champion_recording(path):
+    """(model, genome, recording) of a champion as walk_cycle records it."""
+    model = read_model(MODELS[json.load(open(path))["model"]["name"]])[0]
+    genome = load_genome(path, model)
+    seconds = min(cy.DEFAULT_SECONDS, genome.settings["seconds"] - cy.DEFAULT_WARMUP_S)
+    return model, genome, cy.record(model, genome.controller(1), genome.physics, genome.control,
+                                    cy.DEFAULT_WARMUP_S, seconds, genome.fall_angle)
+
+
+def champion(name):
+    return os.path.join(ROOT, "tests", "cycle_creatures", "champions", name + ".json")
+
 
 def test_the_champions_include_creatures_nobody_tuned_for():
     names = {json.load(open(path))["model"]["name"] for path in CHAMPIONS}
@@ -40,7 +58,7 @@ def test_the_champions_include_creatures_nobody_tuned_for():
 
 
 @pytest.mark.parametrize("path", CHAMPIONS, ids=lambda p: os.path.basename(p)[:-5])
-def test_an_evolved_champion_loops_seamlessly_at_the_period_of_its_heights(path):
+def test_an_evolved_champion_loops_seamlessly_at_a_period_an_independent_estimate_confirms(path):
     name = json.load(open(path))["model"]["name"]
     replay = subprocess.run([sys.executable, "-m", "creeper_addon", "simulate", MODELS[name],
                              "--genome", path], cwd=ROOT, capture_output=True, text=True)
@@ -49,17 +67,32 @@ def test_an_evolved_champion_loops_seamlessly_at_the_period_of_its_heights(path)
     assert scored and scored[1] == scored[2], (
         f"{path} is no longer the champion its run made (physics changed?): make it again with "
         f"the command in tests/cycle_creatures/README.md: {replay.stdout}")
-    model = read_model(MODELS[name])[0]
-    genome = load_genome(path, model)
-    seconds = min(cy.DEFAULT_SECONDS, genome.settings["seconds"] - cy.DEFAULT_WARMUP_S)
-    rec = cy.record(model, genome.controller(1), genome.physics, genome.control,
-                    cy.DEFAULT_WARMUP_S, seconds, genome.fall_angle)
+    model, genome, rec = champion_recording(path)
     cycle = cy.make_cycle(model, rec, fps=_cycle_tests.FPS)
     assert cycle.closure_error_pct <= cy.MAX_CLOSURE_PCT
     assert abs(cycle.stride_m) >= cy.MIN_STRIDE_SHARE * model.body_length
     assert cycle.planted.any()
     assert_loop(cycle, model)
-    assert_period_agrees_with_the_heights(cycle, rec)
+    heights_miss, touch_miss = cycle.period_misses()
+    if os.path.basename(path)[:-5] in PITCHING:
+        assert abs(touch_miss) <= 1.0 and abs(heights_miss) > 1.0, (heights_miss, touch_miss)
+    else:
+        assert_period_agrees_with_the_heights(cycle, rec)
     # What the command line and Blender bake: the same loop.
     again = cy.walk_cycle(model, genome, fps=_cycle_tests.FPS)
     assert (again.frames == cycle.frames).all() and again.period_s == cycle.period_s
+
+
+def test_a_champion_whose_whole_walk_returns_only_after_many_steps_loops_its_stride():
+    """The tripod's Walk-preset champion (150 generations): over its 20 s on flat ground the
+    pose comes back best after 9.6 s, a return that fits twice and holds two dozen steps, while
+    for its first 6 s it repeats every 1.61 s; that stride is looped, at one stride per cycle
+    and at two or three alike, and the heights and the touch sensors confirm it."""
+    model, _, rec = champion_recording(champion("tripod-walk-150-seed1"))
+    cycles = [cy.make_cycle(model, rec, strides=n, fps=_cycle_tests.FPS) for n in (1, 2, 3)]
+    period = cycles[0].period_s
+    assert period * _cycle_tests.FPS == pytest.approx(48.3, abs=1.0)
+    for cycle in cycles:
+        assert abs(cycle.period_s - period) * cycle.fps <= 1.0
+        assert all(abs(miss) <= 1.0 for miss in cycle.period_misses())
+        assert_loop(cycle, model)
