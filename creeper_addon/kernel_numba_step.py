@@ -1,9 +1,10 @@
 """One physics step of one individual, compiled with numba: physics.step's equations in its order.
 
-Every function here mirrors a part of physics.py (or selfcontact.py) operation for operation, so that
-the compiled backend's trajectories equal the numpy reference's: the same products and sums in the
-same order, line forces added into points in line order (as np.add.at does), numpy's NaN rules for
-min and max. Nothing is fused or reordered (no fastmath: LLVM contracts no multiply-add without it).
+Every function here mirrors a part of physics.py (or selfcontact.py, ground_contact.py) operation
+for operation, so that the compiled backend's trajectories equal the numpy reference's: the same
+products and sums in the same order, line forces added into points in line order (as np.add.at
+does), numpy's NaN rules for min and max. Nothing is fused or reordered (no fastmath: LLVM
+contracts no multiply-add without it).
 
 The arrays of one individual `n` are rows of the batch's arrays (see kernel_numba.rollout):
 motion (4, N, P) x, y, vx, vy; target (N, L); contact (N, P); normal (2, N, P); contact_line (N, P);
@@ -15,14 +16,13 @@ from __future__ import annotations
 import math
 
 from . import kernel_numba_selfcontact as selfcontact
-from . import physics
+from .ground_contact import ON_SURFACE
 from .kernel_numba_math import inline, maximum, minimum, uncounted_inline
 
 _NONZERO = 1e-300
 _EPS = 1e-9
 _TINY = 1e-30
 _INF = math.inf
-ON_SURFACE = physics.ON_SURFACE
 
 
 @inline
@@ -117,7 +117,7 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
 
 @inline
 def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground):
-    """physics._collide_terrain for point p of individual n: its first hit on the scanned
+    """ground_contact.collide_terrain for point p of individual n: its first hit on the scanned
     segments (eq. 4 with the line at rest) puts it there at rest; a point that moved past them
     and ends below the ground is put back on it, straight up."""
     (xs, ys, first_segment, cell_top_near, segments, x0, inv_cell, n_cells, reach,

@@ -14,6 +14,7 @@ import numpy as np
 from .params import Params
 
 from . import selfcontact
+from .ground_contact import collide_terrain
 from .model import Model
 from .selfcontact import SelfContactPlan
 from .terrain import TerrainBatch
@@ -368,92 +369,3 @@ def line_share(w_free, w_all):
     flat foot or a creature lying on the ground can lift off by its own muscles."""
     w = np.where(w_free > _ZERO, w_free, w_all)
     return (w > _ZERO) / np.maximum(w, _NONZERO)
-
-
-_EPS = 1e-9
-"""Tolerance of the hit test in t and u, so that rounding never lets a point slip through the
-ground at its surface or between two segments."""
-_TINY = np.array(1e-30)
-"""D × E below this is a point that does not move across the segment."""
-_LOW, _U_HIGH = np.array(-_EPS), np.array(1.0 + _EPS)
-"""Bounds of a hit: t in [-ε, 1], u in [-ε, 1 + ε]."""
-_NAN, _INF = np.array(np.nan), np.array(np.inf)
-ON_SURFACE = 1e-9
-"""metres: a point this close below a ground segment's line starts its step on it."""
-_BELOW_SURFACE = np.array(-ON_SURFACE)
-
-
-def collide_terrain(old, new, free, plan: StepPlan, ground: TerrainBatch):
-    """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
-    from `old` to `new`: the flat indices of the points that hit, their new motion (4, H): where
-    they hit, at rest, and the ground's unit normals there (2, H); None if none did."""
-    lo = np.minimum(old[:2], new[:2])
-    lo_x, lo_y = lo[0], lo[1]
-    cell = ground.flat_cell_of_points(lo_x, lo_x.size // plan.n)
-    # §3.1 bounding boxes: while no point moves further than `reach`, the highest ground in the
-    # cells next to a motion's start bounds the ground under it, and the scanned segments cover
-    # it. A faster step tests every free point and catches the fastest ones below (far).
-    fast = np.maximum.reduce(np.abs(new[0] - old[0])) >= ground.reach
-    maybe = free if fast else free & (lo_y <= ground.cell_top_near.take(cell))
-    cand = maybe.nonzero()[0]
-    n_cand = cand.size
-    if n_cand == 0:
-        return None
-    # Flat arrays of length K = C·S, candidate-major: the scanned segments of each candidate side
-    # by side. (Same-shaped flat operands keep every numpy call on its cheapest path.)
-    n_scan = len(ground.scan)
-    scan, starts = ground.scan_of_points(n_cand)
-    point = cand.repeat(n_scan)
-    seg = ground.first_segment.take(cell.take(point)) + scan
-    g = ground.segments.take(seg, axis=1)      # (10, K), see TerrainBatch.segments
-    p = old[:2].take(point, axis=1)
-    d = new[:2].take(point, axis=1) - p
-    w = p - g[:2]
-    wx, wy = w[0], w[1]
-    ex, ey = g[4], g[5]
-    dx, dy = d[0], d[1]
-    # Eq. 4 with A' = A, B' = B is linear: P + D t = A + E u. Cross with E and with D:
-    # t = (E × W) / (D × E), u = (D × W) / (D × E); approaching from above means D × E > 0,
-    # and any other D × E becomes NaN, which fails every bound.
-    cross = dx * ey - ex * dy
-    den = np.where(cross > _TINY, cross, _NAN)
-    t = (ex * wy - ey * wx) / den
-    u = (dx * wy - dy * wx) / den
-    # A start within ON_SURFACE below the segment's line is on it (a point let go where it was
-    # held lies a rounding below): moving nearly along the ground, its t falls far below -ε, and
-    # it would slip in.
-    on_surface = g[8] * wx + g[9] * wy >= _BELOW_SURFACE
-    t = np.where((t < _LOW) & on_surface, _ZERO, t)
-    # min(t, u) >= -ε is t >= -ε and u >= -ε, NaN failing both.
-    hit = (np.minimum(t, u) >= _LOW) & (t <= _ONE) & (u <= _U_HIGH)
-    first_hit = np.where(hit, t, _INF).reshape(n_cand, n_scan).argmin(axis=1)
-    pick_all = first_hit + starts
-    rows = hit.take(pick_all).nonzero()[0]
-    pick = pick_all.take(rows)
-    ground_at = g.take(pick, axis=1)
-    u_hit = np.minimum(np.maximum(u.take(pick), _ZERO), _ONE)
-    # Positions A + E u and velocities 0 (4, H).
-    idx, at, normal = cand.take(rows), ground_at[:4] + ground_at[4:8] * u_hit, ground_at[8:]
-    if fast:
-        # A point that moved past the scanned segments and ends below the ground is put back on
-        # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
-        # speed.
-        q = new[:2].take(cand, axis=1)
-        d = d[:, ::n_scan]      # each candidate's motion, from its first scanned segment's row
-        missed = np.ones(len(cand), dtype=bool)
-        missed[rows] = False
-        far = np.flatnonzero(missed & (np.abs(d[0]) >= ground.reach))
-        if far.size:
-            who = plan.individual_of_point[cand[far]]
-            end = ground.segment_of(q[0, far], ground.cell_of(q[0, far]) + who * ground.n_cells)
-            ground_y = ground.height_on(end, q[0, far])
-            below = q[1, far] < ground_y
-            end = end[below]
-            idx = np.concatenate([idx, cand[far[below]]])
-            zero = np.zeros(len(end))
-            at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below], zero, zero])],
-                                axis=1)
-            normal = np.concatenate([normal, ground.segments[8:, end]], axis=1)
-    if idx.size == 0:
-        return None
-    return idx, at, normal
