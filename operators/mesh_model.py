@@ -33,6 +33,7 @@ import bpy
 import numpy as np
 
 from ..creeper_addon import model as engine_model
+from ..creeper_addon.model_check import pairs_from_ids
 from .checks import value_or_report
 
 MUSCLE = "creeper_muscle"
@@ -153,7 +154,7 @@ def _model_from_mesh(obj, mesh):
         model = engine_model.Model(
             name=model_name(obj), points=_exact(co[:, [0, 2]].astype(np.float64) * unit),
             lines=lines.reshape(-1, 2), mass=mass, rigidity=_exact(values[RIGIDITY]),
-            muscle=values[MUSCLE], pairs=engine_model.pairs_from_ids(values[PAIR]))
+            muscle=values[MUSCLE], pairs=pairs_from_ids(values[PAIR]))
         found = engine_model.validate_model(model)
     except engine_model.ModelError as e:
         # A creature drawn in another view often fails because of the projection: say so.

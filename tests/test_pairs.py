@@ -16,8 +16,8 @@ from creeper_addon.codes import decode
 from creeper_addon.controller import (CLOCK_SCALE, Network, genome_length, genome_length_for,
                                       network_for, random_genes)
 from creeper_addon.genome import GenomeError, genome_from_dict, load_genome, make_genome, save_genome
-from creeper_addon.model import (ModelError, format_model, pairs_from_ids, parse_model,
-                                 read_model)
+from creeper_addon.model import ModelError, format_model, parse_model, read_model
+from creeper_addon.model_check import pairs_from_ids
 from creeper_addon.simulate import ControlParams
 from creeper_addon.terrain import TerrainParams, random_terrain
 
