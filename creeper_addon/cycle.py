@@ -147,7 +147,9 @@ class Cycle:
                 f"{self.speed_m_s:.3f} m/s, closure error {self.closure_error_pct:.2f}% of body "
                 f"length ({self.strides} stride{'s' if self.strides > 1 else ''}, "
                 f"{self.frame_count} frames), repeating over t = {self.steady_from:.1f}-"
-                f"{self.steady_to:.1f} s")
+                f"{self.steady_to:.1f} s; its heights repeat "
+                f"{_estimate_text(self.heights_period_s, self.period_misses()[0])}, its touch "
+                f"sensors {_estimate_text(self.touch_period_s, self.period_misses()[1])}")
 
     def to_dict(self) -> dict:
         """CYCLE.json: the loop's frames as TRAJ.json has them (one row [x0, y0, x1, y1, ...]
@@ -166,6 +168,13 @@ class Cycle:
                 "frames": self.frames.reshape(len(self.frames), -1).tolist(),
                 "root": self.root.tolist(), "touch": self.touch.astype(int).tolist(),
                 "planted": self.planted.astype(int).tolist()}
+
+
+def _estimate_text(estimate_s: float | None, miss_frames: float | None) -> str:
+    """An independent estimate of the period for the summary: its seconds and its miss."""
+    if estimate_s is None:
+        return "never"
+    return f"every {estimate_s:.3f} s ({miss_frames:+.2f} frames from a multiple)"
 
 
 def record(model: Model, controller, physics: PhysicsParams = PhysicsParams(),

@@ -64,7 +64,9 @@ def test_cycle_writes_a_loop_and_prints_its_figures(tmp_path, walking):
     assert "\n" not in line and line.startswith("quadruped: period ")
     for figure in (f"{cycle['period_s']:.3f} s", f"{cycle['period_frames']:.2f} frames",
                    f"stride {cycle['stride_m']:.3f} m", f"speed {cycle['speed_m_s']:.3f} m/s",
-                   f"closure error {cycle['closure_error_pct']:.2f}%"):
+                   f"closure error {cycle['closure_error_pct']:.2f}%",
+                   f"its heights repeat every {cycle['heights_period_s']:.3f} s",
+                   f"its touch sensors every {cycle['touch_period_s']:.3f} s"):
         assert figure in line
 
 
