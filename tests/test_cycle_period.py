@@ -83,3 +83,21 @@ def test_feet_that_never_touch_give_the_touch_sensors_no_period(walker):
     cycle = cy.make_cycle(walker, rec._replace(touch=np.zeros_like(rec.touch)), fps=FPS)
     assert cycle.period_s == pytest.approx(0.9, abs=DT / 4) and cycle.touch_period_s is None
     assert cycle.period_misses()[1] is None
+
+
+def test_a_walk_that_repeats_only_every_ten_strides_keeps_its_loop_of_ten(walker):
+    """The chest sways 0.2 m to and fro every 9 s, ten strides of 0.9 s: the whole recording
+    repeats exactly after 9 s, which fits in its 20 s only twice; its stretches' 0.89-s
+    strides repeat far worse (7% of the body length against 0.15%), so the loop of ten is
+    kept, at one stride per cycle and two alike."""
+    rec = walker_recording(period=0.9, stride=0.3, seconds=20.0)
+    t = rec.start_time + np.arange(len(rec.positions)) * rec.dt
+    swaying = rec.positions.copy()
+    swaying[:, 1, 0] += 0.2 * np.sin(2 * np.pi * t / 9.0)
+    rec = rec._replace(positions=swaying)
+    for strides in (1, 2):
+        cycle = cy.make_cycle(walker, rec, strides=strides, fps=FPS)
+        assert cycle.period_s == pytest.approx(9.0, abs=DT / 4)
+        assert (cycle.steady_from, cycle.steady_to) == pytest.approx((2.0, 22.0))
+        assert cycle.frame_count == 270 * strides and cycle.closure_error_pct < 0.1
+        assert_loop(cycle, walker)
