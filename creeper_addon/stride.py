@@ -1,6 +1,7 @@
 """Finding a gait's stride in a steady recording (issue 16): the pose relative to the body, the
-mean pose distance at every lag and its first deep minimum (the period), and the start whose
-window best matches the window one cycle later. cycle.py cuts and closes the loop."""
+mean pose distance at every lag and its first deep minimum (the period), two independent
+estimates of the period (the heights, the touch sensors), and the start whose window best
+matches the window one cycle later. cycle.py cuts and closes the loop."""
 
 from __future__ import annotations
 
@@ -168,8 +169,8 @@ def height_period(rec: Recording, min_lag: int) -> float | None:
 def touch_period(rec: Recording, min_lag: int) -> float | None:
     """The period in steps from the touch sensors alone, a check on find_period that does not
     see the body's pitch (the heights do: a body that pitches on a clock of its own repeats its
-    heights with the pitch, off any multiple of the stride): each sensor's share of time on the ground over
-    TOUCH_SMOOTH_S, their RMS distance at every lag, and find_period's choice on it."""
+    heights with the pitch, off any multiple of the stride): each sensor's share of time on the
+    ground over TOUCH_SMOOTH_S, their RMS distance at every lag, and find_period's choice."""
     width = max(1, int(round(TOUCH_SMOOTH_S / rec.dt)))
     summed = np.concatenate([np.zeros((1, rec.touch.shape[1])),
                              np.cumsum(rec.touch, axis=0, dtype=np.float64)])
