@@ -8,9 +8,11 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
 2. `pose_distance` describes each step by the pose relative to the body (points minus the centre
    of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
    between steps any lag apart; `find_period` takes the first deep return of the pose above
-   MIN_PERIOD_S and refines it to sub-step by a parabola (stride.height_period, the same choice
-   on the heights alone, is the tests' check on it). A gait whose pose does not come back over
-   the whole recording is looped on its steadiest stretch (make_cycle, STEADY_S).
+   MIN_PERIOD_S and refines it to sub-step by a parabola. Two independent estimates check it, the
+   same choice on the heights alone and on the touch sensors alone (stride.height_period,
+   touch_period): the Cycle reports both. A gait whose pose does not come back over the whole
+   recording, or only after a lag that fits in it fewer than three times, is looped on its
+   steadiest stretch (make_cycle, STEADY_S).
 3. `best_start` picks the start s whose window matches the window one cycle later best
    (positions and velocities of the in-place pose, touch), among loops that travel and in which
    every point moves or leaves the ground at least once.
