@@ -93,7 +93,8 @@ def cycle_figures(cycle: Cycle) -> dict:
     return {"cycle_period_s": cycle.period_s, "cycle_period_frames": cycle.period_frames,
             "cycle_stride_m": cycle.stride_m, "cycle_speed_m_s": cycle.speed_m_s,
             "cycle_closure_pct": cycle.closure_error_pct, "cycle_strides": cycle.strides,
-            "cycle_frames": cycle.frame_count}
+            "cycle_frames": cycle.frame_count,
+            "cycle_confirmed_by": " and ".join(cycle.confirmed_by())}
 
 
 def loop_camera_path(path, root) -> np.ndarray:

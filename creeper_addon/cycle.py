@@ -75,6 +75,10 @@ STRETCH_SHRINK = 0.75
 STRETCH_STRIDES = 3
 """strides a stretch must hold: over less of the recording, a stride must repeat more often
 than the two times the whole recording needs."""
+CONFIRM_FRAMES = 1.0
+"""frames: an independent estimate confirms the period when it lies this near a whole multiple
+of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but
+barely (68-75% of its distance in the champions measured, docs/benchmarks.md)."""
 
 
 class CycleError(ValueError):
@@ -134,6 +138,25 @@ class Cycle:
         return tuple(None if miss is None else miss * self.fps
                      for miss in (multiple_miss(self.period_s, self.heights_period_s),
                                   multiple_miss(self.period_s, self.touch_period_s)))
+
+    def confirmed_by(self) -> list[str]:
+        """The independent estimates that confirm the period within CONFIRM_FRAMES."""
+        return [name for name, miss in zip(("heights", "touch sensors"), self.period_misses())
+                if miss is not None and abs(miss) <= CONFIRM_FRAMES]
+
+    def warning(self) -> str | None:
+        """What to say of a loop whose period neither independent estimate confirms."""
+        if self.confirmed_by():
+            return None
+        heights, touch = (
+            "they never repeat" if miss is None
+            else f"they repeat every {estimate:.3f} s, {miss:+.2f} frames from a multiple"
+            for estimate, miss in zip((self.heights_period_s, self.touch_period_s),
+                                      self.period_misses()))
+        return (f"warning: {self.model_name}'s stride of {self.period_s:.3f} s is confirmed "
+                f"neither by its heights ({heights}) nor by its touch sensors ({touch}): the "
+                "gait barely repeats, so the loop may look unlike its walk; the Walk preset "
+                "evolves regular gaits")
 
     @property
     def frame_count(self) -> int:

@@ -79,6 +79,10 @@ class CREEPER_PG_bake(bpy.types.PropertyGroup):
     cycle_closure_pct: FloatProperty(options={'HIDDEN'},
                                      description="The loop's seam jump before it was closed, "
                                                  "in % of the body length")
+    cycle_confirmed_by: StringProperty(options={'HIDDEN'},
+                                       description="The independent estimates of the period "
+                                                   "that confirm it within a frame (empty: "
+                                                   "neither, a gait that barely repeats)")
     replaced_camera: StringProperty(options={'HIDDEN'},
                                     description="The scene camera before the bake's follow "
                                                 "camera replaced it, put back when that goes")

@@ -142,3 +142,24 @@ def test_the_loops_camera_moves_with_the_root_alone():
     moved = loop_camera_path(path, cycle.root)
     assert np.allclose(moved[-1] - moved[0], [0.6, 0.0, 0.0])
     assert np.allclose(np.diff(moved, axis=0), [0.03, 0.0, 0.0])
+
+
+def test_a_period_an_independent_estimate_confirms_is_shown_confirmed_with_no_warning():
+    _, cycle = a_cycle()
+    cycle.heights_period_s = 2 * cycle.period_s + 0.5 / cycle.fps    # two strides, half a frame
+    cycle.touch_period_s = None
+    assert cycle.confirmed_by() == ["heights"]
+    assert cycle.warning() is None
+    assert cycle_figures(cycle)["cycle_confirmed_by"] == "heights"
+
+
+def test_a_period_neither_estimate_confirms_is_kept_with_a_warning_that_says_why():
+    _, cycle = a_cycle()
+    cycle.heights_period_s = 1.5 * cycle.period_s    # 5 frames from a whole multiple
+    cycle.touch_period_s = None                      # the feet never repeat
+    assert cycle.confirmed_by() == []
+    assert cycle_figures(cycle)["cycle_confirmed_by"] == ""
+    warning = cycle.warning()
+    assert warning.startswith("warning: tri's stride of 0.333 s is confirmed neither")
+    assert "heights (they repeat every 0.500 s, -5.00 frames from a multiple)" in warning
+    assert "touch sensors (they never repeat)" in warning

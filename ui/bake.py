@@ -62,6 +62,11 @@ def draw_cycle(layout, settings):
     column.label(text=f"Stride {settings.cycle_stride_m:.3f} m, "
                       f"speed {settings.cycle_speed_m_s:.3f} m/s")
     column.label(text=f"Closure error {settings.cycle_closure_pct:.2f}% of body length")
+    if settings.cycle_confirmed_by:
+        column.label(text=f"Period confirmed by the {settings.cycle_confirmed_by}",
+                     icon='CHECKMARK')
+    else:
+        column.label(text="Period unconfirmed: the gait barely repeats", icon='ERROR')
 
 
 CLASSES = (CREEPER_PT_bake,)

@@ -88,6 +88,7 @@ def test_a_walk_cycle_is_one_seamless_loop_that_walks_on_with_its_root(champion,
     assert settings.cycle_stride_m == pytest.approx(expected.stride_m)
     assert settings.cycle_speed_m_s == pytest.approx(expected.speed_m_s)
     assert settings.cycle_closure_pct == pytest.approx(expected.closure_error_pct)
+    assert settings.cycle_confirmed_by == " and ".join(expected.confirmed_by())
 
     rig = rig_of(creature)
     action = rig.animation_data.action
