@@ -39,8 +39,9 @@ HISTORY_FORMAT = "creeper-history"
 VERSION = 3
 """Of history files; version 1 held genomes of genome version 1 (see genome.py), version 2 runs
 of the contact physics before §3.3's release by net force."""
-CHECKPOINT_VERSION = 6
-"""Version 6 scores falls by a body resting on the ground (simulate.FALL_REST_S), not touching
+CHECKPOINT_VERSION = 7
+"""Version 7 judges a creature drawn lying flat by its turn alone (simulate.BODY_HEIGHT_SHARE).
+Version 6 scores falls by a body resting on the ground (simulate.FALL_REST_S), not touching
 it. Version 5 runs end a trial at its fall (simulate.rollout's end_at_fall); version 4 ones went on
 to the end, and a fall that later left the physics scored 0. Version 4 names the generations of
 history.jsonl that are the run's (runfiles.py); older checkpoints ran the contact physics before

@@ -313,6 +313,15 @@ UPPER_SHARE = 0.5
 a biped's hip and body, a quadruped's back, a crawler's hips. Feet, and knees drawn low, may."""
 
 
+BODY_HEIGHT_SHARE = 0.2
+"""A body point must also be drawn at least this share of the body length above the lowest
+point: in a creature drawn lying flat (the test seal, inchworm and snake, 4-11% of their length
+high) the upper half of its height is a few centimetres, and a back that sags onto the ground
+has not fallen, so such a creature is judged by its turn alone. Every legged creature's body
+points are drawn 40% of its length up or more (the biped's knees 40%, the crawler's hips 42%),
+so its rule is unchanged; 0.2 lies about halfway (geometrically) between 11% and 40%."""
+
+
 FALL_REST_S = 1.0
 """seconds a body point (upper_points) must rest on the ground before the fall rule counts it,
 off it for no more than FALL_GAP_S at a time (held, let go and caught again, it still lies):
@@ -336,11 +345,14 @@ def rest_looks(steps_per_control: int, dt: float) -> tuple[int, int]:
 
 
 def upper_points(model: Model) -> np.ndarray:
-    """Indices of a model's body points (see UPPER_SHARE), which touch the ground only when it
-    has fallen or drags itself: the biped's champions sat on their tails and shuffled, turned
-    too little for the tilt test to see."""
+    """Indices of a model's body points (see UPPER_SHARE and BODY_HEIGHT_SHARE; none in a
+    creature drawn lying flat), which touch the ground only when it has fallen or drags itself:
+    the biped's champions sat on their tails and shuffled, turned too little for the tilt test
+    to see."""
     y = model.points[:, 1]
-    return np.flatnonzero(y - y.min() > UPPER_SHARE * np.ptp(y))
+    above = y - y.min()
+    return np.flatnonzero((above > UPPER_SHARE * np.ptp(y))
+                          & (above >= BODY_HEIGHT_SHARE * model.body_length))
 
 
 def _line_lengths(state: State, first_end, second_end):

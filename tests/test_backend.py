@@ -17,7 +17,7 @@ from creeper_addon.controller import DEFAULT_HIDDEN, genome_length, n_inputs, ne
     random_genes
 from creeper_addon.model import read_model
 from creeper_addon.physics import PhysicsParams
-from creeper_addon.simulate import ControlParams, trial_measures, trial_score
+from creeper_addon.simulate import ControlParams, trial_measures, trial_score, upper_points
 from creeper_addon.style import StyleParams, StyleWatch, styled_fitness
 from creeper_addon.terrain import TerrainParams, flat_terrain, random_terrain
 
@@ -79,12 +79,12 @@ def test_every_untuned_creature_walks_the_same_on_rough_terrain_on_both_backends
 @needs_numba
 @pytest.mark.parametrize("model_file", MODELS + UNTUNED, ids=os.path.basename)
 def test_trials_that_end_at_the_fall_end_the_same_on_both_backends(model_file):
-    """As evolution runs them: the compiled rollout of the fallen stops there. (12 networks: of
-    6, none of the seal's rests its back on the ground for a second.)"""
+    """As evolution runs them: the compiled rollout of the fallen stops there. (A creature drawn
+    lying flat falls only by turning over, which none of its random networks does in 5 s.)"""
     model, _ = read_model(model_file)
     genes, terrains = population(model, 12, seed=5)
     reference, compiled = both(model, genes, terrains, 5.0, fall_angle=45.0, end_at_fall=True)
-    assert reference.fell.any()
+    assert reference.fell.any() or not upper_points(model).size
     assert_agree(model, reference, compiled, 5.0)
 
 

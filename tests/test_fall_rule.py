@@ -66,12 +66,49 @@ def test_the_backends_agree_on_bodies_that_brush_the_ground_and_bodies_that_rest
     assert reference.fell.any()
 
 
-def test_a_run_scored_by_the_touch_at_once_fall_rule_is_refused_not_resumed():
-    """Checkpoint version 5 counted a body point on the ground as a fall at once: its fitnesses
-    are not this rule's, so a resume is refused with a message that says what to do."""
+@pytest.mark.parametrize("version, rule", [(5, "a touch at once"),
+                                           (6, "a flat creature's sagging back")])
+def test_a_run_scored_by_an_older_fall_rule_is_refused_not_resumed(version, rule):
+    """Checkpoint version 5 counted a body point on the ground as a fall at once, version 6 also
+    the back of a creature drawn lying flat: their fitnesses are not this rule's, so a resume is
+    refused with a message that says what to do."""
     model, _ = parse_model(NODDER)
     run = Evolution.start(model, EvolveSettings(population=4, generations=1))
     run.advance(np.arange(4.0))
-    with pytest.raises(CheckpointError, match="checkpoint version 5 is not supported .*scored "
-                                              "their trials otherwise: evolve again"):
-        Evolution.from_checkpoint({**run.checkpoint({}), "version": 5}, model)
+    with pytest.raises(CheckpointError, match=f"checkpoint version {version} is not supported "
+                                              ".*scored their trials otherwise: evolve again"):
+        Evolution.from_checkpoint({**run.checkpoint({}), "version": version}, model)
+
+
+def creature(name):
+    return read_model(os.path.join(ROOT, "tests", "creatures", f"{name}.txt"))[0]
+
+
+@pytest.mark.parametrize("name", ["seal", "inchworm", "snake"])
+def test_a_creature_drawn_lying_flat_has_no_body_points_to_fall_on(name):
+    assert upper_points(creature(name)).size == 0
+
+
+@pytest.mark.parametrize("name", ["strider", "tripod", "bug", "giant"])
+def test_a_legged_creature_falls_on_the_upper_half_of_its_height(name):
+    model = creature(name)
+    y = model.points[:, 1]
+    upper_half = np.flatnonzero(y - y.min() > 0.5 * np.ptp(y))
+    assert upper_half.size and list(upper_points(model)) == list(upper_half)
+
+
+@needs_numba
+def test_a_flat_creature_whose_back_lies_on_the_ground_has_not_fallen_on_either_backend():
+    """Random networks press the inchworm's raised middle (5 cm up a 50 cm body) onto the ground
+    for seconds; that is how it crawls, not a fall, and neither backend counts it."""
+    model = creature("inchworm")
+    genes, terrains = population(model, 12, seed=3)
+    reference, compiled = both(model, genes, terrains, 6.0, record_fps=20, fall_angle=60.0)
+    y = model.points[:, 1]
+    back = np.flatnonzero(y - y.min() > 0.5 * np.ptp(y))
+    lay = reference.touch[20:, :, back].sum(axis=0).max(axis=1) >= 2 * 20
+    assert lay.sum() >= 3, "backs lay on the ground for 2 s of the last 5"
+    assert not reference.fell.any()
+    np.testing.assert_array_equal(compiled.fell, reference.fell)
+    np.testing.assert_array_equal(compiled.fell_at, reference.fell_at)
+    np.testing.assert_array_equal(compiled.distance, reference.distance)

@@ -33,7 +33,7 @@ def test_each_generation_appends_a_line_and_the_checkpoint_names_their_length(wo
                       "population": 5}
     assert [row["generation"] for row in rows] == [1, 2, 3]
     checkpoint = json.loads((out / "checkpoint.json").read_text())
-    assert checkpoint["version"] == 6
+    assert checkpoint["version"] == 7
     assert checkpoint["history"] == {"file": "history.jsonl", "generations": 3,
                                      "bytes": (out / "history.jsonl").stat().st_size}
     summary = json.loads((out / "history.json").read_text())
