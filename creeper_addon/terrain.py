@@ -7,6 +7,7 @@ shape of the terrain is parameterized and is randomly generated for each individ
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -93,6 +94,14 @@ class Terrain:
         self.points = pts
         self.source = source
 
+    @classmethod
+    def generated(cls, points: np.ndarray, source: str) -> "Terrain":
+        """A terrain of (K, 2) points valid by construction (random_terrain's), taken as they
+        are: checking them would cost as much as making them."""
+        terrain = cls.__new__(cls)
+        terrain.points, terrain.source = points, source
+        return terrain
+
     @property
     def x(self) -> np.ndarray:
         return self.points[:, 0]
@@ -147,27 +156,49 @@ def random_terrain(params: TerrainParams, seed: int) -> Terrain:
     """Terrain drawn from `params`; the same seed always gives the same ground."""
     params.check()
     rng = np.random.default_rng(np.random.SeedSequence([0x7e4a, int(seed) & 0xFFFFFFFFFFFFFFFF]))
-    x = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
-    big = _value_noise(x, params.bump_length, rng)
-    small = _value_noise(x, params.bump_length / 4, rng)
+    big = _value_noise(params.bump_length, rng)
+    small = _value_noise(params.bump_length / 4, rng)
     r = params.roughness
     height = params.bump_height * (math.sqrt(1 - r * r) * big + r * small)
-    ramp = np.clip((x - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
-    height *= ramp * ramp * (3 - 2 * ramp)
-    height += math.tan(math.radians(params.slope)) * np.maximum(x - LEVEL_UNTIL, 0.0)
-    return Terrain(np.column_stack([x, height]), source=f"random terrain (seed {seed})")
+    height *= _LEVEL_BLEND
+    height += math.tan(math.radians(params.slope)) * _PAST_LEVEL
+    return Terrain.generated(np.column_stack([_GRID, height]),
+                             source=f"random terrain (seed {seed})")
 
 
-def _value_noise(x, knot_spacing, rng):
-    """Unit-variance random heights at knots `knot_spacing` apart, joined by cosine easing."""
-    start = x[0]
-    n_knots = int(math.ceil((x[-1] - start) / knot_spacing)) + 2
+_GRID = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
+"""The x of every random terrain's points."""
+_ramp = np.clip((_GRID - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
+_LEVEL_BLEND = _ramp * _ramp * (3 - 2 * _ramp)
+"""The share of the noise at each x of _GRID: none before LEVEL_UNTIL, all after the BLEND."""
+_PAST_LEVEL = np.maximum(_GRID - LEVEL_UNTIL, 0.0)
+"""metres past LEVEL_UNTIL, the run of the slope, at each x of _GRID."""
+del _ramp
+for _fixed in (_GRID, _LEVEL_BLEND, _PAST_LEVEL):
+    _fixed.flags.writeable = False
+
+
+def _value_noise(knot_spacing: float, rng) -> np.ndarray:
+    """Unit-variance random heights at knots `knot_spacing` apart, joined by cosine easing,
+    at each x of _GRID."""
+    n_knots, k, next_k, w, keep = _easing(knot_spacing)
     knots = rng.standard_normal(n_knots)
-    s = (x - start) / knot_spacing
+    return knots[k] * keep + knots[next_k] * w
+
+
+@functools.lru_cache(maxsize=16)
+def _easing(knot_spacing: float) -> tuple:
+    """(knots, k, k + 1, w, 1 - w) of _value_noise: at each x of _GRID, the knot k before it
+    and the cosine easing weight w of the one after. They depend on x alone, so every terrain
+    of a run shares them."""
+    s = (_GRID - _GRID[0]) / knot_spacing
     k = np.floor(s).astype(np.int64)
     f = s - k
     w = 0.5 - 0.5 * np.cos(np.pi * f)
-    return knots[k] * (1 - w) + knots[k + 1] * w
+    parts = (k, k + 1, w, 1 - w)
+    for part in parts:
+        part.flags.writeable = False
+    return (int(math.ceil((_GRID[-1] - _GRID[0]) / knot_spacing)) + 2, *parts)
 
 
 def load_terrain(path) -> Terrain:
@@ -208,6 +239,22 @@ def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParam
     return load_terrain(spec)
 
 
+_BLOCK = 8
+"""Terrains whose tables TerrainBatch makes at once: few enough that their temporary arrays stay
+small (allocating large ones anew costs more than looping)."""
+
+
+def _heights_at(at, x, y) -> np.ndarray:
+    """np.interp(at, x, row) for each row of y (R, K), as (R, len(at)): one gather where every
+    `at` lies on a point of x or beyond its ends (a random terrain's cell edges), as np.interp
+    takes the point's own height there."""
+    j = np.searchsorted(x, at, side="right") - 1
+    on_point = (j < 0) | (j >= len(x) - 1) | (x[np.clip(j, 0, len(x) - 1)] == at)
+    if not on_point.all():
+        return np.stack([np.interp(at, x, row) for row in y])
+    return y.take(np.clip(j, 0, len(x) - 1), axis=1)
+
+
 class TerrainBatch:
     """One terrain per individual, packed for constant-time lookups inside a batched step.
 
@@ -221,12 +268,16 @@ class TerrainBatch:
         n_pts = max(len(t.points) for t in terrains)
         self.x0 = min(float(t.x[0]) for t in terrains)
         x1 = max(float(t.x[-1]) for t in terrains)
-        # Random terrains share one x grid, so what depends on x alone is found once per grid.
-        grids, grid_of = [], []
-        for t in terrains:
+        # Random terrains share one x grid, so what depends on x alone is found once per grid,
+        # and what depends on the heights too for a block of its terrains at once.
+        grids, blocks = [], []
+        for n, t in enumerate(terrains):
             if not grids or not np.array_equal(t.x, grids[-1]):
                 grids.append(t.x)
-            grid_of.append(len(grids) - 1)
+                blocks.append([])
+            if not blocks[-1] or len(blocks[-1][-1]) == _BLOCK:
+                blocks[-1].append([])
+            blocks[-1][-1].append(n)
         min_dx = min(float(np.min(np.diff(x))) for x in grids)
         self.cell = max(min(TERRAIN_SPACING, min_dx), (x1 - self.x0) / 2_000_000)
         self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
@@ -237,9 +288,9 @@ class TerrainBatch:
             seg = np.searchsorted(x, cell_edges, side="right") - 1
             inside = np.searchsorted(cell_edges, x, side="right") - 1
             ok = (inside >= 0) & (inside < self.n_cells)
-            grid_lookups.append((np.clip(seg[:-1], 0, len(x) - 2), ok, inside[ok]))
+            grid_lookups.append((np.clip(seg[:-1], 0, len(x) - 2), np.flatnonzero(ok),
+                                 inside[ok]))
             per_cell = max(per_cell, int(np.max(np.diff(np.maximum(seg, 0)))) + 1)
-        lookups = [grid_lookups[g] for g in grid_of]
         # Pad every polyline with level points far beyond its end, enough that the segments a
         # step scans from a cell (scan) never leave their own row.
         stride = n_pts + per_cell + 1
@@ -247,18 +298,26 @@ class TerrainBatch:
         ys = np.empty((self.n, stride))
         first = np.empty((self.n, self.n_cells), dtype=np.intp)
         top = np.empty((self.n, self.n_cells))
-        for n, (t, (first_in_row, ok, inside)) in enumerate(zip(terrains, lookups)):
-            k = len(t.points)
-            xs[n, :k] = t.x
-            ys[n, :k] = t.y
-            xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
-            ys[n, k:] = t.y[-1]
-            first[n] = first_in_row + n * stride
-            # Highest ground over each cell: the segment ends inside it and its two edges.
-            edge_h = np.interp(cell_edges, t.x, t.y)
-            top_cell = np.maximum(edge_h[:-1], edge_h[1:])
-            np.maximum.at(top_cell, inside, t.y[ok])
-            top[n] = top_cell
+        for x, (first_in_row, ok, inside), grid_blocks in zip(grids, grid_lookups, blocks):
+            k = len(x)
+            for block in grid_blocks:
+                rows = slice(block[0], block[-1] + 1)
+                for n in block:
+                    ys[n, :k] = terrains[n].y
+                y = ys[rows, :k]
+                xs[rows, :k] = x
+                xs[rows, k:] = x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
+                ys[rows, k:] = y[:, -1:]
+                np.add(first_in_row, stride * np.arange(block[0], block[-1] + 1)[:, None],
+                       out=first[rows])
+                # Highest ground over each cell: the segment ends inside it and its two edges.
+                edge_h = _heights_at(cell_edges, x, y)
+                top_cell = top[rows]
+                np.maximum(edge_h[:, :-1], edge_h[:, 1:], out=top_cell)
+                # One flat call (numpy's fast one) in the order a loop over rows would take.
+                in_row = self.n_cells * np.arange(len(block))[:, None]
+                np.maximum.at(top_cell.reshape(-1), (in_row + inside).reshape(-1),
+                              y.take(ok, axis=1).reshape(-1))
         self.xs = xs.ravel()
         self.ys = ys.ravel()
         self.first_segment = first.ravel()

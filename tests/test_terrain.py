@@ -1,12 +1,15 @@
 """Terrain: random ground from named parameters and a seed, flat ground and polyline files."""
 
 import json
+import math
 
 import numpy as np
 import pytest
 
-from creeper_addon.terrain import (TerrainBatch, TerrainError, TerrainParams,
-                                   flat_terrain, load_terrain, random_terrain, terrain_from_spec)
+from creeper_addon.terrain import (BLEND, LEVEL_UNTIL, TERRAIN_END, TERRAIN_SPACING,
+                                   TERRAIN_START, Terrain, TerrainBatch, TerrainError,
+                                   TerrainParams, flat_terrain, load_terrain, random_terrain,
+                                   terrain_from_spec)
 
 
 def test_same_seed_same_ground_other_seed_other_ground():
@@ -67,7 +70,6 @@ def test_batch_heights_match_each_polyline():
 
 
 def load_like(points):
-    from creeper_addon.terrain import Terrain
     return Terrain(points)
 
 
@@ -79,3 +81,82 @@ def load_like(points):
 def test_random_terrain_parameters_out_of_range_are_refused(change, message):
     with pytest.raises(TerrainError, match=message):
         TerrainParams(**change).check()
+
+
+def plain_random_ground(params, seed):
+    """Random terrain as its docstring defines it, every term computed anew for one terrain."""
+    rng = np.random.default_rng(np.random.SeedSequence([0x7e4a, int(seed) & 0xFFFFFFFFFFFFFFFF]))
+    x = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
+
+    def value_noise(spacing):
+        knots = rng.standard_normal(int(math.ceil((x[-1] - x[0]) / spacing)) + 2)
+        s = (x - x[0]) / spacing
+        k = np.floor(s).astype(np.int64)
+        w = 0.5 - 0.5 * np.cos(np.pi * (s - k))
+        return knots[k] * (1 - w) + knots[k + 1] * w
+
+    big, small = value_noise(params.bump_length), value_noise(params.bump_length / 4)
+    r = params.roughness
+    height = params.bump_height * (math.sqrt(1 - r * r) * big + r * small)
+    ramp = np.clip((x - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
+    height *= ramp * ramp * (3 - 2 * ramp)
+    height += math.tan(math.radians(params.slope)) * np.maximum(x - LEVEL_UNTIL, 0.0)
+    return np.column_stack([x, height])
+
+
+@pytest.mark.parametrize("params", [
+    TerrainParams(), TerrainParams(bump_height=0.3, roughness=1.0),
+    TerrainParams(bump_length=0.1, slope=-30, roughness=0.0),
+    TerrainParams(bump_length=3.7, slope=12.5, bump_height=2.0),
+    TerrainParams(bump_length=1e4, roughness=0.77)])
+def test_random_ground_is_its_value_noise_bit_for_bit_whatever_was_drawn_before(params):
+    # What a run computes once for all its terrains (the easing between knots, the level start)
+    # gives each terrain the very bits computed for it alone, in any order of seeds and params.
+    for seed in (0, 77, 2**63 + 5, -3):
+        random_terrain(TerrainParams(bump_length=2.0), seed + 1)
+        assert np.array_equal(random_terrain(params, seed).points,
+                              plain_random_ground(params, seed))
+
+
+def plain_tables(terrains):
+    """TerrainBatch's per-cell tables made one terrain at a time, with np.interp for the
+    ground at each cell edge."""
+    x0 = min(t.x[0] for t in terrains)
+    x1 = max(t.x[-1] for t in terrains)
+    min_dx = min(np.min(np.diff(t.x)) for t in terrains)
+    cell = max(min(TERRAIN_SPACING, min_dx), (x1 - x0) / 2_000_000)
+    n_cells = int(math.ceil((x1 - x0) / cell)) + 1
+    edges = x0 + cell * np.arange(n_cells + 1)
+    first, top = [], []
+    for t in terrains:
+        seg = np.searchsorted(t.x, edges, side="right") - 1
+        inside = np.searchsorted(edges, t.x, side="right") - 1
+        ok = (inside >= 0) & (inside < n_cells)
+        h = np.interp(edges, t.x, t.y)
+        top_cell = np.maximum(h[:-1], h[1:])
+        np.maximum.at(top_cell, inside[ok], t.y[ok])
+        first.append(np.clip(seg[:-1], 0, len(t.x) - 2))
+        top.append(top_cell)
+    return np.stack(first), np.stack(top)
+
+
+def test_batch_tables_are_each_terrains_own_for_any_mix_of_grids():
+    rng = np.random.default_rng(5)
+    odd = Terrain([[-3, 0], [0.1, 0.2], [0.35, -0.1], [2.0, 0.5], [2.01, 0.6], [9, 0.0]])
+    xi = np.arange(-20.0, 100.0, 0.3)      # one grid, points inside the cells
+    irregular = [Terrain(np.column_stack([xi, rng.normal(0, 0.2, len(xi))])) for _ in range(11)]
+    rough = [random_terrain(TerrainParams(bump_height=0.3, roughness=1), k) for k in range(19)]
+    for terrains in (rough, irregular, [flat_terrain(), *rough[:3], odd, *rough[3:], odd],
+                     [*irregular[:9], rough[0], *irregular[9:], odd]):
+        batch = TerrainBatch(terrains)
+        first, top = plain_tables(terrains)
+        stride = len(batch.xs) // len(terrains)
+        assert np.array_equal(batch.first_segment.reshape(len(terrains), -1),
+                              first + stride * np.arange(len(terrains))[:, None])
+        near = top.copy()
+        near[:, 1:] = np.maximum(near[:, 1:], top[:, :-1])
+        near[:, :-1] = np.maximum(near[:, :-1], top[:, 1:])
+        assert np.array_equal(batch.cell_top_near.reshape(len(terrains), -1), near)
+        for n, t in enumerate(terrains):
+            row = slice(n * stride, n * stride + len(t.x))
+            assert np.array_equal(batch.xs[row], t.x) and np.array_equal(batch.ys[row], t.y)
