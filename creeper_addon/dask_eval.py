@@ -199,6 +199,8 @@ class DaskEvaluator:
         self._model_text = format_model(model)
         self._settings = settings.to_dict()
         self._token = os.urandom(4).hex()
+        self._generation, self._futures, self._failure = None, [], None
+        """What submit started, for collect."""
         self.cluster = self.client = None
         distributed = _distributed()
         # The evaluator reports a failure in one line; distributed's logs would add tracebacks
@@ -261,18 +263,33 @@ class DaskEvaluator:
 
     def evaluate_trials(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy, measures), as evaluation.Evaluator.evaluate_trials."""
+        self.submit(genes, generation)
+        return self.collect()
+
+    def submit(self, genes: np.ndarray, generation: int) -> None:
+        """Start evaluating a generation on the cluster, as evaluation.Evaluator.submit."""
         distributed = _distributed()
-        futures = []
+        self._generation, self._futures, self._failure = generation, [], None
         try:
             if self.client.status != "running":
                 raise distributed.CancelledError("the connection is closed")
             threads = max(1, sum(self.client.nthreads().values()))
             batches = np.array_split(np.arange(len(genes)),
                                      min(len(genes), BATCHES_PER_THREAD * threads))
-            futures = [self.client.submit(
+            self._futures = [self.client.submit(
                 evaluate_batch, self._model_text, self._settings, genes[b], generation,
                 int(b[0]), pure=False, key=f"creeper-{self._token}-g{generation}-i{int(b[0])}")
                 for b in batches if len(b)]
+        except (distributed.CancelledError, OSError, TimeoutError) as e:
+            self._failure = e           # for collect to report
+
+    def collect(self):
+        """(fitness, distance, energy, measures) of the generation last submitted."""
+        distributed = _distributed()
+        generation, futures, self._futures = self._generation, self._futures, []
+        try:
+            if self._failure is not None:
+                raise self._failure
             results = self.client.gather(futures)
         except distributed.KilledWorker as e:
             raise WorkerError(f"a batch of generation {generation} killed Dask workers "

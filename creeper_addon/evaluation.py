@@ -1,14 +1,19 @@
-"""Fitness (eq. 14) of a population, evaluated in contiguous chunks on worker processes, one
-batched rollout per worker.
+"""Fitness (eq. 14) of a population, evaluated in contiguous chunks on worker processes: one
+batched rollout per worker on numpy, whose rollouts share each step's work; on the compiled
+backend, which runs one individual after another, chunks of shrinking size handed to whichever
+worker is free, so that no worker waits long for another's last chunk.
 
-Each individual's terrain comes from (seed, generation, index) alone (terrain_seed), so the result
-does not depend on the number of workers.
+Each individual's terrain comes from (seed, generation, index) alone (terrain_seed), and no
+rollout depends on the others in its chunk, so the result depends neither on the number of
+workers nor on the chunks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
@@ -157,6 +162,8 @@ class _Workers:
         context = multiprocessing.get_context(
             "fork" if sys.platform.startswith("linux") else "spawn")
         self.processes, self.pipes = [], []
+        self._jobs = None
+        """The jobs submitted and not yet collected."""
         try:
             with _stops_held():
                 for _ in range(count):
@@ -176,20 +183,47 @@ class _Workers:
                 raise WorkerError(message) from None
             raise
 
-    def map(self, jobs: list) -> list:
-        """One job per worker, their answers (see _answer) in order."""
-        for pipe, process, job in zip(self.pipes, self.processes, jobs):
-            try:
-                pipe.send(job)
-            except OSError:
-                raise _lost(process) from None
-        answers = []
-        for pipe, process in zip(self.pipes[:len(jobs)], self.processes):
-            try:
-                answers.append(pipe.recv())
-            except (EOFError, OSError):
-                raise _lost(process) from None
-        return answers
+    def submit(self, jobs: list) -> None:
+        """Start on `jobs`, one per free worker and the next to each as it answers (collect).
+        A worker lost on the way is reported by collect."""
+        if self._jobs is not None:
+            raise RuntimeError("the workers' last jobs have not been collected")
+        self._jobs, self._next, self._answers = jobs, 0, [None] * len(jobs)
+        self._busy, self._lost, self._failed = {}, None, False
+        for k in range(min(len(jobs), len(self.pipes))):
+            self._hand_out(k)
+
+    def _hand_out(self, worker: int) -> None:
+        if self._next == len(self._jobs) or self._lost is not None or self._failed:
+            return
+        try:
+            self.pipes[worker].send(self._jobs[self._next])
+        except OSError:
+            self._lost = worker
+            return
+        self._busy[worker] = self._next
+        self._next += 1
+
+    def collect(self) -> list:
+        """The submitted jobs' answers (see _answer) in order. After a failed one no more jobs
+        are handed out: only those under way are waited for."""
+        try:
+            while self._busy and self._lost is None:
+                ready = multiprocessing.connection.wait([self.pipes[w] for w in self._busy])
+                for worker in [w for w in self._busy if self.pipes[w] in ready]:
+                    try:
+                        answer = self.pipes[worker].recv()
+                    except (EOFError, OSError):
+                        self._lost = worker
+                        break
+                    self._answers[self._busy.pop(worker)] = answer
+                    self._failed = self._failed or answer[0] == "failed"
+                    self._hand_out(worker)
+            if self._lost is not None:
+                raise _lost(self.processes[self._lost])
+            return [a for a in self._answers if a is not None] if self._failed else self._answers
+        finally:
+            self._jobs = None
 
     def close(self) -> None:
         for process in self.processes:
@@ -215,17 +249,40 @@ def scored(task: _Task, parts: list):
     return score, distance, energy, measures
 
 
+def chunks(n: int, workers: int, compiled: bool) -> list[np.ndarray]:
+    """The contiguous chunks, in order, that a population of `n` is evaluated in: one per worker
+    on numpy; on the compiled backend guided ones, each a 1/(CHUNK_SHARE·workers) of those left
+    (at least MIN_CHUNK), so the first take long and the last little."""
+    if not compiled or workers == 1:
+        return [c for c in np.array_split(np.arange(n), workers) if len(c)]
+    sizes, left = [], n
+    while left:
+        sizes.append(min(left, max(MIN_CHUNK, math.ceil(left / (CHUNK_SHARE * workers)))))
+        left -= sizes[-1]
+    return np.split(np.arange(n), np.cumsum(sizes)[:-1])
+
+
+CHUNK_SHARE = 2
+MIN_CHUNK = 2
+"""Individuals: a rollout call costs about a millisecond besides its individuals (its plan, its
+terrains' tables, a message each way), as much as a short trial."""
+
+
 class Evaluator:
-    """Fitness (eq. 14) of a population: contiguous chunks, one batched rollout per worker."""
+    """Fitness (eq. 14) of a population: contiguous chunks, evaluated on worker processes (see
+    chunks), or in this process with one worker."""
 
     def __init__(self, model, settings: EvolveSettings, workers: int | None = None):
         self.task = _Task(model, settings)
         self.workers = max(1, min(workers or default_workers(), settings.population))
+        # Asked before the workers fork, which then hold numba imported.
+        self.compiled = settings.backend != "numpy" and backend.numba_available()
         self.pool = (_Workers(self.workers, model, settings.to_dict()) if self.workers > 1
                      else None)
         self.where = (f"{self.workers} worker processes on this machine" if self.pool
                       else "this process")
         """Where the generations go, for the start event."""
+        self._submitted = None
 
     def evaluate(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy), each (N,)."""
@@ -234,12 +291,27 @@ class Evaluator:
     def evaluate_trials(self, genes: np.ndarray, generation: int):
         """(fitness, distance, energy, measures): each (N,), measures a dict of (N,) arrays
         (simulate.trial_measures); the fitness is eq. 14 with the run's style terms."""
-        chunks = np.array_split(np.arange(len(genes)), self.workers)
-        jobs = [(genes[c], generation, int(c[0])) for c in chunks if len(c)]
+        self.submit(genes, generation)
+        return self.collect()
+
+    def submit(self, genes: np.ndarray, generation: int) -> None:
+        """Start evaluating `genes` as generation `generation`: the workers go on while this
+        process does something else (writes the last generation's files, say); collect gives the
+        result, as evaluate_trials would, and reports what went wrong."""
+        jobs = [(genes[c], generation, int(c[0]))
+                for c in chunks(len(genes), self.workers, self.compiled)]
         if self.pool is None:
+            self._submitted = jobs          # evaluated in this process, by collect
+        else:
+            self.pool.submit(jobs)
+
+    def collect(self):
+        """(fitness, distance, energy, measures) of the generation last submitted."""
+        if self.pool is None:
+            jobs, self._submitted = self._submitted, None
             answers = [_answer(self.task, job) for job in jobs]
         else:
-            answers = self.pool.map(jobs)
+            answers = self.pool.collect()
         failed = [value for outcome, value in answers if outcome == "failed"]
         if failed:
             where = "worker " if self.pool is not None else ""

@@ -345,12 +345,17 @@ def final_champion(run: Evolution, evaluator, fitness: np.ndarray) -> int:
 def _generations(run: Evolution, evaluator, files, report, stop: StopSignal) -> None:
     s = run.settings
     started, first = time.monotonic(), run.generation
+    if not run.finished():
+        evaluator.submit(run.genes, run.generation)
     while not run.finished():
-        fitness, _, _, measures = evaluator.evaluate_trials(run.genes, run.generation)
+        fitness, _, _, measures = evaluator.collect()
         summary = summarize(fitness, measures, s.seconds, run.model.body_length)
         champion = final_champion(run, evaluator, fitness) if run.finished(fitness) else None
         stop.writing = True
         run.advance(fitness, summary, champion)
+        if not run.finished():
+            # Evaluated while this generation's files are written (collect reports a failure).
+            evaluator.submit(run.genes, run.generation)
         if files is not None:
             files.generation(run)
         stop.writing = False
