@@ -251,21 +251,25 @@ def scored(task: _Task, parts: list):
 
 def chunks(n: int, workers: int, compiled: bool) -> list[np.ndarray]:
     """The contiguous chunks, in order, that a population of `n` is evaluated in: one per worker
-    on numpy; on the compiled backend guided ones, each a 1/(CHUNK_SHARE·workers) of those left
-    (at least MIN_CHUNK), so the first take long and the last little."""
+    on numpy; on the compiled backend guided ones, each 1/workers of those left (at least
+    MIN_CHUNK, or less where that would leave workers without one): the first as large as one
+    chunk per worker would be, the last few short, so a worker slowed by other programs leaves
+    its share of them to the others."""
     if not compiled or workers == 1:
         return [c for c in np.array_split(np.arange(n), workers) if len(c)]
+    smallest = min(MIN_CHUNK, math.ceil(n / workers))
     sizes, left = [], n
     while left:
-        sizes.append(min(left, max(MIN_CHUNK, math.ceil(left / (CHUNK_SHARE * workers)))))
+        sizes.append(min(left, max(smallest, math.ceil(left / workers))))
         left -= sizes[-1]
     return np.split(np.arange(n), np.cumsum(sizes)[:-1])
 
 
-CHUNK_SHARE = 2
-MIN_CHUNK = 2
-"""Individuals: a rollout call costs about a millisecond besides its individuals (its plan, its
-terrains' tables, a message each way), as much as a short trial."""
+MIN_CHUNK = 4
+"""Individuals: a rollout call costs about 1.2 ms besides its individuals (its plan, its
+terrains' tables, a message each way), about a walking biped's 30 s trial, and idle workers
+wait little for a chunk this short. (Modelled on the per-individual times of the paper-scale
+run, smaller or more chunks cost more than they balance: docs/benchmarks.md.)"""
 
 
 class Evaluator:

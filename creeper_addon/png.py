@@ -32,6 +32,9 @@ _GLYPHS = {
     "o": "000111101101111", "r": "000111100100100", "s": "000011110001110",
     "t": "010111010010011",
 }
+PNG_COMPRESSION = 3
+"""zlib's level: a fitness graph of 150 generations compresses in 3.6 ms to 39 kB at 3, in 13 ms
+to 27 kB at 6 (zlib's default), and a run rewrites it a hundred times."""
 _SCALE = 2
 _CHAR_W = 4 * _SCALE
 
@@ -50,7 +53,7 @@ def encode_png(rgba: np.ndarray) -> bytes:
 
     return (b"\x89PNG\r\n\x1a\n"
             + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6))
+            + chunk(b"IDAT", zlib.compress(raw.tobytes(), PNG_COMPRESSION))
             + chunk(b"IEND", b""))
 
 

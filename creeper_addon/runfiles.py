@@ -34,8 +34,9 @@ OUTPUTS = (HISTORY_LINES, HISTORY_SUMMARY, BEST_FILE, BEST_EVER_FILE, GRAPH, CHE
 """The files RunFiles writes into a run folder, in that order."""
 LINES_FORMAT = "creeper-history-lines"
 LINES_VERSION = 1
-SUMMARY_EVERY_GENERATION = 64
-"""The first generations after each of which the summaries are rewritten (a power of two)."""
+SUMMARY_EVERY_GENERATION = 16
+"""The first generations after each of which the summaries are rewritten (a power of two). A
+rewrite costs some 30 ms of CPU at 150 generations, which workers on the same cores lose."""
 
 
 class HistoryError(ValueError):
@@ -44,8 +45,8 @@ class HistoryError(ValueError):
 
 def summary_due(generations: int) -> bool:
     """Whether history.json and fitness.png are rewritten after `generations` generations: after
-    each of the first 64, then after every 2nd up to 128, every 4th up to 256, and so on, so
-    they are never more than 1/32 of the run behind and cost a bounded share per generation."""
+    each of the first 16, then after every 2nd up to 32, every 4th up to 64, and so on, so
+    they are never more than 1/8 of the run behind and cost a bounded share per generation."""
     step = 1 << max(generations.bit_length() - SUMMARY_EVERY_GENERATION.bit_length() + 1, 0)
     return generations % step == 0
 

@@ -30,6 +30,7 @@ def test_chunks_cover_the_population_in_order(n, workers):
         parts = evaluation.chunks(n, workers, compiled)
         assert np.array_equal(np.concatenate(parts), np.arange(n))
         assert all(len(p) for p in parts)
+        assert len(parts) >= min(n, workers)      # none left idle
         if not compiled or workers == 1:
             assert len(parts) == min(n, workers)
 
@@ -37,8 +38,8 @@ def test_chunks_cover_the_population_in_order(n, workers):
 def test_compiled_chunks_shrink_so_the_last_ones_are_short():
     sizes = [len(c) for c in evaluation.chunks(100, 2, compiled=True)]
     assert sizes == sorted(sizes, reverse=True)
-    assert sizes[0] == 25 and max(sizes[-3:]) == evaluation.MIN_CHUNK
-    assert len(sizes) <= 16       # each chunk's rollout call costs about a millisecond
+    assert sizes[0] == 50 and sizes[-1] <= evaluation.MIN_CHUNK
+    assert len(sizes) <= 8       # each chunk's rollout call costs about a millisecond
 
 
 def genes(s, seed=1):
@@ -53,7 +54,7 @@ def test_a_slow_chunk_does_not_reorder_the_population(name, monkeypatch):
     after it: the fitness still comes back in population order, as one process computes it."""
     if name == "numba" and not backend.numba_available():
         pytest.skip("numba is not installed")
-    s = settings(backend=name)
+    s = settings(backend=name, population=20)
     population = genes(s)
     alone = evaluation.Evaluator(WORM, s, workers=1).evaluate_trials(population, 3)
     evaluate = evaluation._Task.evaluate

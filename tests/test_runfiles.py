@@ -83,14 +83,14 @@ def test_a_checkpoint_of_the_old_contact_physics_is_refused_in_one_line_and_left
     assert files(out) == before
 
 
-def test_the_summaries_fall_behind_by_at_most_a_32nd_of_the_run():
+def test_the_summaries_fall_behind_by_at_most_an_8th_of_the_run():
     done = [g for g in range(1, 5000) if runfiles.summary_due(g)]
-    assert done[:64] == list(range(1, 65))
-    behind = max(later - earlier for earlier, later in zip(done, done[1:]) if earlier >= 64)
-    assert all(later - earlier <= max(earlier // 32, 1) for earlier, later in zip(done, done[1:]))
-    assert behind == 128
-    # A bounded share: over any doubling of the run, 32 rewrites.
-    assert sum(1 for g in done if 1024 <= g < 2048) == 32
+    assert done[:16] == list(range(1, 17))
+    behind = max(later - earlier for earlier, later in zip(done, done[1:]) if earlier >= 16)
+    assert all(later - earlier <= max(earlier // 8, 1) for earlier, later in zip(done, done[1:]))
+    assert behind == 512
+    # A bounded share: over any doubling of the run, 8 rewrites.
+    assert sum(1 for g in done if 1024 <= g < 2048) == 8
 
 
 def test_the_summaries_are_complete_when_a_run_ends_between_their_rewrites(worm_file, tmp_path):
