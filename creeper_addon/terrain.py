@@ -239,22 +239,6 @@ def terrain_from_spec(spec: str, seed: int, params: TerrainParams = TerrainParam
     return load_terrain(spec)
 
 
-_BLOCK = 8
-"""Terrains whose tables TerrainBatch makes at once: few enough that their temporary arrays stay
-small (allocating large ones anew costs more than looping)."""
-
-
-def _heights_at(at, x, y) -> np.ndarray:
-    """np.interp(at, x, row) for each row of y (R, K), as (R, len(at)): one gather where every
-    `at` lies on a point of x or beyond its ends (a random terrain's cell edges), as np.interp
-    takes the point's own height there."""
-    j = np.searchsorted(x, at, side="right") - 1
-    on_point = (j < 0) | (j >= len(x) - 1) | (x[np.clip(j, 0, len(x) - 1)] == at)
-    if not on_point.all():
-        return np.stack([np.interp(at, x, row) for row in y])
-    return y.take(np.clip(j, 0, len(x) - 1), axis=1)
-
-
 class TerrainBatch:
     """One terrain per individual, packed for constant-time lookups inside a batched step.
 
@@ -268,16 +252,12 @@ class TerrainBatch:
         n_pts = max(len(t.points) for t in terrains)
         self.x0 = min(float(t.x[0]) for t in terrains)
         x1 = max(float(t.x[-1]) for t in terrains)
-        # Random terrains share one x grid, so what depends on x alone is found once per grid,
-        # and what depends on the heights too for a block of its terrains at once.
-        grids, blocks = [], []
-        for n, t in enumerate(terrains):
+        # Random terrains share one x grid, so what depends on x alone is found once per grid.
+        grids, grid_of = [], []
+        for t in terrains:
             if not grids or not np.array_equal(t.x, grids[-1]):
                 grids.append(t.x)
-                blocks.append([])
-            if not blocks[-1] or len(blocks[-1][-1]) == _BLOCK:
-                blocks[-1].append([])
-            blocks[-1][-1].append(n)
+            grid_of.append(len(grids) - 1)
         min_dx = min(float(np.min(np.diff(x))) for x in grids)
         self.cell = max(min(TERRAIN_SPACING, min_dx), (x1 - self.x0) / 2_000_000)
         self.n_cells = int(math.ceil((x1 - self.x0) / self.cell)) + 1
@@ -288,9 +268,9 @@ class TerrainBatch:
             seg = np.searchsorted(x, cell_edges, side="right") - 1
             inside = np.searchsorted(cell_edges, x, side="right") - 1
             ok = (inside >= 0) & (inside < self.n_cells)
-            grid_lookups.append((np.clip(seg[:-1], 0, len(x) - 2), np.flatnonzero(ok),
-                                 inside[ok]))
+            grid_lookups.append((np.clip(seg[:-1], 0, len(x) - 2), ok, inside[ok]))
             per_cell = max(per_cell, int(np.max(np.diff(np.maximum(seg, 0)))) + 1)
+        lookups = [grid_lookups[g] for g in grid_of]
         # Pad every polyline with level points far beyond its end, enough that the segments a
         # step scans from a cell (scan) never leave their own row.
         stride = n_pts + per_cell + 1
@@ -298,26 +278,18 @@ class TerrainBatch:
         ys = np.empty((self.n, stride))
         first = np.empty((self.n, self.n_cells), dtype=np.intp)
         top = np.empty((self.n, self.n_cells))
-        for x, (first_in_row, ok, inside), grid_blocks in zip(grids, grid_lookups, blocks):
-            k = len(x)
-            for block in grid_blocks:
-                rows = slice(block[0], block[-1] + 1)
-                for n in block:
-                    ys[n, :k] = terrains[n].y
-                y = ys[rows, :k]
-                xs[rows, :k] = x
-                xs[rows, k:] = x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
-                ys[rows, k:] = y[:, -1:]
-                np.add(first_in_row, stride * np.arange(block[0], block[-1] + 1)[:, None],
-                       out=first[rows])
-                # Highest ground over each cell: the segment ends inside it and its two edges.
-                edge_h = _heights_at(cell_edges, x, y)
-                top_cell = top[rows]
-                np.maximum(edge_h[:, :-1], edge_h[:, 1:], out=top_cell)
-                # One flat call (numpy's fast one) in the order a loop over rows would take.
-                in_row = self.n_cells * np.arange(len(block))[:, None]
-                np.maximum.at(top_cell.reshape(-1), (in_row + inside).reshape(-1),
-                              y.take(ok, axis=1).reshape(-1))
+        for n, (t, (first_in_row, ok, inside)) in enumerate(zip(terrains, lookups)):
+            k = len(t.points)
+            xs[n, :k] = t.x
+            ys[n, :k] = t.y
+            xs[n, k:] = t.x[-1] + (x1 - self.x0 + 1.0) * np.arange(1, stride - k + 1)
+            ys[n, k:] = t.y[-1]
+            first[n] = first_in_row + n * stride
+            # Highest ground over each cell: the segment ends inside it and its two edges.
+            edge_h = np.interp(cell_edges, t.x, t.y)
+            top_cell = np.maximum(edge_h[:-1], edge_h[1:])
+            np.maximum.at(top_cell, inside, t.y[ok])
+            top[n] = top_cell
         self.xs = xs.ravel()
         self.ys = ys.ravel()
         self.first_segment = first.ravel()
