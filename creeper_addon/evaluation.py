@@ -267,9 +267,10 @@ def chunks(n: int, workers: int, compiled: bool) -> list[np.ndarray]:
 
 MIN_CHUNK = 4
 """Individuals: a rollout call costs about 1.2 ms besides its individuals (its plan, its
-terrains' tables, a message each way), about a walking biped's 30 s trial, and idle workers
-wait little for a chunk this short. (Modelled on the per-individual times of the paper-scale
-run, smaller or more chunks cost more than they balance: docs/benchmarks.md.)"""
+terrains' tables, a message each way), a third of a walking biped's 30 s trial, and a worker
+waits little for another's chunk this short. Replayed on the measured per-individual times of
+the paper-scale run, smaller or more chunks cost more than they balance (docs/benchmarks.md,
+Paper scale)."""
 
 
 class Evaluator:
