@@ -163,7 +163,9 @@ class _Workers:
             "fork" if sys.platform.startswith("linux") else "spawn")
         self.processes, self.pipes = [], []
         self._jobs = None
-        """The jobs submitted and not yet collected."""
+        """The jobs submitted and not yet collected; of them, the next to hand out, the answers
+        so far, which job each busy worker has, a lost worker and whether one failed."""
+        self._next, self._answers, self._busy, self._lost, self._failed = 0, [], {}, None, False
         try:
             with _stops_held():
                 for _ in range(count):
