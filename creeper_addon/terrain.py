@@ -7,6 +7,7 @@ shape of the terrain is parameterized and is randomly generated for each individ
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -93,6 +94,14 @@ class Terrain:
         self.points = pts
         self.source = source
 
+    @classmethod
+    def generated(cls, points: np.ndarray, source: str) -> "Terrain":
+        """A terrain of (K, 2) points valid by construction (random_terrain's), taken as they
+        are: checking them would cost as much as making them."""
+        terrain = cls.__new__(cls)
+        terrain.points, terrain.source = points, source
+        return terrain
+
     @property
     def x(self) -> np.ndarray:
         return self.points[:, 0]
@@ -147,27 +156,49 @@ def random_terrain(params: TerrainParams, seed: int) -> Terrain:
     """Terrain drawn from `params`; the same seed always gives the same ground."""
     params.check()
     rng = np.random.default_rng(np.random.SeedSequence([0x7e4a, int(seed) & 0xFFFFFFFFFFFFFFFF]))
-    x = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
-    big = _value_noise(x, params.bump_length, rng)
-    small = _value_noise(x, params.bump_length / 4, rng)
+    big = _value_noise(params.bump_length, rng)
+    small = _value_noise(params.bump_length / 4, rng)
     r = params.roughness
     height = params.bump_height * (math.sqrt(1 - r * r) * big + r * small)
-    ramp = np.clip((x - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
-    height *= ramp * ramp * (3 - 2 * ramp)
-    height += math.tan(math.radians(params.slope)) * np.maximum(x - LEVEL_UNTIL, 0.0)
-    return Terrain(np.column_stack([x, height]), source=f"random terrain (seed {seed})")
+    height *= _LEVEL_BLEND
+    height += math.tan(math.radians(params.slope)) * _PAST_LEVEL
+    return Terrain.generated(np.column_stack([_GRID, height]),
+                             source=f"random terrain (seed {seed})")
 
 
-def _value_noise(x, knot_spacing, rng):
-    """Unit-variance random heights at knots `knot_spacing` apart, joined by cosine easing."""
-    start = x[0]
-    n_knots = int(math.ceil((x[-1] - start) / knot_spacing)) + 2
+_GRID = np.arange(TERRAIN_START, TERRAIN_END + TERRAIN_SPACING / 2, TERRAIN_SPACING)
+"""The x of every random terrain's points."""
+_ramp = np.clip((_GRID - LEVEL_UNTIL) / BLEND, 0.0, 1.0)
+_LEVEL_BLEND = _ramp * _ramp * (3 - 2 * _ramp)
+"""The share of the noise at each x of _GRID: none before LEVEL_UNTIL, all after the BLEND."""
+_PAST_LEVEL = np.maximum(_GRID - LEVEL_UNTIL, 0.0)
+"""metres past LEVEL_UNTIL, the run of the slope, at each x of _GRID."""
+del _ramp
+for _fixed in (_GRID, _LEVEL_BLEND, _PAST_LEVEL):
+    _fixed.flags.writeable = False
+
+
+def _value_noise(knot_spacing: float, rng) -> np.ndarray:
+    """Unit-variance random heights at knots `knot_spacing` apart, joined by cosine easing,
+    at each x of _GRID."""
+    n_knots, k, next_k, w, keep = _easing(knot_spacing)
     knots = rng.standard_normal(n_knots)
-    s = (x - start) / knot_spacing
+    return knots[k] * keep + knots[next_k] * w
+
+
+@functools.lru_cache(maxsize=16)
+def _easing(knot_spacing: float) -> tuple:
+    """(knots, k, k + 1, w, 1 - w) of _value_noise: at each x of _GRID, the knot k before it
+    and the cosine easing weight w of the one after. They depend on x alone, so every terrain
+    of a run shares them."""
+    s = (_GRID - _GRID[0]) / knot_spacing
     k = np.floor(s).astype(np.int64)
     f = s - k
     w = 0.5 - 0.5 * np.cos(np.pi * f)
-    return knots[k] * (1 - w) + knots[k + 1] * w
+    parts = (k, k + 1, w, 1 - w)
+    for part in parts:
+        part.flags.writeable = False
+    return (int(math.ceil((_GRID[-1] - _GRID[0]) / knot_spacing)) + 2, *parts)
 
 
 def load_terrain(path) -> Terrain:
