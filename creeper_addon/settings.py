@@ -39,10 +39,12 @@ generations (4 body lengths); at 10% it walks 7-16 m after 40 generations."""
 DEFAULT_GENERATIONS = 300
 """With the compiled kernel 300 generations of 50 take less time than the paper-scale 100 did on
 numpy (issue 17's budget); the biped gains little past 100, the quadruped does (docs/benchmarks.md)."""
-DEFAULT_MUTATION = 0.2
-"""mu_mut by default: twice the paper's (ga.MU_MUT, the Paper preset). Over 100-200 generations
-the quadruped's champions walked 11-20 body lengths with it against 6-13 with the paper's, and
-the biped's about as far (7.1 and 7.2 against 7.0 at 200); 0.05 and 0.02 did worse."""
+DEFAULT_MUTATION = 0.35
+"""mu_mut by default: 3.5 times the paper's (ga.MU_MUT, the Paper preset). 0.2 already walked
+the quadruped farther than 0.1 (11-20 body lengths against 6-13 over 100-200 generations); at
+300 generations 0.35 left fewer runs stuck on a poor gait than 0.2 (seeds 4-6: the quadruped's
+worst 18.0 against 7.0, the crawler's 6.0 against 1.6, the strider's 4.8 against 2.1), the biped
+as far, at no more CPU (docs/benchmarks.md); 0.05 and 0.02 did worse."""
 FINAL_TRIALS = 8
 """Fresh terrains on which each of the last generation's FINAL_CANDIDATES fittest walks again
 before the run hands over its champion (0: the fittest, as the paper). A generation's fittest is

@@ -71,8 +71,8 @@ def test_settings_round_trip_through_json():
     back = EvolveSettings.from_dict(json.loads(json.dumps(s.to_dict())))
     assert back == s
     assert EvolveSettings().population == 50 and EvolveSettings().mu_cross == 0.001
-    # The paper's rate is the Paper preset's; the default mutates twice as often (settings.py).
-    assert EvolveSettings().mu_mut == DEFAULT_MUTATION == 2 * ga.MU_MUT == 0.2
+    # The paper's rate is the Paper preset's; the default mutates 3.5 times as often (settings.py).
+    assert EvolveSettings().mu_mut == DEFAULT_MUTATION == 0.35 and ga.MU_MUT == 0.1
     assert EvolveSettings().elites == 3
     assert EvolveSettings().control.max_delta == MUSCLE_MAX_DELTA == 0.1
 

@@ -13,7 +13,7 @@ def test_defaults_are_the_engines_and_the_paper_preset_the_papers(walker, ext):
     s = walker().creeper
     engine = ext("creeper_addon.evolve").EvolveSettings()
     assert (s.population, s.seconds, s.elites) == (50, 30.0, 3)
-    assert s.mutation == pytest.approx(0.2) and s.crossover == pytest.approx(0.001)
+    assert s.mutation == pytest.approx(0.35) and s.crossover == pytest.approx(0.001)
     assert (s.generations, s.final_trials) == (300, 8)
     for name, field in (("population", "population"), ("generations", "generations"),
                         ("seconds", "seconds"), ("hidden", "hidden"), ("seed", "seed"),
@@ -38,7 +38,7 @@ def test_presets_set_the_settings_and_keep_seed_and_workers(walker):
     s.seed, s.workers, s.mutation = 7, 2, 0.5
     bpy.ops.creeper.settings_preset(preset='QUICK')
     assert (s.population, s.generations, s.seconds) == (20, 20, 10.0)
-    assert s.mutation == pytest.approx(0.2)
+    assert s.mutation == pytest.approx(0.35)
     assert (s.seed, s.workers) == (7, 2)
     bpy.ops.creeper.settings_preset(preset='PAPER')
     assert (s.population, s.generations, s.seconds) == (50, 100, 30.0)
@@ -71,7 +71,7 @@ def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
     flags = ext("properties.presets").settings_flags(walker().creeper)
     engine = ext("creeper_addon.evolve").EvolveSettings()
     given = {flag: flags[k + 1] for k, flag in enumerate(flags) if flag.startswith("--")}
-    assert given["--mutation"] == "0.2" and float(given["--mutation"]) == engine.mu_mut
+    assert given["--mutation"] == "0.35" and float(given["--mutation"]) == engine.mu_mut
     assert int(given["--final-trials"]) == engine.final_trials
     assert float(given["--crossover"]) == engine.mu_cross
     assert float(given["--energy-weight"]) == engine.energy_weight
