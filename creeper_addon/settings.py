@@ -42,10 +42,10 @@ numpy (issue 17's budget); the biped gains little past 100, the quadruped does (
 DEFAULT_MUTATION = 0.35
 """mu_mut by default: 3.5 times the paper's (ga.MU_MUT, the Paper preset). 0.2 already walked
 the quadruped farther than 0.1 (11-20 body lengths against 6-13 over 100-200 generations); at
-300 generations 0.35 left fewer runs stuck on a poor gait than 0.2 (seeds 4-6, 4-8 for the
-crawler and the strider: the quadruped's worst 18.0 against 7.0, the strider's 4.8 against 1.8,
-the crawler reaching 5 body lengths in 4 runs of 5 against 3, though its best runs walked less
-far), the others as far, at no more CPU (docs/benchmarks.md); 0.05 and 0.02 did worse."""
+300 generations 0.35 left fewer runs stuck on a poor gait than 0.2 (seeds 4-6, 4-10 for the
+crawler and the strider: the quadruped's worst 18.0 against 7.0, the strider reaching 5 body
+lengths in 5 runs of 7 against 3, the crawler in 6 of 7 against 4, though its best runs walked
+less far), the others as far, at no more CPU (docs/benchmarks.md); 0.05 and 0.02 did worse."""
 FINAL_TRIALS = 8
 """Fresh terrains on which each of the last generation's FINAL_CANDIDATES fittest walks again
 before the run hands over its champion (0: the fittest, as the paper). A generation's fittest is
