@@ -99,8 +99,11 @@ def test_a_centipede_that_scores_nothing_shows_why_in_the_panel(tmp_path, ext):
     tiny(obj, generations=1, seconds=3.0, population=8)
     assert bpy.ops.creeper.evolve() == {'FINISHED'}
     s = obj.creeper
-    shares = {"unphysical": s.unphysical_share, "fell": s.fell_share}
-    assert s.best <= 0 and sum(shares.values()) >= 0.75
+    # Drawn long and low (12 cm high, 2.37 m long), it falls only by turning; most of its random
+    # networks stretch its lines past the limits.
+    shares = {"unphysical": s.unphysical_share, "fell": s.fell_share,
+              "backwards": s.backwards_share}
+    assert s.best <= 0 and s.unphysical_share >= 0.5
     # The commonest cause, and what helps with it.
     what, helps = ext("creeper_addon.style").HINTS[max(shares, key=shares.get)]
     assert what in s.diagnosis and helps in s.diagnosis
