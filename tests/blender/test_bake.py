@@ -781,8 +781,9 @@ def test_two_rendered_frames_show_the_creature_where_it_walked(best_json, tmp_pa
         assert len(xs) > 20, f"frame {frame}: no creature in the render"
         u, v, _ = world_to_camera_view(scene, camera, Vector(centres[frame]))
         seen[frame] = xs.mean()
-        # Where the render shows it is where the animation puts it.
-        assert abs(xs.mean() - u * width) < 0.08 * width
+        # Where the render shows it is where the animation puts it (the median: a few stray
+        # pixels of the creature's colours elsewhere in the frame must not move it).
+        assert abs(np.median(xs) - u * width) < 0.08 * width
     expected_shift = (world_to_camera_view(scene, camera, Vector(centres[last]))[0]
                       - world_to_camera_view(scene, camera, Vector(centres[first]))[0]) * width
     assert abs(expected_shift) > 4, "the evolved creature should walk far enough to see"
