@@ -59,6 +59,7 @@ def run(args) -> int:
         except OSError as e:
             raise BadInput(f"{args.out}: cannot write cycle: {e.strerror or e}") from None
     print(cycle.summary() + (f"; wrote {args.out}" if args.out else ""))
-    if cycle.warning():
-        print(cycle.warning(), file=sys.stderr)
+    warning = cycle.warning()
+    if warning:
+        print(warning, file=sys.stderr)
     return EXIT_OK

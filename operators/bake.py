@@ -323,8 +323,9 @@ class CREEPER_OT_bake(bpy.types.Operator):
                 f", period {cycle.period_s:.3f} s, stride {cycle.stride_m:.3f} m, speed "
                 f"{cycle.speed_m_s:.3f} m/s, closure error {cycle.closure_error_pct:.2f}% of body "
                 f"length (simulated in {baked['seconds']['simulate']:.1f} s)"))
-            if cycle.warning():
-                self.report({'WARNING'}, cycle.warning())
+            warning = cycle.warning()
+            if warning:
+                self.report({'WARNING'}, warning)
             return {'FINISHED'}
         self.report({'INFO'}, (
             f"Baked {creature.name}: frames {baked['start']}-{baked['start'] + count - 1}, "
