@@ -24,12 +24,15 @@ _NAN, _INF = np.array(np.nan), np.array(np.inf)
 ON_SURFACE = 1e-9
 """metres: a point this close below a ground segment's line starts its step on it."""
 _BELOW_SURFACE = np.array(-ON_SURFACE)
+_TINY_SPEED = np.array(1e-300)
+"""m/s: floors a speed divided by."""
 
 
 def collide_terrain(old, new, free, plan, ground: TerrainBatch):
     """Continuous point-vs-terrain test (eq. 4 with the line at rest) of the flat (4, N·P) motions
     from `old` to `new`: the flat indices of the points that hit, their new motion (4, H): where
-    they hit, at rest, and the ground's unit normals there (2, H); None if none did. `plan` is
+    they hit, at rest, the ground's unit normals there (2, H) and the share of the step at which
+    each hit (H,); None if none did. `plan` is
     the step's physics.StepPlan (its population size `n` and `individual_of_point`)."""
     lo = np.minimum(old[:2], new[:2])
     lo_x, lo_y = lo[0], lo[1]
@@ -78,6 +81,7 @@ def collide_terrain(old, new, free, plan, ground: TerrainBatch):
     u_hit = np.minimum(np.maximum(u.take(pick), _ZERO), _ONE)
     # Positions A + E u and velocities 0 (4, H).
     idx, at, normal = cand.take(rows), ground_at[:4] + ground_at[4:8] * u_hit, ground_at[8:]
+    hit_t = t.take(pick)
     if fast:
         # A point that moved past the scanned segments and ends below the ground is put back on
         # it, straight up: rare (faster than 45 m/s sideways), but the ground must hold at any
@@ -98,6 +102,36 @@ def collide_terrain(old, new, free, plan, ground: TerrainBatch):
             at = np.concatenate([at, np.stack([q[0, far[below]], ground_y[below], zero, zero])],
                                 axis=1)
             normal = np.concatenate([normal, ground.segments[8:, end]], axis=1)
+            hit_t = np.concatenate([hit_t, np.ones(len(end))])     # put back at the step's end
     if idx.size == 0:
         return None
-    return idx, at, normal
+    return idx, at, normal, hit_t
+
+
+def slide(velocity, at, normal, hit_t, friction, dt, ground: TerrainBatch, individual):
+    """Coulomb's kinetic friction at the hits of collide_terrain (the paper's hits stop dead):
+    a hit's velocity `velocity` (2, H) m/s keeps its part along the ground less `friction` (μ)
+    times the part into the ground it loses; a hit that keeps some slides on from where it hit
+    (`at`, (4, H)) for the rest of the step `dt`, and one that keeps none stops there, to be held.
+    `normal` (2, H) and `hit_t` (H,) are the ground's normals and the share of the step at the
+    hits, `individual` (H,) whose ground each is on. Returns the hits' new motion (4, H) and
+    which of them stopped (H,) bool. A slide goes along the segment it hit; past that segment's
+    end, over a hollow, it would end below the next one, and is put on the ground straight up."""
+    vx, vy = velocity[0], velocity[1]
+    nx, ny = normal[0], normal[1]
+    into = vx * nx + vy * ny
+    side_x, side_y = vx - into * nx, vy - into * ny
+    speed = np.sqrt(side_x * side_x + side_y * side_y)
+    lost = friction * np.maximum(-into, _ZERO)
+    slides = speed > lost
+    kept = _ONE - lost / np.maximum(speed, _TINY_SPEED)
+    new = at.copy()
+    new[2], new[3] = np.where(slides, side_x * kept, _ZERO), np.where(slides, side_y * kept, _ZERO)
+    rest = dt * (_ONE - np.minimum(np.maximum(hit_t, _ZERO), _ONE))
+    on = slides.nonzero()[0]
+    if on.size:
+        x = at[0, on] + new[2, on] * rest[on]
+        y = at[1, on] + new[3, on] * rest[on]
+        under = ground.segment_of(x, ground.cell_of(x) + individual[on] * ground.n_cells)
+        new[0, on], new[1, on] = x, np.maximum(y, ground.height_on(under, x))
+    return new, ~slides

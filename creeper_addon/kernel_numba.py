@@ -109,7 +109,7 @@ def _physics(body: Body, plan: StepPlan, params: PhysicsParams) -> tuple:
             plan.gain.copy(),
             plan.error_high.copy(), plan.brake_gain.astype(np.float64),
             float(plan.velocity_kept), float(plan.dt), float(plan.half_dt),
-            float(plan.turn_limit2), bool(params.self_collision))
+            float(plan.turn_limit2), bool(params.self_collision), float(params.friction))
 
 
 def _ground(g: TerrainBatch) -> tuple:

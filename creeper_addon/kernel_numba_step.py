@@ -35,11 +35,18 @@ def line_share(share_all, both_free, w_free):
 
 
 @inline
-def still_held(held, impulse_x, impulse_y, normal_x, normal_y):
+def still_held(held, impulse_x, impulse_y, normal_x, normal_y, friction):
     """§3.3 contact release (physics.ground_contacts_kept): a held point stays held while the
     net impulse on it (gravity, every line, held ones too, and body contacts) does not pull it
-    off the ground, along the ground's normal."""
-    return held and impulse_x * normal_x + impulse_y * normal_y <= 0.0
+    off the ground, along the ground's normal; with a finite friction μ, also while its part
+    along the ground is within μ times its press."""
+    press = impulse_x * normal_x + impulse_y * normal_y
+    kept = held and press <= 0.0
+    if friction == _INF or not kept:
+        return kept
+    side_x, side_y = impulse_x - press * normal_x, impulse_y - press * normal_y
+    bound = friction * press
+    return side_x * side_x + side_y * side_y <= bound * bound
 
 
 @uncounted_inline
@@ -47,7 +54,7 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
          scratch):
     """Advance individual n by one time step in place: eqs. 1-3, then collisions and contacts."""
     (line_i, line_j, movable, body_inv_mass, share_all, gravity_y, gain, error_high, brake_gain,
-     velocity_kept, dt, half_dt, turn_limit2, self_collision) = phys
+     velocity_kept, dt, half_dt, turn_limit2, self_collision, friction) = phys
     old, impulse, inv_mass, free, f, released_from, contact_scratch = scratch
     n_points, n_lines = movable.size, line_i.size
     for p in range(n_points):
@@ -100,7 +107,7 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
                          line_j, dt, released_from, contact_scratch)
     for p in range(n_points):
         contact[n, p] = still_held(contact[n, p], impulse[0, p], impulse[1, p],
-                                   normal[0, n, p], normal[1, n, p])
+                                   normal[0, n, p], normal[1, n, p], friction)
         # Eqs. 1-2 with drag: v' = v + a t, and x + v t + a t²/2 is x + (v + v') t/2.
         for c in range(2):
             v = old[2 + c, p] * velocity_kept + impulse[c, p] * inv_mass[p]
@@ -112,14 +119,16 @@ def step(n, motion, target, contact, normal, contact_line, contact_u, phys, grou
                                        contact_scratch)
     for p in range(n_points):
         if free[p]:
-            collide_terrain(n, p, old, motion, contact, normal, contact_line, ground)
+            collide_terrain(n, p, old, motion, contact, normal, contact_line, ground, friction,
+                            dt)
 
 
 @inline
-def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground):
+def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground, friction, dt):
     """ground_contact.collide_terrain for point p of individual n: its first hit on the scanned
     segments (eq. 4 with the line at rest) puts it there at rest; a point that moved past them
-    and ends below the ground is put back on it, straight up."""
+    and ends below the ground is put back on it, straight up. With a finite friction, then
+    ground_contact.slide."""
     (xs, ys, first_segment, cell_top_near, segments, x0, inv_cell, n_cells, reach,
      per_cell) = ground
     ox, oy = old[0, p], old[1, p]
@@ -159,24 +168,52 @@ def collide_terrain(n, p, old, motion, contact, normal, contact_line, ground):
         u = minimum(maximum(best_u, 0.0), 1.0)
         _put_on_ground(n, p, motion, contact, normal, contact_line, segments, best_seg,
                        segments[0, best_seg] + segments[4, best_seg] * u,
-                       segments[1, best_seg] + segments[5, best_seg] * u)
+                       segments[1, best_seg] + segments[5, best_seg] * u, best_t, friction, dt,
+                       ground)
     elif far:
-        c = minimum(maximum((nx - x0) * inv_cell, 0.0), float(n_cells - 1))
-        seg = first_segment[int(c) + n * n_cells]
-        for _ in range(per_cell - 1):
-            if xs[seg + 1] < nx:
-                seg += 1
-        ax, ay, bx, by = xs[seg], ys[seg], xs[seg + 1], ys[seg + 1]
-        ground_y = ay + (by - ay) * (nx - ax) / (bx - ax)
+        seg, ground_y = _ground_under(n, nx, ground)
         if ny < ground_y:
             _put_on_ground(n, p, motion, contact, normal, contact_line, segments, seg, nx,
-                           ground_y)
+                           ground_y, 1.0, friction, dt, ground)
 
 
 @inline
-def _put_on_ground(n, p, motion, contact, normal, contact_line, segments, seg, x, y):
+def _ground_under(n, x, ground):
+    """The flat segment under x on individual n's ground and its height there (TerrainBatch's
+    cell_of, segment_of and height_on)."""
+    xs, ys, first_segment, _, _, x0, inv_cell, n_cells, _, per_cell = ground
+    c = minimum(maximum((x - x0) * inv_cell, 0.0), float(n_cells - 1))
+    seg = first_segment[int(c) + n * n_cells]
+    for _ in range(per_cell - 1):
+        if xs[seg + 1] < x:
+            seg += 1
+    ax, ay, bx, by = xs[seg], ys[seg], xs[seg + 1], ys[seg + 1]
+    return seg, ay + (by - ay) * (x - ax) / (bx - ax)
+
+
+@inline
+def _put_on_ground(n, p, motion, contact, normal, contact_line, segments, seg, x, y, t,
+                   friction, dt, ground):
+    nx, ny = segments[8, seg], segments[9, seg]
+    normal[0, n, p], normal[1, n, p] = nx, ny
+    contact_line[n, p] = -1         # on the ground now, not on a line
+    if friction != _INF:
+        # ground_contact.slide: keep the speed along the ground less μ times that lost into it.
+        vx, vy = motion[2, n, p], motion[3, n, p]
+        into = vx * nx + vy * ny
+        side_x, side_y = vx - into * nx, vy - into * ny
+        speed = math.sqrt(side_x * side_x + side_y * side_y)
+        lost = friction * maximum(-into, 0.0)
+        if speed > lost:
+            kept = 1.0 - lost / maximum(speed, _NONZERO)
+            wx, wy = side_x * kept, side_y * kept
+            rest = dt * (1.0 - minimum(maximum(t, 0.0), 1.0))
+            sx, sy = x + wx * rest, y + wy * rest
+            _, ground_y = _ground_under(n, sx, ground)
+            motion[0, n, p], motion[1, n, p] = sx, maximum(sy, ground_y)
+            motion[2, n, p], motion[3, n, p] = wx, wy
+            contact[n, p] = False
+            return
     motion[0, n, p], motion[1, n, p] = x, y
     motion[2, n, p], motion[3, n, p] = 0.0, 0.0
     contact[n, p] = True
-    normal[0, n, p], normal[1, n, p] = segments[8, seg], segments[9, seg]
-    contact_line[n, p] = -1         # on the ground now, not on a line

@@ -7,14 +7,15 @@ time step. Inside a step there is no Python loop over individuals, points or lin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .params import Params
 
 from . import selfcontact
-from .ground_contact import collide_terrain
+from .ground_contact import collide_terrain, slide
 from .model import Model
 from .selfcontact import SelfContactPlan
 from .terrain import TerrainBatch
@@ -43,6 +44,12 @@ class PhysicsParams(Params):
     """also collide points with the body's own lines (the lines they don't belong to)."""
     clearance: float = 0.001
     """metres: the creature starts this far above the highest ground under its points."""
+    friction: float = math.inf
+    """Coulomb coefficient μ of the ground (>= 0). Infinite: the paper's sticky contacts (§3.3),
+    a held point never slides and a hit stops where it lands. Finite: a held point slides when
+    the ground's side of the force on it exceeds μ times its press, and a landing point keeps
+    its speed along the ground less μ times the speed it loses into it. Body contacts (self
+    collision) stay sticky."""
 
     def check(self) -> None:
         if not (1e-5 <= self.dt <= 0.05):
@@ -56,6 +63,25 @@ class PhysicsParams(Params):
             raise ValueError(f"muscle strength {self.muscle_strength} must be in (0, 1e6) m/s²")
         if not (0 <= self.clearance <= 1):
             raise ValueError(f"clearance {self.clearance} must be in [0, 1] m")
+        if not self.friction >= 0:
+            raise ValueError(f"friction {self.friction} must be a number >= 0 or infinite")
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        if math.isinf(self.friction):
+            d["friction"] = None        # JSON has no infinity: null is the paper's sticky ground
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        """As Params.from_dict; friction null or infinite is the paper's sticky ground, absent
+        (in files older than it) the default."""
+        infinite = isinstance(d, dict) and (d.get("friction", 0) is None
+                                            or d.get("friction") == math.inf)
+        if infinite:
+            d = {k: v for k, v in d.items() if k != "friction"}
+        params = super().from_dict(d)
+        return replace(params, friction=math.inf) if infinite else params
 
 
 # Scalars as 0-d arrays: a numpy call costs some 0.4 µs less with one than with a Python float
@@ -218,6 +244,8 @@ class StepPlan:
         # gains so that the brakes of all lines at a point never sum to more than the excess.
         self.brake_gain = np.broadcast_to(1.0 / body.crowd, (n, n_lines)).ravel()
         self.self_contact = SelfContactPlan(body, n) if params.self_collision else None
+        self.friction = None if math.isinf(params.friction) else np.array(params.friction)
+        """the ground's μ, None for infinite (the paper's contacts, the step's own path)."""
 
 
 def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsParams) -> State:
@@ -237,16 +265,21 @@ def step(state: State, plan: StepPlan, ground: TerrainBatch, params: PhysicsPara
         contact_line, contact_u, normal = contact_line.copy(), contact_u.copy(), normal.copy()
         released, released_from = hold_self_contacts(state, pos, vel, inv_mass, impulse,
                                                      contact_line, contact_u, plan, params.dt)
-    contact = ground_contacts_kept(held, impulse, state.contact_normal)
+    contact = ground_contacts_kept(held, impulse, state.contact_normal, plan.friction)
     new_motion = integrate(motion, impulse, inv_mass, plan)
     if plan.self_contact is not None:
         collide_self(state, pos, new_motion, inv_mass, free, released, released_from,
                      contact_line, contact_u, normal, plan)
     hits = collide_terrain(motion, new_motion, free, plan, ground)
     if hits is not None:
-        idx, at, ground_normal = hits
+        idx, at, ground_normal, hit_t = hits
+        caught = idx
+        if plan.friction is not None:
+            at, stops = slide(new_motion[2:, idx], at, ground_normal, hit_t, plan.friction,
+                              plan.dt, ground, plan.individual_of_point.take(idx))
+            caught = idx[stops]
         new_motion[:, idx] = at
-        contact[idx] = True
+        contact[caught] = True
         if normal is state.contact_normal:
             normal = normal.copy()
         normal.reshape(2, -1)[:, idx] = ground_normal
@@ -321,17 +354,25 @@ def hold_self_contacts(state: State, pos, vel, inv_mass, impulse, contact_line, 
     return released, released_from
 
 
-def ground_contacts_kept(held, impulse, contact_normal) -> np.ndarray:
+def ground_contacts_kept(held, impulse, contact_normal, friction=None) -> np.ndarray:
     """§3.3 on the ground, the release rule: a contact lasts while the force between the point
     and the ground is greater than zero. `impulse` (2, N·P) is the net force × dt on every point
     this step (gravity, every line and muscle, those whose ends are all held included (see
     line_share), and the holding forces of self-contacts), `contact_normal` (2, N, P) the
     ground's unit normal at each contact. A held point stays held (at rest, infinite friction:
     it never slides) while impulse · normal <= 0, and is let go when the net force pulls it away
-    from the ground; it moves from the next step on. A new flat (N·P,) bool array, which the
-    hits of the step may mark."""
-    pull = impulse * contact_normal.reshape(2, -1)
-    return held & (pull[0] + pull[1] <= _ZERO)
+    from the ground; it moves from the next step on. With a finite `friction` μ (Coulomb's
+    static friction) it is also let go when the force along the ground exceeds μ times the
+    force pressing it on. A new flat (N·P,) bool array, which the hits of the step may mark."""
+    normal = contact_normal.reshape(2, -1)
+    pull = impulse * normal
+    press = pull[0] + pull[1]
+    kept = held & (press <= _ZERO)
+    if friction is None:
+        return kept
+    side_x, side_y = impulse[0] - press * normal[0], impulse[1] - press * normal[1]
+    bound = friction * press
+    return kept & (side_x * side_x + side_y * side_y <= bound * bound)
 
 
 def integrate(motion, impulse, inv_mass, plan: StepPlan) -> np.ndarray:

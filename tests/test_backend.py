@@ -78,6 +78,20 @@ def test_every_untuned_creature_walks_the_same_on_rough_terrain_on_both_backends
 
 @needs_numba
 @pytest.mark.parametrize("model_file", MODELS + UNTUNED, ids=os.path.basename)
+@pytest.mark.parametrize("friction, self_collision", [(0.6, False), (0.2, True)],
+                         ids=["mu=0.6", "mu=0.2-self-collision"])
+def test_every_creature_slides_the_same_on_ground_of_finite_friction_on_both_backends(
+        model_file, friction, self_collision):
+    model, _ = read_model(model_file)
+    genes, terrains = population(model, 3, seed=13)
+    reference, compiled = both(model, genes, terrains, 5.0,
+                               PhysicsParams(friction=friction, self_collision=self_collision),
+                               record_fps=30, fall_angle=45.0)
+    assert_agree(model, reference, compiled, 5.0)
+
+
+@needs_numba
+@pytest.mark.parametrize("model_file", MODELS + UNTUNED, ids=os.path.basename)
 def test_trials_that_end_at_the_fall_end_the_same_on_both_backends(model_file):
     """As evolution runs them: the compiled rollout of the fallen stops there. (A creature drawn
     lying flat falls only by turning over, which none of its random networks does in 5 s.)"""
