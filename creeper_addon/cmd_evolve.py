@@ -72,6 +72,9 @@ _GROUP_OPTIONS = (
     ("--drag", "physics", "drag", float, f"1/s, 0 = off (default {_NEW.physics.drag:g})"),
     ("--self-collision", "physics", "self_collision", bool,
      "also collide points with the body's own lines (default off)"),
+    ("--friction", "physics", "friction", float,
+     "Coulomb coefficient μ >= 0 of the ground, or inf: the paper's sticky contacts, where a "
+     "held point never slides (default inf)"),
     # The style terms (docs/equations.md, Style terms): each weight w divides the distance term
     # by e for every 1/w units of what it penalises.
     ("--target-speed", "style", "target_speed", float,
@@ -200,8 +203,8 @@ def _resume_settings(run: Evolution, args, path) -> None:
     flags.update((dest, flag) for flag, _, dest, *_ in _GROUP_OPTIONS)
     for name, value, made, what in (
             *((n, v, current[n], n) for n, v in given.items() if n not in EvolveSettings.RESUMABLE),
-            *((n, v, current[group][n], f"{group} {n}") for group, values in groups.items()
-              for n, v in values.items())):
+            *((n, v, getattr(getattr(run.settings, group), n), f"{group} {n}")
+              for group, values in groups.items() for n, v in values.items())):
         if value != made:
             raise ResumeMismatch(f"{path} was made with {what} {made!r}; cannot resume with "
                                  f"{value!r}: resume with the run's own, or start a new run",

@@ -311,15 +311,15 @@ def test_json_lines_and_exit_code(worm_file, tmp_path):
 
 
 def test_physics_options_reach_the_evolution_and_bind_its_resume(worm_file, worm, tmp_path):
-    """--gravity, --drag and --self-collision make the run the API makes with those physics, and
-    a resume cannot change them."""
+    """--gravity, --drag, --self-collision and --friction make the run the API makes with those
+    physics, and a resume cannot change them."""
     from creeper_addon.physics import PhysicsParams
     out = tmp_path / "moon"
     p = cli(worm_file, "--out", out, "--population", 6, "--generations", 2, "--seconds", 1,
             "--seed", 5, "--hidden", 4, "--gravity", 1.62, "--drag", 0, "--self-collision",
-            "--workers", 1)
+            "--friction", 0.5, "--workers", 1)
     assert p.returncode == 0, p.stderr
-    moon = PhysicsParams(gravity=1.62, drag=0.0, self_collision=True)
+    moon = PhysicsParams(gravity=1.62, drag=0.0, self_collision=True, friction=0.5)
     expected = ev.evolve(ev.Evolution.start(worm, small(generations=2, physics=moon)), workers=1)
     history = json.loads((out / "history.json").read_text())["fitness"]
     assert history == [h.tolist() for h in expected.history]
@@ -329,11 +329,12 @@ def test_physics_options_reach_the_evolution_and_bind_its_resume(worm_file, worm
 
     for flag, message in ((["--gravity", 9.81], "physics gravity 1.62; cannot resume with 9.81"),
                           (["--no-self-collision"], "physics self_collision True; cannot resume "
-                                                    "with False")):
+                                                    "with False"),
+                          (["--friction", "inf"], "physics friction 0.5; cannot resume with inf")):
         one_line_error(cli(worm_file, "--out", out, "--generations", 3, "--resume", *flag),
                        message)
     p = cli(worm_file, "--out", out, "--generations", 3, "--resume", "--gravity", 1.62,
-            "--self-collision")
+            "--self-collision", "--friction", 0.5)
     assert p.returncode == 0, p.stderr
 
 
