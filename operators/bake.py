@@ -26,6 +26,7 @@ from ..creeper_addon.simulate import PhysicsParams, simulate_trajectory
 from ..creeper_addon.terrain import (Terrain, TerrainError, TerrainParams, check_under,
                                      flat_terrain, random_terrain)
 from ..properties.bake import LAST_FRAME
+from ..properties.presets import panel_value
 from .bake_build import bind_rig, build
 from .bake_loop import kept_tracks
 from .bake_record import bake_ids, replace_bake
@@ -123,7 +124,7 @@ def bake_terrain(settings, terrain_params, creature, model, depsgraph) -> Terrai
 def _panel_differs(panel, params) -> bool:
     """Whether `params` differ from a panel's fields of the same names, its float32 values read
     as the decimals shown, as the evolution is given them."""
-    shown = {f.name: getattr(panel, f.name) for f in dataclasses.fields(params)
+    shown = {f.name: panel_value(panel, f.name) for f in dataclasses.fields(params)
              if f.name in panel.bl_rna.properties}
     return any(getattr(params, name) != (decimal(v) if isinstance(v, float) else v)
                for name, v in shown.items())
@@ -140,9 +141,11 @@ def settings_warnings(creature, terrain: TerrainParams | None, physics: PhysicsP
                    f"roughness {terrain.roughness:g}, slope {terrain.slope:g}°), not from the "
                    "Terrain panel's")
     if _panel_differs(creature.creeper, physics):
+        friction = "" if math.isinf(physics.friction) else f", friction {physics.friction:g}"
         out.append(f"{creature.name}: warning: the physics follows {source} (gravity "
                    f"{physics.gravity:g} m/s², drag {physics.drag:g} 1/s, self-collision "
-                   f"{'on' if physics.self_collision else 'off'}), not the Physics panel's")
+                   f"{'on' if physics.self_collision else 'off'}{friction}), not the Physics "
+                   "panel's")
     return out
 
 

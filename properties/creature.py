@@ -1,6 +1,8 @@
 """Per-object Creeper data (``Object.creeper``): the evolution settings and the state of the last
 run, all saved in the .blend. Each creature keeps its own settings and its own run."""
 
+import math
+
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
@@ -96,6 +98,16 @@ class CREEPER_PG_settings(bpy.types.PropertyGroup):
         name="Self-Collision", default=_PHYSICS.self_collision,
         description="Also collide the creature's points with its own lines (slower); off, the "
                     "body's lines pass through each other as in the paper")
+    friction_infinite: BoolProperty(
+        name="Infinite Friction", default=_PHYSICS.friction == math.inf,
+        description="Infinite: the paper's sticky contacts, where a point on the ground never "
+                    "slides and a landing point stops where it lands. Off: the ground's Coulomb "
+                    "friction is Friction")
+    friction: FloatProperty(
+        name="Friction", default=1.0, min=0.0, soft_max=2.0,
+        description="Coulomb friction coefficient μ of the ground, when Infinite Friction is "
+                    "off: a point on the ground slides once the force along the ground exceeds "
+                    "μ times the force pressing it on (rubber on concrete about 1, ice 0.05)")
     backend: EnumProperty(
         name="Backend", default=_DEFAULT.backend,
         items=[('auto', "Auto", "Compiled (numba) where it runs, else numpy"),

@@ -1,6 +1,8 @@
 """The evolution settings of a creature (Object.creeper) as the engine's `evolve` flags, and the
 presets that set them."""
 
+import math
+
 import numpy as np
 
 from ..creeper_addon.cmd_evolve import settings_from_flags
@@ -14,7 +16,7 @@ SETTINGS_FLAGS = {
     "bump_height": "--bump-height",
     "bump_length": "--bump-length", "roughness": "--roughness", "slope": "--slope",
     "gravity": "--gravity", "drag": "--drag", "self_collision": "--self-collision",
-    "backend": "--backend",
+    "friction": "--friction", "backend": "--backend",
     "mutation": "--mutation", "crossover": "--crossover", "elites": "--elites",
     "final_trials": "--final-trials", "hidden": "--hidden", "pairs": "--pairs", "seed": "--seed",
     "workers": "--workers",
@@ -31,6 +33,7 @@ SETTINGS_FIELDS = {
     "bump_length": ("terrain", "bump_length"), "roughness": ("terrain", "roughness"),
     "slope": ("terrain", "slope"), "gravity": ("physics", "gravity"),
     "drag": ("physics", "drag"), "self_collision": ("physics", "self_collision"),
+    "friction": ("physics", "friction"),
     "mutation": (None, "mu_mut"), "crossover": (None, "mu_cross"), "elites": (None, "elites"),
     "final_trials": (None, "final_trials"), "hidden": (None, "hidden"), "pairs": (None, "pairs"),
     "seed": (None, "seed"),
@@ -70,12 +73,20 @@ PRESETS = {
 
 # Module functions, not methods: bpy 4.2 as a Python module crashes at interpreter exit when a
 # registered PropertyGroup class carries Python methods.
+def panel_value(settings, name: str):
+    """A property of the panel as the engine takes it: Friction is infinite while Infinite
+    Friction is on (a float property cannot be typed infinite)."""
+    if name == "friction" and settings.friction_infinite:
+        return math.inf
+    return getattr(settings, name)
+
+
 def settings_flags(settings, resume=False) -> list[str]:
     """The settings as `evolve` command-line flags. A resumed run keeps the settings it was made
     with, except those that do not change what a generation computes."""
     out = []
     for name, flag in SETTINGS_FLAGS.items():
-        value = getattr(settings, name)
+        value = panel_value(settings, name)
         if (resume and name not in EvolveSettings.RESUMABLE) or (name == "workers" and value == 0):
             continue
         if isinstance(value, bool):
@@ -99,8 +110,10 @@ def apply_settings(panel, settings: EvolveSettings) -> list[str]:
     """Set the panel (an Object.creeper) to a run's settings, its workers kept, so that Evolve
     would repeat the run. Returns the labels of the settings the panel cannot hold as the run
     had them (beyond a property's range, say), which it shows otherwise."""
+    panel.friction_infinite = math.isinf(settings.physics.friction)
     for name in SETTINGS_FIELDS:
-        setattr(panel, name, _field(settings, name))
+        if not (name == "friction" and panel.friction_infinite):
+            setattr(panel, name, _field(settings, name))
     panel.speed_unit = settings.style.speed_unit.upper()
     shown = settings_from_flags(settings_flags(panel))
     return [panel.bl_rna.properties[name].name for name in SETTINGS_FIELDS
@@ -111,7 +124,7 @@ def apply_preset(settings, key: str) -> None:
     """Set every setting from preset `key` (its values, else the defaults), but the seed, the
     workers and the backend."""
     values = PRESETS[key][2]
-    for name in SETTINGS_FLAGS:
+    for name in (*SETTINGS_FLAGS, "friction_infinite"):
         if name in ("seed", "workers", "backend"):
             continue
         default = settings.bl_rna.properties[name].default

@@ -149,8 +149,11 @@ class _SettingsPanel(_Panel):
     def draw(self, context):
         col = self.layout.column(align=True)
         col.enabled = evolve_runs.run_of(context.active_object) is None
+        creeper = context.active_object.creeper
         for name in self.settings:
-            col.prop(context.active_object.creeper, name)
+            row = col.row(align=True)
+            row.active = not (name == "friction" and creeper.friction_infinite)
+            row.prop(creeper, name)
 
 
 class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
@@ -160,7 +163,7 @@ class CREEPER_PT_evolve_terrain(_SettingsPanel, bpy.types.Panel):
 
 class CREEPER_PT_evolve_physics(_SettingsPanel, bpy.types.Panel):
     bl_label = "Physics"
-    settings = ("gravity", "drag", "self_collision", "backend")
+    settings = ("gravity", "drag", "self_collision", "friction_infinite", "friction", "backend")
 
 
 class CREEPER_PT_evolve_style(_SettingsPanel, bpy.types.Panel):

@@ -154,6 +154,25 @@ def test_the_physics_panel_reaches_the_run_and_binds_its_resume(walker, mesh_sta
     assert bpy.ops.creeper.evolve(resume=True) == {'FINISHED'}
 
 
+def test_friction_is_infinite_by_default_reaches_the_run_and_binds_its_resume(walker, mesh_state):
+    obj = tiny(walker())
+    prop = obj.creeper.bl_rna.properties["friction_infinite"]
+    assert obj.creeper.friction_infinite and prop.description.startswith(
+        "Infinite: the paper's sticky contacts")
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}
+    assert json.loads(obj.creeper.best_genome)["settings"]["physics"]["friction"] is None
+    obj.creeper.generations, obj.creeper.friction_infinite, obj.creeper.friction = 3, False, 0.6
+    before = mesh_state(obj)
+    with pytest.raises(RuntimeError, match="its run was made with Friction inf, not 0.6"):
+        bpy.ops.creeper.evolve(resume=True)
+    assert mesh_state(obj) == before
+    assert bpy.ops.creeper.evolve() == {'FINISHED'}          # a new run, on slippery ground
+    assert json.loads(obj.creeper.best_genome)["settings"]["physics"]["friction"] == 0.6
+    obj.creeper.friction = 0.8
+    with pytest.raises(RuntimeError, match="its run was made with Friction 0.6, not 0.8"):
+        bpy.ops.creeper.evolve(resume=True)
+
+
 def test_settings_the_engine_would_refuse_start_nothing(walker, mesh_state):
     """Checked before anything starts, so the creature keeps its run, results and folder."""
     obj = tiny(walker())

@@ -78,3 +78,34 @@ def test_the_panels_defaults_run_the_engines_defaults_exactly(walker, ext):
     assert float(given["--bump-height"]) == engine.terrain.bump_height
     assert float(given["--roughness"]) == engine.terrain.roughness
     assert float(given["--seconds"]) == engine.seconds
+
+
+def test_friction_reaches_the_flags_infinite_by_default_and_a_preset_makes_it_the_papers(
+        walker, ext):
+    presets = ext("properties.presets")
+    engine = ext("creeper_addon.evolve").EvolveSettings
+    s = walker().creeper
+    properties = bpy.types.Object.bl_rna.properties["creeper"].fixed_type.properties
+    assert properties["friction_infinite"].description.startswith(
+        "Infinite: the paper's sticky contacts")
+    assert len(properties["friction"].description) > 20
+    flags = presets.settings_flags(s)
+    assert s.friction_infinite and flags[flags.index("--friction") + 1] == "inf"
+    assert ext("creeper_addon.cmd_evolve").settings_from_flags(flags).physics == engine().physics
+    s.friction_infinite, s.friction = False, 0.6
+    flags = presets.settings_flags(s)
+    assert flags[flags.index("--friction") + 1] == "0.6"
+    assert ext("creeper_addon.cmd_evolve").settings_from_flags(flags).physics.friction == 0.6
+    bpy.ops.creeper.settings_preset(preset='PAPER')
+    assert s.friction_infinite
+
+
+def test_a_loaded_runs_friction_is_set_on_the_panel_finite_or_infinite(walker, ext):
+    presets = ext("properties.presets")
+    settings = ext("creeper_addon.evolve").EvolveSettings
+    physics = ext("creeper_addon.physics").PhysicsParams
+    s = walker().creeper
+    assert presets.apply_settings(s, settings(physics=physics(friction=0.3))) == []
+    assert not s.friction_infinite and s.friction == pytest.approx(0.3)
+    assert presets.apply_settings(s, settings()) == []
+    assert s.friction_infinite and s.friction == pytest.approx(0.3), "μ kept for next time"
