@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from creeper_addon.model import parse_model
+from creeper_addon.model import Model, parse_model
 from creeper_addon.physics import Body, PhysicsParams, StepPlan, initial_state, step
 from creeper_addon.cmd_evolve import settings_from_flags
 from creeper_addon.settings import EvolveSettings, SettingsError
@@ -154,3 +154,26 @@ def test_evolve_takes_friction_as_a_number_or_inf_and_refuses_a_negative_one_by_
     assert settings_from_flags([]).physics.friction == math.inf
     with pytest.raises(SettingsError, match="friction -1"):
         settings_from_flags(["--friction", "-1"])
+
+
+def test_a_point_stuck_on_the_bodys_own_line_does_not_slide_at_any_ground_friction():
+    """Friction is the ground's: on frictionless ground (μ = 0) a dumbbell thrown sideways onto
+    a bar of the body sticks where it lands (§3.3, as ever), and slides on where it lands on the
+    ground instead."""
+    bar = Model("bar", [[-1, 1], [1, 1], [-0.2, 1.6], [0.25, 1.5]], [[0, 1], [2, 3]],
+                mass=[np.inf, np.inf, 1, 1])
+    for self_collision in (True, False):
+        params = PhysicsParams(drag=0.0, friction=0.0, self_collision=self_collision)
+        body, ground = Body(bar), TerrainBatch([flat_terrain()])
+        plan, state = StepPlan(body, 1, params), initial_state(body, ground, params)
+        state.pos[:] = bar.points.T[:, None, :]
+        state.vel[0, 0, 2:] = 0.5
+        state = run(state, plan, ground, params, 1.5)
+        landed = state.x[0, 2:].copy()
+        state = run(state, plan, ground, params, 1.0)
+        moved = state.x[0, 2:] - landed
+        if self_collision:
+            assert (state.contact_line[0, 2:] == 0).all() and np.abs(moved).max() < 1e-9
+        else:
+            assert state.y[0, 2:] == pytest.approx([0, 0], abs=1e-6)
+            assert moved == pytest.approx([0.5, 0.5], rel=1e-3), "slides on at 0.5 m/s"
