@@ -11,6 +11,8 @@ import pytest
 ROOT = Path(__file__).parent.parent
 BIPED = str(ROOT / "models" / "biped.txt")
 CRAWLER = str(ROOT / "models" / "crawler.txt")
+FLATFOOT = str(ROOT / "tests" / "cycle_creatures" / "flatfoot-biped.txt")
+"""The biped on flat feet: one of them stays down while a random network kicks."""
 
 
 def run(*args, **kw):
@@ -28,7 +30,7 @@ def test_a_name_the_terminal_cannot_show_is_escaped(tmp_path):
     model = tmp_path / "bird.txt"
     model.write_text(Path(BIPED).read_text().replace("name biped", "name pájaro"))
     r = run("validate", str(model), env={**os.environ, "PYTHONIOENCODING": "ascii"})
-    assert r.returncode == 0 and r.stdout.startswith("p\\xe1jaro: 11 points"), r.stderr
+    assert r.returncode == 0 and r.stdout.startswith("p\\xe1jaro: 7 points"), r.stderr
 
 
 def test_validate_reports_file_and_line_without_traceback(tmp_path):
@@ -46,7 +48,7 @@ def test_simulate_writes_a_trajectory(tmp_path):
     assert r.returncode == 0, r.stderr
     traj = json.loads(out.read_text())
     assert traj["fps"] == 25 and len(traj["frames"]) == 51
-    assert len(traj["frames"][0]) == 2 * len(traj["names"]) == 22
+    assert len(traj["frames"][0]) == 2 * len(traj["names"]) == 14
     assert len(traj["touch"]) == 51 and set(sum(traj["touch"], [])) <= {0, 1}
     assert traj["terrain"][0][0] < 0 < traj["terrain"][-1][0]
     assert isinstance(traj["distance"], float) and isinstance(traj["fitness"], float)
@@ -398,8 +400,8 @@ def test_a_trajectory_records_the_touch_sensors_of_each_frame(tmp_path):
     from creeper_addon.terrain import flat_terrain
 
     out = tmp_path / "t.json"
-    r = run("simulate", BIPED, "--seconds", "1", "--fps", "30", "--terrain", "flat", "--seed", "3",
-            "--out", str(out))
+    r = run("simulate", FLATFOOT, "--seconds", "1", "--fps", "30", "--terrain", "flat", "--seed",
+            "3", "--out", str(out))
     assert r.returncode == 0, r.stderr
     traj = json.loads(out.read_text())
     touch, frames = np.array(traj["touch"]), np.array(traj["frames"])
@@ -407,7 +409,7 @@ def test_a_trajectory_records_the_touch_sensors_of_each_frame(tmp_path):
     feet = [4, 5, 6, 8, 9, 10]                   # ankles, heels and toes
     assert touch[1:, feet].any(axis=1).all(), "a foot is on the ground in every later frame"
     assert not touch[:, 0].any(), "the hip never is"
-    model, _ = read_model(BIPED)
+    model, _ = read_model(FLATFOOT)
     length = genome_length(n_inputs(model), DEFAULT_HIDDEN, model.n_muscles)
     for k in (3, 15, 30):
         network = network_for(model, random_genes(np.random.default_rng(3), 1, length))

@@ -338,8 +338,8 @@ def test_the_network_reads_filtered_lengths_their_change_and_the_touch_sensors()
         assert x[:m] == pytest.approx(length, abs=1e-12)
         assert x[m:2 * m] == pytest.approx(change, abs=1e-12)
         assert np.array_equal(x[2 * m:], touch.astype(np.float64))
-    # It fell the drawn millimetre and stands: heels and toes (5, 6, 9, 10) touch, the hip not;
-    # the legs flex as it settles, so lengths and their changes are not all 0.
-    assert list(np.flatnonzero(recording.inputs[1][2 * m:])) == [5, 6, 9, 10]
+    # It fell the drawn millimetre and stands: its feet (4, 6) touch, the hip not; the legs
+    # flex as it settles, so lengths and their changes are not all 0.
+    assert list(np.flatnonzero(recording.inputs[1][2 * m:])) == [4, 6]
     assert all(x[2 * m] == 0 for x in recording.inputs)
     assert np.abs(np.array(recording.inputs)[1:, m:2 * m]).max() > 0.05

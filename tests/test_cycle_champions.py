@@ -16,14 +16,16 @@ import sys
 import pytest
 
 from creeper_addon import cycle as cy
-from creeper_addon.genome import load_genome
+from creeper_addon.genome import load_genome, model_hash
 from creeper_addon.model import read_model
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CHAMPIONS = sorted(glob.glob(os.path.join(ROOT, "tests", "cycle_creatures", "champions", "*.json")))
-MODELS = {read_model(path)[0].name: path
+MODELS = {model_hash(read_model(path)[0]): path
           for folder in ("models", "tests/creatures", "tests/cycle_creatures")
           for path in glob.glob(os.path.join(ROOT, folder, "*.txt"))}
+"""Model files by the hash a genome records (two bipeds share a name: the bundled one and the
+flat-footed one the biped champions were evolved on)."""
 
 # The loop checks of test_cycle (importlib mode puts no test folder on sys.path).
 _spec = importlib.util.spec_from_file_location(
@@ -40,7 +42,7 @@ touch sensors confirm their period."""
 
 def champion_recording(path):
     """(model, genome, recording) of a champion as walk_cycle records it."""
-    model = read_model(MODELS[json.load(open(path))["model"]["name"]])[0]
+    model = read_model(MODELS[json.load(open(path))["model"]["hash"]])[0]
     genome = load_genome(path, model)
     seconds = min(cy.DEFAULT_SECONDS, genome.settings["seconds"] - cy.DEFAULT_WARMUP_S)
     return model, genome, cy.record(model, genome.controller(1), genome.physics, genome.control,
@@ -59,8 +61,8 @@ def test_the_champions_include_creatures_nobody_tuned_for():
 
 @pytest.mark.parametrize("path", CHAMPIONS, ids=lambda p: os.path.basename(p)[:-5])
 def test_an_evolved_champion_loops_seamlessly_at_a_period_an_independent_estimate_confirms(path):
-    name = json.load(open(path))["model"]["name"]
-    replay = subprocess.run([sys.executable, "-m", "creeper_addon", "simulate", MODELS[name],
+    made_for = json.load(open(path))["model"]["hash"]
+    replay = subprocess.run([sys.executable, "-m", "creeper_addon", "simulate", MODELS[made_for],
                              "--genome", path], cwd=ROOT, capture_output=True, text=True)
     assert replay.returncode == 0, replay.stderr
     scored = re.search(r"fitness (-?[\d.]+).*\(evolution scored it (-?[\d.]+)", replay.stdout)

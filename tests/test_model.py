@@ -44,7 +44,7 @@ def test_round_trip_is_exact_for_bundled_and_odd_values(path, tmp_path):
 def test_bundled_creatures_are_valid_and_sized(path):
     model, warnings = read_model(path)
     assert warnings == []
-    assert 10 <= model.n_points <= 60
+    assert 7 <= model.n_points <= 60
     assert model.n_muscles >= 2
 
 

@@ -344,7 +344,7 @@ def test_the_body_of_the_bundled_creatures_is_their_upper_half():
     from pathlib import Path
     quadruped = read_model(Path(__file__).parent.parent / "models" / "quadruped.txt")[0]
     assert list(upper_points(quadruped)) == [0, 1, 2, 3, 4]    # hips, back and head, not knees
-    assert list(upper_points(biped())) == [0, 1, 2, 3, 7]      # hip, body and knees, not feet
+    assert list(upper_points(biped())) == [0, 1, 2, 3, 5]      # hip, body and knees, not feet
 
 
 def test_a_point_thrown_at_50_to_300_m_s_along_rough_ground_never_ends_a_step_below_it():

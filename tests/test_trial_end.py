@@ -23,7 +23,7 @@ SECONDS = 4.0
 def bipeds():
     """Random networks on the biped, most of which fall at different moments, a few not."""
     model, _ = read_model(bundled_model_path("biped"))
-    network = random_network(model, seed=5, n=16)
+    network = random_network(model, seed=1, n=16)
     terrains = [random_terrain(TerrainParams(bump_height=0.05), 40 + k) for k in range(16)]
     whole = rollout(model, network, terrains, SECONDS, fall_angle=45.0)
     ended = rollout(model, network, terrains, SECONDS, fall_angle=45.0, end_at_fall=True)
@@ -79,7 +79,7 @@ def test_a_run_that_scored_trials_to_their_end_is_refused_not_resumed():
 def test_simulate_scores_a_take_as_evolution_scores_its_trial_fallen_or_not(bipeds):
     """The replay's fitness is the trial's that ends at the fall, whether the take fell or not."""
     model, _, terrains, whole, _ = bipeds
-    genes = random_genes(np.random.default_rng(5), 16, genome_length_for(model, DEFAULT_HIDDEN))
+    genes = random_genes(np.random.default_rng(1), 16, genome_length_for(model, DEFAULT_HIDDEN))
     fell = []
     for k in (int(np.flatnonzero(whole.fell)[0]), int(np.flatnonzero(~whole.fell)[0])):
         one = network_for(model, genes[k:k + 1], DEFAULT_HIDDEN)

@@ -20,7 +20,9 @@ from bpy_extras.object_utils import world_to_camera_view
 from mathutils import Matrix, Vector
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-BIPED = os.path.join(ROOT, "models", "biped.txt")
+BIPED = os.path.join(ROOT, "tests", "cycle_creatures", "flatfoot-biped.txt")
+"""The flat-footed biped (bundled until 2026-12-20): the figures and points these tests name are
+its own."""
 FPS = 24
 TOLERANCE = 1e-4
 
@@ -54,7 +56,7 @@ def engine_frames(tmp_path, genome, seconds, terrain="flat", seed=0, fps=FPS):
 
 
 def add_biped(best_json=None, name=None):
-    assert bpy.ops.creeper.add_model(model="biped") == {'FINISHED'}
+    assert bpy.ops.import_scene.creeper_model(filepath=BIPED) == {'FINISHED'}
     creature = bpy.context.active_object
     if name:
         creature.name = name

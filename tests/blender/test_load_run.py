@@ -186,7 +186,7 @@ def test_a_run_of_another_creature_is_refused_and_changes_nothing(run_dir, mesh_
     before = mesh_state(creature)
     path = run_dir if which == "folder" else os.path.join(run_dir, "best.json")
     with pytest.raises(RuntimeError, match=r"quadruped: cannot load the run: .*evolved for model "
-                                           r"'biped' \(11 vertices, 21 edges, 8 muscles\), not "
+                                           r"'biped' \(7 vertices, 13 edges, 6 muscles\), not "
                                            r"for 'quadruped'"):
         bpy.ops.creeper.load_run(filepath=path)
     assert mesh_state(creature) == before

@@ -212,7 +212,7 @@ def test_edges_and_vertices_added_to_a_creature_get_the_default_mass_and_rigidit
     p = drawn.n_points
     _join_with_edge(obj, p, 0)
     _join_with_edge(obj, p + 1, 1)
-    _join_with_edge(obj, 0, 5)
+    _join_with_edge(obj, 3, 5)
     assert bpy.ops.creeper.check_model() == {'FINISHED'}
     model, _ = mesh_model.model_from_object(obj)
     assert model.n_points == p + 2 and model.n_lines == drawn.n_lines + 4

@@ -15,14 +15,17 @@ from mathutils import Vector
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FPS = 24
 SIZE = (96, 54)
+BIPED = os.path.join(ROOT, "tests", "cycle_creatures", "flatfoot-biped.txt")
+"""The flat-footed biped, whose ground (three body lengths past its walk) spans the metres these
+tests count."""
 
 
 @pytest.fixture(scope="module")
 def genome(tmp_path_factory):
-    """A genome of the bundled biped from the engine's shortest evolution (any gait will do)."""
+    """A genome of the biped from the engine's shortest evolution (any gait will do)."""
     out = tmp_path_factory.mktemp("evolved")
     result = subprocess.run([sys.executable, "-m", "creeper_addon", "evolve",
-                             os.path.join(ROOT, "models", "biped.txt"), "--out", str(out),
+                             BIPED, "--out", str(out),
                              "--population", "4", "--generations", "1", "--seconds", "1",
                              "--workers", "1"], cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
@@ -30,8 +33,8 @@ def genome(tmp_path_factory):
 
 
 def baked_biped(genome, ground='SEED'):
-    """The bundled biped baked for 2 s with its ground, camera and sun."""
-    assert bpy.ops.creeper.add_model(model="biped") == {'FINISHED'}
+    """The biped baked for 2 s with its ground, camera and sun."""
+    assert bpy.ops.import_scene.creeper_model(filepath=BIPED) == {'FINISHED'}
     creature = bpy.context.active_object
     creature.creeper.best_genome = genome
     scene = bpy.context.scene
