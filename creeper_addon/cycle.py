@@ -10,9 +10,9 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
    between steps any lag apart; `find_period` takes the first deep return of the pose above
    MIN_PERIOD_S and refines it to sub-step by a parabola. Two independent estimates check it, the
    same choice on the heights alone and on the touch sensors alone (stride.height_period,
-   touch_period): the Cycle reports both. A gait whose pose does not come back over the whole
-   recording, or only after a lag that fits in it fewer than three times, is looped on its
-   steadiest stretch (make_cycle, STEADY_S).
+   touch_period): the Cycle reports both. The loop is cut from the stretch of the recording
+   whose pose repeats best for how far it moves (least repeat_share: make_cycle, STEADY_S), the
+   whole recording unless a stretch repeats nearly as well.
 3. `best_start` picks the start s whose window matches the window one cycle later best
    (positions and velocities of the in-place pose, touch), among loops that travel and in which
    every point moves or leaves the ground at least once.
@@ -38,8 +38,9 @@ from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
 from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps,
                      best_return, best_start, body_frame_pose, centre_of_mass, find_period,
-                     first_fall, height_period, held_steps, multiple_miss, planted_slide,
-                     pose_distance, touch_period)
+                     first_fall, height_period, held_steps, lag_distance, multiple_miss,
+                     planted_slide,
+                     pose_rows, touch_period, unrelated_distance)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -66,10 +67,10 @@ rule sees it down."""
 MIN_MOTION_SHARE = 0.002
 """body lengths (RMS) the pose must vary by over the recording: less is standing still."""
 STEADY_S = 5.0
-"""seconds: the shortest stretch of the recording a stride is sought in when it does not repeat
-over the whole. Evolved gaits change their stride as they go (a crawler's period is 2.04 s for
-seven seconds, then 1.41 s for nine, then 2.07 s), so that the mean over the whole recording
-comes back only to 79% while each stretch comes back to 55-65% and loops at 3-6%."""
+"""seconds: the shortest stretch of the recording a stride is sought in. Evolved gaits change
+their stride as they go (a crawler's period is 2.04 s for seven seconds, then 1.41 s for nine,
+then 2.07 s), so that the mean over the whole recording comes back only to 79% while each
+stretch comes back to 55-65% and loops at 3-6%."""
 STRETCH_SHRINK = 0.75
 """each shorter stretch tried is this share of the one before, down to STEADY_S."""
 STRETCH_STRIDES = 3
@@ -107,7 +108,7 @@ class Cycle:
     """largest seam jump of any point before the loop was closed, in % of the body length."""
     match_pct: float
     """mean pose distance (RMS over points, body frame) between frames one period apart over the
-    whole recording, in % of the body length: how periodic the gait is on average."""
+    stretch the stride repeats over, in % of the body length: how periodic the gait is there."""
     slide_mm: float
     """largest distance a point held on the ground moves within one contact, root motion added,
     after closing (millimetres): 0 but for rounding, unless a point never leaves the ground."""
@@ -127,6 +128,10 @@ class Cycle:
     steady_to: float = math.nan
     """simulated seconds of the stretch of the recording the stride was found to repeat over
     (the whole recording, or the steadiest stretch of at least STEADY_S: see make_cycle)."""
+    repeat_share: float = math.nan
+    """match_pct as a share of the distance between unrelated frames of that stretch
+    (stride.unrelated_distance): 0 for a pose that comes back exactly, near 1 for one that never
+    does, whatever the size of the gait's excursion."""
     heights_period_s: float | None = None
     touch_period_s: float | None = None
     """independent estimates of the period over that stretch (stride.height_period,
@@ -185,6 +190,7 @@ class Cycle:
                 "period_s": self.period_s, "period_frames": self.period_frames,
                 "stride_m": self.stride_m, "speed_m_s": self.speed_m_s,
                 "closure_error_pct": self.closure_error_pct, "match_pct": self.match_pct,
+                "repeat_share": self.repeat_share,
                 "slide_mm": self.slide_mm, "start_time": self.start_time,
                 "steady_from": self.steady_from, "steady_to": self.steady_to,
                 "heights_period_s": self.heights_period_s,
@@ -301,7 +307,8 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
 
 def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
     """make_cycle of a recording in which the creature does not fall (see _steadiest_loop), with
-    the independent estimates of its period over the stretch it repeats in."""
+    the independent estimates of its period over the stretch it repeats in (chosen without
+    them, so that they stay a check)."""
     cycle = _steadiest_loop(model, rec, strides, fps)
     first = int(round((cycle.steady_from - rec.start_time) / rec.dt))
     last = int(round((cycle.steady_to - rec.start_time) / rec.dt))
@@ -315,26 +322,28 @@ def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cy
 
 
 def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
-    """The loop of a recording in which the creature does not fall: the loop of the whole
-    recording if its stride fits STRETCH_STRIDES times in it; else the loop of its steadiest
-    stretch (least match_pct), unless the whole recording's loop repeats better than it by more
-    than DEEP_TOLERANCE (the whole recording's refusal if neither loops)."""
+    """The loop of a recording in which the creature does not fall: of the whole recording,
+    unless the stretch whose pose repeats best (least repeat_share) repeats better than it by
+    more than DEEP_TOLERANCE (the whole recording's refusal if neither loops).
+
+    repeat_share, not match_pct: a stretch in which the creature moves less has a smaller
+    match_pct whether or not it repeats. And the whole recording competes with its stretches
+    even when its stride fits in it many times: an evolved gait drifts, so that over 20 s its
+    loop is often a compromise between strides (on the 41 looping champions of
+    docs/benchmarks.md, 28 periods were within a frame of an independent estimate that way,
+    31 this way at the same 20 s)."""
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / model.body_length
     if motion < MIN_MOTION_SHARE:
         raise CycleError(f"{model.name} stands still on flat ground (its pose varies by "
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
+    rows = pose_rows(model, rec)
     try:
-        whole, refusal = _steady_cycle(model, rec, strides, fps), None
+        whole, refusal = _steady_cycle(model, rec, rows, strides, fps), None
     except CycleError as e:
         whole, refusal = None, e
     steps = len(rec.positions) - 1
     length = int(STRETCH_SHRINK * steps)
-    if length * rec.dt < STEADY_S or (
-            whole is not None and STRETCH_STRIDES * whole.period_s <= rec.seconds):
-        if whole is None:
-            raise refusal
-        return whole
     loops = []
     while length * rec.dt >= STEADY_S:
         starts = np.linspace(0, steps - length, int(math.ceil(4 * (steps - length) / length)) + 1)
@@ -343,36 +352,33 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                                    touch=rec.touch[first:first + length + 1],
                                    start_time=rec.start_time + first * rec.dt)
             try:
-                loops.append(_steady_cycle(model, stretch, strides, fps, STRETCH_STRIDES))
+                loops.append(_steady_cycle(model, stretch, rows[first:first + length + 1],
+                                           strides, fps, STRETCH_STRIDES))
             except CycleError:
                 continue
         length = int(STRETCH_SHRINK * length)
     if not loops and whole is None:
+        if steps * STRETCH_SHRINK * rec.dt < STEADY_S:
+            raise refusal
         raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
-    # The steadiest stretch: a stretch that takes in some of a gait's other strides finds a
-    # period between theirs.
-    steadiest = min(loops, key=lambda c: c.match_pct, default=whole)
-    # The whole recording's return fits in it fewer than STRETCH_STRIDES times: often a run of
-    # strides (6.5-9.8 s holding 10-25 steps) that repeats barely better than a stretch's one.
-    # As find_period prefers the first deep return, it is kept only if it repeats clearly
-    # better than the stretch's stride.
-    if whole is None or steadiest.match_pct <= (1 + DEEP_TOLERANCE) * whole.match_pct:
+    steadiest = min(loops, key=lambda c: c.repeat_share, default=whole)
+    if whole is None or (1 + DEEP_TOLERANCE) * steadiest.repeat_share < whole.repeat_share:
         return steadiest
     return whole
 
 
-def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
+def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, fps: float,
                   min_strides: int = 2) -> Cycle:
     """The loop of a steady recording in which the stride repeats, found among lags up to half
     the recording and refused unless `min_strides` periods and the loop of `strides` of them
-    fit in it."""
+    fit in it; `rows` are its stride.pose_rows."""
     name, scale, dt = model.name, model.body_length, rec.dt
     min_lag = int(math.ceil(MIN_PERIOD_S / dt))
     max_lag = (len(rec.positions) - 1) // 2
     if max_lag < min_lag + 2:
         raise CycleError(f"the recording of {rec.seconds:g} s is shorter than two strides of "
                          f"at least {MIN_PERIOD_S:g} s: record longer")
-    distance = pose_distance(model, rec, max_lag)
+    distance = lag_distance(rows, max_lag)
     period = find_period(distance, min_lag)
     if period is None:
         best, share = best_return(distance, min_lag)
@@ -408,6 +414,7 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
                          "ground through all of it, so the loop would drag it: a foot that steps "
                          "once in several strides needs as many strides per cycle")
     cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
+    cycle.repeat_share = match / unrelated_distance(rows)
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "

@@ -101,9 +101,23 @@ def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
     """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
     of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
     lengths."""
+    return lag_distance(pose_rows(model, rec), max_lag)
+
+
+def pose_rows(model: Model, rec: Recording) -> np.ndarray:
+    """(F, 3P): the rows pose_distance compares, each frame's body-frame pose in body lengths
+    and its touch sensors times TOUCH_WEIGHT, over sqrt(P) (a row's norm is an RMS over points).
+    A frame's row depends on that frame alone, so a stretch's rows are a slice of these."""
     pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
     d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
-    return lag_distance(d / math.sqrt(model.n_points), max_lag)
+    return d / math.sqrt(model.n_points)
+
+
+def unrelated_distance(rows: np.ndarray) -> float:
+    """The distance lag_distance of `rows` tends to between frames that have nothing to do with
+    each other: sqrt 2 times the RMS spread of the rows about their mean. What D(P) is measured
+    against to say how well a pose repeats, whatever the size of its excursion."""
+    return math.sqrt(2 * float(rows.var(axis=0).sum()))
 
 
 def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
@@ -112,7 +126,8 @@ def lag_distance(d: np.ndarray, max_lag: int) -> np.ndarray:
     frames = len(d)
     size = 1 << int(math.ceil(math.log2(2 * frames)))
     spectrum = np.fft.rfft(d, size, axis=0)
-    correlation = np.fft.irfft((spectrum * spectrum.conj()).real, size, axis=0).sum(axis=1)
+    # Σ over columns before the inverse transform (it is linear): one inverse, not one a column.
+    correlation = np.fft.irfft((spectrum.real ** 2 + spectrum.imag ** 2).sum(axis=1), size)
     norm = (d * d).sum(axis=1)
     head = np.concatenate([[0.0], np.cumsum(norm)])     # head[k] = Σ_{t<k} |d(t)|²
     lags = np.arange(max_lag + 1)

@@ -46,19 +46,20 @@ def _swing(u):
     return u - np.sin(2 * np.pi * u) / (2 * np.pi)
 
 
-def walker_recording(period, stride, seconds, drift=0.0, start=2.0):
+def walker_recording(period, stride, seconds, drift=0.0, start=2.0, strides_at=None):
     """The walker's gait at every physics step from `start`, with the chest rising `drift` metres
-    per period (a gait that does not quite repeat)."""
+    per period (a gait that does not quite repeat). `strides_at(t)`, if given, is how many
+    strides it has taken by time t (t / period by default): a gait whose stride changes."""
     t = start + np.arange(int(round(seconds / DT)) + 1) * DT
+    taken = t / period if strides_at is None else strides_at(t)
     positions = np.zeros((len(t), 4, 2))
     touch = np.zeros((len(t), 4), dtype=bool)
-    speed = stride / period
-    positions[:, 0, 0] = speed * t
-    positions[:, 0, 1] = 0.5 + 0.02 * np.sin(4 * np.pi * t / period)
+    positions[:, 0, 0] = stride * taken
+    positions[:, 0, 1] = 0.5 + 0.02 * np.sin(4 * np.pi * taken)
     positions[:, 1] = positions[:, 0] + [0.2, -0.05]
-    positions[:, 1, 1] += drift * t / period
+    positions[:, 1, 1] += drift * taken
     for foot, (offset, shift) in enumerate(((-0.1, 0.0), (0.1, 0.5))):
-        phase = t / period + shift
+        phase = taken + shift
         steps, within = np.floor(phase), phase % 1.0
         swinging = within >= 0.5
         u = np.where(swinging, (within - 0.5) / 0.5, 0.0)

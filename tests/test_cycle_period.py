@@ -101,3 +101,22 @@ def test_a_walk_that_repeats_only_every_ten_strides_keeps_its_loop_of_ten(walker
         assert (cycle.steady_from, cycle.steady_to) == pytest.approx((2.0, 22.0))
         assert cycle.frame_count == 270 * strides and cycle.closure_error_pct < 0.1
         assert_loop(cycle, walker)
+
+
+def test_a_walk_that_holds_its_stride_only_for_a_while_loops_that_stretch(walker):
+    """A walk of 0.9 s for its first 8 s whose stride then lengthens steadily to 1.3 s: over the
+    whole 20 s its stride fits many times, but no lag repeats the pose well; the stretch in
+    which it holds 0.9 s repeats exactly, so that stride is looped, and the heights and the
+    touch sensors over that stretch confirm it."""
+    def strides_at(t):
+        later = np.maximum(t - 10.0, 0.0)           # seconds since the stride began to change
+        # 1 / period rises from 1/0.9 to 1/1.3 per second over 12 s.
+        rate = (1 / 1.3 - 1 / 0.9) / 12.0
+        return np.minimum(t, 10.0) / 0.9 + later / 0.9 + rate * later ** 2 / 2
+    rec = walker_recording(period=0.9, stride=0.3, seconds=20.0, strides_at=strides_at)
+    cycle = cy.make_cycle(walker, rec, fps=FPS)
+    assert cycle.period_s == pytest.approx(0.9, abs=DT / 4)
+    assert cycle.steady_to <= 11.0 and cycle.closure_error_pct < 0.1
+    assert all(abs(miss) <= 0.5 for miss in cycle.period_misses())
+    assert cycle.repeat_share < 0.05 and not cycle.warning()
+    assert_loop(cycle, walker)
