@@ -31,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "%(default)g)")
     parser.add_argument("--seconds", type=finite("seconds", 0, True, MAX_SECONDS),
                         help=f"simulated seconds recorded after the warm-up, to find the best "
-                        f"stride in (default {DEFAULT_SECONDS:g}, or less if the genome was "
-                        "evolved in shorter trials)")
+                        "stride in (default: the rest of the genome's trial, "
+                        f"{DEFAULT_SECONDS:g} of the default 30 s)")
     parser.add_argument("--fps", type=finite("fps", 0, True, 1000.0), default=DEFAULT_FPS,
                         help="frames per second of the cycle (default %(default)g)")
     parser.add_argument("--out", metavar="CYCLE.json",

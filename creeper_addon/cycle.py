@@ -47,8 +47,9 @@ FORMAT = "creeper-cycle"
 VERSION = 1
 DEFAULT_WARMUP_S = 3.0
 """seconds dropped before the recording: a creature starts from its drawn pose at rest."""
-DEFAULT_SECONDS = 20.0
-"""seconds recorded after the warm-up: the longer, the more strides to pick the best from."""
+DEFAULT_SECONDS = 27.0
+"""seconds recorded after the warm-up of a genome whose trial length is unknown: the rest of a
+default 30-s trial (see recording_seconds)."""
 DEFAULT_FPS = 30.0
 WINDOW_S = 0.1
 """seconds on either side of s (and of s + cycle) that the start's match cost compares."""
@@ -322,9 +323,10 @@ def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cy
 
 
 def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
-    """The loop of a recording in which the creature does not fall: of the whole recording,
-    unless the stretch whose pose repeats best (least repeat_share) repeats better than it by
-    more than DEEP_TOLERANCE (the whole recording's refusal if neither loops).
+    """The loop of a recording in which the creature does not fall: of the whole recording or of
+    the stretch whose pose repeats best (least repeat_share), whichever repeats better by more
+    than DEEP_TOLERANCE, and on a near tie the one whose stride fits STRETCH_STRIDES times in
+    it (the whole recording's refusal if neither loops).
 
     repeat_share, not match_pct: a stretch in which the creature moves less has a smaller
     match_pct whether or not it repeats. And the whole recording competes with its stretches
@@ -362,9 +364,18 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
             raise refusal
         raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
     steadiest = min(loops, key=lambda c: c.repeat_share, default=whole)
-    if whole is None or (1 + DEEP_TOLERANCE) * steadiest.repeat_share < whole.repeat_share:
+    if whole is None:
         return steadiest
-    return whole
+    # A near tie goes to the loop whose stride its recording holds STRETCH_STRIDES times: a
+    # whole-recording return that fits fewer times is often a run of strides (6.5-13 s holding
+    # 10-25 steps) that repeats barely better than a stretch's one.
+    if STRETCH_STRIDES * whole.period_s <= rec.seconds:
+        clearly_better, other = steadiest, whole
+    else:
+        clearly_better, other = whole, steadiest
+    if (1 + DEEP_TOLERANCE) * clearly_better.repeat_share < other.repeat_share:
+        return clearly_better
+    return other
 
 
 def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, fps: float,
@@ -431,21 +442,30 @@ def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, 
     return cycle
 
 
+def recording_seconds(genome, warmup_s: float = DEFAULT_WARMUP_S) -> float:
+    """The seconds walk_cycle records after `warmup_s` by default: the rest of the genome's
+    trial (DEFAULT_SECONDS if it has none). Not beyond: evolution never saw what its gait does
+    after that (a biped evolved in 10-s trials falls at 11 s). The longer the recording, the
+    more stretches to find a steady stride in: on the 43 champions of docs/benchmarks.md, 31 of
+    41 loops from 20 s had a period within a frame of an independent estimate, 33 of 43 from
+    27 s, 35-40 of 42 from 30-35 s; a longer warm-up (6 or 10 s) changed nothing consistently:
+    the gaits do not settle."""
+    trial = genome.settings.get("seconds")
+    if not (isinstance(trial, (int, float)) and math.isfinite(trial)):
+        return DEFAULT_SECONDS
+    if trial <= warmup_s:
+        raise CycleError(f"the genome was evolved in trials of {trial:g} s, no longer than the "
+                         f"warm-up of {warmup_s:g} s: give the seconds to record")
+    return float(trial) - warmup_s
+
+
 def walk_cycle(model: Model, genome, strides: int = 1, warmup_s: float = DEFAULT_WARMUP_S,
                seconds: float | None = None, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a genome (genome.Genome) on flat ground, in its own physics and control
     settings; CycleError if its gait has none. `seconds` recorded after the warm-up default to
-    DEFAULT_SECONDS, or less if the genome was evolved in shorter trials: evolution never saw
-    what its gait does after that."""
+    recording_seconds(genome, warmup_s)."""
     if seconds is None:
-        seconds = DEFAULT_SECONDS
-        trial = genome.settings.get("seconds")
-        if isinstance(trial, (int, float)) and math.isfinite(trial):
-            if trial <= warmup_s:
-                raise CycleError(f"the genome was evolved in trials of {trial:g} s, no longer "
-                                 f"than the warm-up of {warmup_s:g} s: give the seconds to "
-                                 "record")
-            seconds = min(seconds, trial - warmup_s)
+        seconds = recording_seconds(genome, warmup_s)
     rec = record(model, genome.controller(1), genome.physics, genome.control, warmup_s, seconds,
                  genome.fall_angle)
     return make_cycle(model, rec, strides, fps)

@@ -63,8 +63,8 @@ def fresh_walk(run: Evolution, n: int = FRESH_TERRAINS,
             "fell": np.zeros(n, dtype=bool) if fell is None else fell & ~measures["unphysical"]}
 
 
-CYCLE_FIGURES = ("period_s", "stride_m", "speed_m_s", "closure_error_pct", "heights_period_s",
-                 "touch_period_s")
+CYCLE_FIGURES = ("period_s", "stride_m", "speed_m_s", "closure_error_pct", "repeat_share",
+                 "heights_period_s", "touch_period_s")
 CYCLE_MISSES = ("heights_miss_frames", "touch_miss_frames")
 """Frames between the period and the heights' and touch sensors' estimates (Cycle.period_misses)."""
 

@@ -47,9 +47,9 @@ def champion_recording(path):
     """(model, genome, recording) of a champion as walk_cycle records it."""
     model = read_model(MODELS[json.load(open(path))["model"]["name"]])[0]
     genome = load_genome(path, model)
-    seconds = min(cy.DEFAULT_SECONDS, genome.settings["seconds"] - cy.DEFAULT_WARMUP_S)
     return model, genome, cy.record(model, genome.controller(1), genome.physics, genome.control,
-                                    cy.DEFAULT_WARMUP_S, seconds, genome.fall_angle)
+                                    cy.DEFAULT_WARMUP_S, cy.recording_seconds(genome),
+                                    genome.fall_angle)
 
 
 def champion(name):
