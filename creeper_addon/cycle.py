@@ -45,9 +45,13 @@ from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
 VERSION = 1
-DEFAULT_WARMUP_S = 3.0
-"""seconds dropped before the recording: a creature starts from its drawn pose at rest."""
-DEFAULT_SECONDS = 27.0
+DEFAULT_WARMUP_S = 1.0
+"""seconds dropped before the recording: a creature starts from its drawn pose at rest, 1 mm
+above the ground. Not longer: the gaits do not settle (10-s windows of 50-s runs of 45
+champions were confirmed alike from t = 0 to 40 s), every second of warm-up is one less of the
+trial to record (see recording_seconds), and evolution's trials start on level ground too. On
+48 champions, warm-ups of 0, 1, 2, 3 s gave 42/49, 47/48, 42/48, 35/47 loops confirmed."""
+DEFAULT_SECONDS = 29.0
 """seconds recorded after the warm-up of a genome whose trial length is unknown: the rest of a
 default 30-s trial (see recording_seconds)."""
 DEFAULT_FPS = 30.0
@@ -447,9 +451,9 @@ def recording_seconds(genome, warmup_s: float = DEFAULT_WARMUP_S) -> float:
     trial (DEFAULT_SECONDS if it has none). Not beyond: evolution never saw what its gait does
     after that (a biped evolved in 10-s trials falls at 11 s). The longer the recording, the
     more stretches to find a steady stride in: on the 43 champions of docs/benchmarks.md, 31 of
-    41 loops from 20 s had a period within a frame of an independent estimate, 33 of 43 from
-    27 s, 35-40 of 42 from 30-35 s; a longer warm-up (6 or 10 s) changed nothing consistently:
-    the gaits do not settle."""
+    41 loops from 20 s (after 3 s) had a period within a frame of an independent estimate, 32-43
+    of 43 from the rest of a 30-s trial after 3, 2, 1 or 0 s (which stretches there are decides
+    a few)."""
     trial = genome.settings.get("seconds")
     if not (isinstance(trial, (int, float)) and math.isfinite(trial)):
         return DEFAULT_SECONDS

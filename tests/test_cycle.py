@@ -355,21 +355,23 @@ def test_a_random_network_that_only_twitches_is_refused():
 
 # --- evolved champions: the bundled creatures and some nobody tuned for -------------------------
 
-def test_a_genome_is_recorded_for_the_rest_of_its_trial_after_the_warm_up():
-    """The recording fills the trial the gait was evolved in (27 s after the 3-s warm-up of the
-    default 30-s trials; it held 20 s before): the longer it is, the more stretches a steady
-    stride is found in. Not beyond the trial: evolution never saw what the gait does later."""
+def test_a_genome_is_recorded_for_the_rest_of_its_trial_after_a_short_warm_up():
+    """The recording fills the trial the gait was evolved in (29 s after the 1-s warm-up of the
+    default 30-s trials; it held 20 s after 3 s before): the longer it is, the more stretches a
+    steady stride is found in. Not beyond the trial: evolution never saw what the gait does
+    later."""
     model = read_model(os.path.join(ROOT, "models", "quadruped.txt"))[0]
     genes = np.zeros(genome_length_for(model, 4), dtype=np.uint16)
 
     def genome(**settings):
         return make_genome(model, genes, 4, settings=settings)
-    assert cy.recording_seconds(genome(seconds=30.0)) == 27.0
+    assert cy.DEFAULT_WARMUP_S == 1.0
+    assert cy.recording_seconds(genome(seconds=30.0)) == 29.0
     assert cy.recording_seconds(genome(seconds=30.0), warmup_s=6.0) == 24.0
-    assert cy.recording_seconds(genome(seconds=12.0)) == 9.0
-    assert cy.recording_seconds(genome()) == cy.DEFAULT_SECONDS == 27.0
+    assert cy.recording_seconds(genome(seconds=12.0)) == 11.0
+    assert cy.recording_seconds(genome()) == cy.DEFAULT_SECONDS == 29.0
     with pytest.raises(cy.CycleError, match="trials of 3 s, no longer than the warm-up of 3 s"):
-        cy.recording_seconds(genome(seconds=3.0))
+        cy.recording_seconds(genome(seconds=3.0), warmup_s=3.0)
 
 
 CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))

@@ -2,8 +2,8 @@
 command its README gives): bundled creatures and creatures nobody tuned for. Each is checked to be
 what evolution made of it under today's physics (its own trial replays to the fitness evolution
 scored), then its loop keeps every promise: seamless, planted feet put, period that of the
-heights within a frame (or, for a body that pitches on a clock of its own, that of the touch
-sensors)."""
+heights within a frame (tests/test_cycle_period.py has the touch sensors' check on a body
+that pitches on a clock of its own)."""
 
 import glob
 import importlib.util
@@ -33,14 +33,12 @@ _spec.loader.exec_module(_cycle_tests)
 assert_loop = _cycle_tests.assert_loop
 assert_period_agrees_with_the_heights = _cycle_tests.assert_period_agrees_with_the_heights
 
-PITCHING = {"crawler-150-seed3"}
-"""Champions whose heights repeat only with the body's pitch, off any multiple of the stride: the
-touch sensors confirm their period."""
 UNCONFIRMED = {"giant-regular"}
 """Champions whose loop neither estimate confirms, kept with a warning: the giant's steadiest
-stretch (3.0-12.6 s of its 17 s, three strides of 3.14 s) repeats 19% better for its size than
-the whole recording, whose 3.20-s stride the heights confirmed, but over those three strides the
-heights repeat every 3.22 s, 2.3 frames off (and its touch sensors never)."""
+stretch (3.1-13.8 s of its 19 s, three strides of 3.15 s) repeats over 15% better for its size
+than the whole recording, whose 3.20-s stride the heights confirmed (with 20-s recordings and
+the whole recording preferred), but over those three strides the heights repeat every 3.22 s,
+2.4 frames off, and its touch sensors never."""
 
 
 def champion_recording(path):
@@ -78,10 +76,7 @@ def test_an_evolved_champion_loops_seamlessly_at_a_period_an_independent_estimat
     assert abs(cycle.stride_m) >= cy.MIN_STRIDE_SHARE * model.body_length
     assert cycle.planted.any()
     assert_loop(cycle, model)
-    heights_miss, touch_miss = cycle.period_misses()
-    if os.path.basename(path)[:-5] in PITCHING:
-        assert abs(touch_miss) <= 1.0 and abs(heights_miss) > 1.0, (heights_miss, touch_miss)
-    elif os.path.basename(path)[:-5] in UNCONFIRMED:
+    if os.path.basename(path)[:-5] in UNCONFIRMED:
         assert not cycle.confirmed_by() and "confirmed neither" in cycle.warning()
     else:
         assert_period_agrees_with_the_heights(cycle, rec)
@@ -91,10 +86,10 @@ def test_an_evolved_champion_loops_seamlessly_at_a_period_an_independent_estimat
 
 
 def test_a_champion_whose_whole_walk_returns_only_after_many_steps_loops_its_stride():
-    """The tripod's Walk-preset champion (150 generations): over its 20 s on flat ground the
-    pose comes back best after 9.6 s, a return that fits twice and holds two dozen steps, while
-    for its first 6 s it repeats every 1.61 s; that stride is looped, at one stride per cycle
-    and at two or three alike, and the heights and the touch sensors confirm it."""
+    """The tripod's Walk-preset champion (150 generations): over 20 s on flat ground its pose
+    comes back best after 9.6 s, a return that fits twice and holds two dozen steps, while for
+    its first 6 s it repeats every 1.61 s; that stride is looped, at one stride per cycle and at
+    two or three alike, and the heights and the touch sensors confirm it."""
     model, _, rec = champion_recording(champion("tripod-walk-150-seed1"))
     cycles = [cy.make_cycle(model, rec, strides=n, fps=_cycle_tests.FPS) for n in (1, 2, 3)]
     period = cycles[0].period_s
