@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -345,12 +346,12 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
     rows = pose_rows(model, rec)
     try:
-        whole, refusal = _steady_cycle(model, rec, rows, strides, fps), None
+        whole, refusal = _stride(model, rec, rows), None
     except CycleError as e:
         whole, refusal = None, e
     steps = len(rec.positions) - 1
     length = int(STRETCH_SHRINK * steps)
-    loops = []
+    stretches = []
     while length * rec.dt >= STEADY_S:
         starts = np.linspace(0, steps - length, int(math.ceil(4 * (steps - length) / length)) + 1)
         for first in np.rint(starts).astype(int):
@@ -358,36 +359,49 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                                    touch=rec.touch[first:first + length + 1],
                                    start_time=rec.start_time + first * rec.dt)
             try:
-                loops.append(_steady_cycle(model, stretch, rows[first:first + length + 1],
-                                           strides, fps, STRETCH_STRIDES))
+                stretches.append(_stride(model, stretch, rows[first:first + length + 1],
+                                         STRETCH_STRIDES))
             except CycleError:
                 continue
         length = int(STRETCH_SHRINK * length)
-    if not loops and whole is None:
-        if steps * STRETCH_SHRINK * rec.dt < STEADY_S:
-            raise refusal
-        raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
-    steadiest = min(loops, key=lambda c: c.repeat_share, default=whole)
-    if whole is None:
-        return steadiest
-    # A near tie goes to the loop whose stride its recording holds STRETCH_STRIDES times: a
-    # whole-recording return that fits fewer times is often a run of strides (6.5-13 s holding
-    # 10-25 steps) that repeats barely better than a stretch's one.
-    if STRETCH_STRIDES * whole.period_s <= rec.seconds:
-        clearly_better, other = steadiest, whole
-    else:
-        clearly_better, other = whole, steadiest
-    if (1 + DEEP_TOLERANCE) * clearly_better.repeat_share < other.repeat_share:
-        return clearly_better
-    return other
+    # The stride's preference, whatever the strides per cycle, so that 1 and N strides loop the
+    # same stretch wherever both can. A near tie goes to the loop whose stride its recording
+    # holds STRETCH_STRIDES times: a whole-recording return that fits fewer times is often a run
+    # of strides (6.5-13 s holding 10-25 steps) that repeats barely better than a stretch's one.
+    ranked = [(s.repeat_share, k, s) for k, s in enumerate(stretches)]
+    if whole is not None:
+        holds = STRETCH_STRIDES * whole.period <= steps
+        ranked.append((whole.repeat_share / (1 + DEEP_TOLERANCE) if holds
+                       else whole.repeat_share * (1 + DEEP_TOLERANCE), -1, whole))
+    for _, _, stride in sorted(ranked, key=lambda r: r[:2]):
+        try:
+            return _steady_cycle(model, stride, strides, fps)
+        except CycleError as e:
+            if stride is whole:
+                refusal = e
+    if steps * STRETCH_SHRINK * rec.dt < STEADY_S:
+        raise refusal
+    raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
 
 
-def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, fps: float,
-                  min_strides: int = 2) -> Cycle:
-    """The loop of a steady recording in which the stride repeats, found among lags up to half
-    the recording and refused unless `min_strides` periods and the loop of `strides` of them
-    fit in it; `rows` are its stride.pose_rows."""
-    name, scale, dt = model.name, model.body_length, rec.dt
+class _Stride(NamedTuple):
+    """A stretch of a recording (or all of it) and the stride found to repeat in it."""
+
+    rec: Recording
+    rows: np.ndarray
+    """its stride.pose_rows."""
+    period: float
+    """steps."""
+    match: float
+    """the pose distance one period apart, body lengths."""
+    repeat_share: float
+    """match over stride.unrelated_distance (Cycle.repeat_share)."""
+
+
+def _stride(model: Model, rec: Recording, rows: np.ndarray, min_strides: int = 2) -> _Stride:
+    """The stride of a steady recording, found among lags up to half of it and refused unless it
+    fits `min_strides` times; `rows` are its stride.pose_rows."""
+    name, dt = model.name, rec.dt
     min_lag = int(math.ceil(MIN_PERIOD_S / dt))
     max_lag = (len(rec.positions) - 1) // 2
     if max_lag < min_lag + 2:
@@ -409,6 +423,14 @@ def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, 
     if min_strides * period > len(rec.positions) - 1:
         raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
                          f"{min_strides} times in {rec.seconds:.1f} s")
+    return _Stride(rec, rows, period, match, match / unrelated_distance(rows))
+
+
+def _steady_cycle(model: Model, stride: _Stride, strides: int, fps: float) -> Cycle:
+    """The loop of `strides` of a stride in its stretch, refused unless it fits in it and keeps
+    every rule of the module."""
+    rec, period, match = stride.rec, stride.period, stride.match
+    name, scale, dt = model.name, model.body_length, rec.dt
     # The stride's repeats are the period's to show; a loop of several strides need only fit
     # once (with its windows), so that 1 and N strides per cycle loop the same stride.
     lag = strides * period
@@ -429,7 +451,7 @@ def _steady_cycle(model: Model, rec: Recording, rows: np.ndarray, strides: int, 
                          "ground through all of it, so the loop would drag it: a foot that steps "
                          "once in several strides needs as many strides per cycle")
     cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
-    cycle.repeat_share = match / unrelated_distance(rows)
+    cycle.repeat_share = stride.repeat_share
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "
