@@ -265,8 +265,9 @@ def test_strides_that_do_not_repeat_are_refused_and_change_nothing(champion):
     before = scene_state(creature)
     bpy.context.scene.render.fps = FPS
     creature.creeper_bake.mode, creature.creeper_bake.strides = 'CYCLE', 2
-    # This champion's two strides do not repeat: the engine's refusal, scene unchanged.
-    with pytest.raises(RuntimeError, match="biped: no repeating stride"):
+    # This champion's two strides do not repeat (in its 7 s after the warm-up, nor in any
+    # stretch): the engine's refusal, scene unchanged.
+    with pytest.raises(RuntimeError, match="biped: no (repeating stride|stride repeats)"):
         bpy.ops.creeper.bake()
     assert scene_state(creature) == before
 
