@@ -84,8 +84,9 @@ STRETCH_STRIDES = 3
 than the two times the whole recording needs."""
 CONFIRM_FRAMES = 1.0
 """frames: an independent estimate confirms the period when it lies this near a whole multiple
-of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but
-barely (68-75% of its distance in the champions measured, docs/benchmarks.md)."""
+of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but its
+heights and touch sensors do not at its period (1 of the 52 loops of 54 champions measured,
+docs/benchmarks.md; refusing it would leave the animator nothing and make the check a filter)."""
 
 
 class CycleError(ValueError):
