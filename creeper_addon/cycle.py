@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
@@ -37,11 +36,10 @@ from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
-from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps,
-                     best_return, best_start, body_frame_pose, centre_of_mass, find_period,
-                     first_fall, height_period, held_steps, lag_distance, multiple_miss,
-                     planted_slide,
-                     pose_rows, touch_period, unrelated_distance)
+from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, CycleError, Recording, Stride, at_steps,
+                     best_start, body_frame_pose, centre_of_mass, first_fall, height_period,
+                     held_steps, multiple_miss, planted_slide, pose_rows, steady_stride,
+                     touch_period)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
@@ -87,10 +85,6 @@ CONFIRM_FRAMES = 1.0
 of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but its
 heights and touch sensors do not at its period (1 of the 52 loops of 54 champions measured,
 docs/benchmarks.md; refusing it would leave the animator nothing and make the check a filter)."""
-
-
-class CycleError(ValueError):
-    """A gait that makes no walk cycle; str() is one line that says why and the best match."""
 
 
 @dataclass(eq=False)
@@ -347,7 +341,7 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
     rows = pose_rows(model, rec)
     try:
-        whole, refusal = _stride(model, rec, rows), None
+        whole, refusal = steady_stride(model, rec, rows), None
     except CycleError as e:
         whole, refusal = None, e
     steps = len(rec.positions) - 1
@@ -360,7 +354,7 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                                    touch=rec.touch[first:first + length + 1],
                                    start_time=rec.start_time + first * rec.dt)
             try:
-                stretches.append(_stride(model, stretch, rows[first:first + length + 1],
+                stretches.append(steady_stride(model, stretch, rows[first:first + length + 1],
                                          STRETCH_STRIDES))
             except CycleError:
                 continue
@@ -385,49 +379,7 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
     raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
 
 
-class _Stride(NamedTuple):
-    """A stretch of a recording (or all of it) and the stride found to repeat in it."""
-
-    rec: Recording
-    rows: np.ndarray
-    """its stride.pose_rows."""
-    period: float
-    """steps."""
-    match: float
-    """the pose distance one period apart, body lengths."""
-    repeat_share: float
-    """match over stride.unrelated_distance (Cycle.repeat_share)."""
-
-
-def _stride(model: Model, rec: Recording, rows: np.ndarray, min_strides: int = 2) -> _Stride:
-    """The stride of a steady recording, found among lags up to half of it and refused unless it
-    fits `min_strides` times; `rows` are its stride.pose_rows."""
-    name, dt = model.name, rec.dt
-    min_lag = int(math.ceil(MIN_PERIOD_S / dt))
-    max_lag = (len(rec.positions) - 1) // 2
-    if max_lag < min_lag + 2:
-        raise CycleError(f"the recording of {rec.seconds:g} s is shorter than two strides of "
-                         f"at least {MIN_PERIOD_S:g} s: record longer")
-    distance = lag_distance(rows, max_lag)
-    period = find_period(distance, min_lag)
-    if period is None:
-        best, share = best_return(distance, min_lag)
-        com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
-        raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
-                         f"recording (best match {best * dt:.2f} s apart, "
-                         f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
-                         f"only to {100 * share:.0f}% of its distance so far and a stride needs "
-                         f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
-                         f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
-                         "gait has none")
-    match = float(np.interp(period, np.arange(len(distance)), distance))
-    if min_strides * period > len(rec.positions) - 1:
-        raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
-                         f"{min_strides} times in {rec.seconds:.1f} s")
-    return _Stride(rec, rows, period, match, match / unrelated_distance(rows))
-
-
-def _steady_cycle(model: Model, stride: _Stride, strides: int, fps: float) -> Cycle:
+def _steady_cycle(model: Model, stride: Stride, strides: int, fps: float) -> Cycle:
     """The loop of `strides` of a stride in its stretch, refused unless it fits in it and keeps
     every rule of the module."""
     rec, period, match = stride.rec, stride.period, stride.match

@@ -1,7 +1,8 @@
 """Finding a gait's stride in a steady recording (issue 16): the pose relative to the body, the
-mean pose distance at every lag and its first deep minimum (the period), two independent
-estimates of the period (the heights, the touch sensors), and the start whose window best
-matches the window one cycle later. cycle.py cuts and closes the loop."""
+mean pose distance at every lag and its first deep minimum (the period: steady_stride, with how
+well it repeats), two independent estimates of the period (the heights, the touch sensors), and
+the start whose window best matches the window one cycle later. cycle.py picks the stretch,
+cuts and closes the loop; both refuse a gait with CycleError."""
 
 from __future__ import annotations
 
@@ -64,6 +65,11 @@ class Recording(NamedTuple):
     @property
     def seconds(self) -> float:
         return (len(self.positions) - 1) * self.dt
+
+
+class CycleError(ValueError):
+    """A gait that makes no walk cycle (cycle.py); str() is one line that says why and the best
+    match."""
 
 
 def _body_mass(model: Model) -> np.ndarray:
@@ -169,6 +175,48 @@ def best_return(distance: np.ndarray, min_lag: int) -> tuple[int, float]:
     share = d / np.maximum(np.maximum.accumulate(distance)[max(min_lag, 1):], 1e-300)
     k = int(np.argmin(share))
     return max(min_lag, 1) + k, float(share[k])
+
+
+class Stride(NamedTuple):
+    """A stretch of a recording (or all of it) and the stride found to repeat in it."""
+
+    rec: Recording
+    rows: np.ndarray
+    """its pose_rows."""
+    period: float
+    """steps."""
+    match: float
+    """the pose distance one period apart, body lengths."""
+    repeat_share: float
+    """match over unrelated_distance (cycle.Cycle.repeat_share)."""
+
+
+def steady_stride(model: Model, rec: Recording, rows: np.ndarray, min_strides: int = 2) -> Stride:
+    """The stride of a steady recording, found among lags up to half of it and refused unless it
+    fits `min_strides` times; `rows` are its pose_rows."""
+    name, dt = model.name, rec.dt
+    min_lag = int(math.ceil(MIN_PERIOD_S / dt))
+    max_lag = (len(rec.positions) - 1) // 2
+    if max_lag < min_lag + 2:
+        raise CycleError(f"the recording of {rec.seconds:g} s is shorter than two strides of "
+                         f"at least {MIN_PERIOD_S:g} s: record longer")
+    distance = lag_distance(rows, max_lag)
+    period = find_period(distance, min_lag)
+    if period is None:
+        best, share = best_return(distance, min_lag)
+        com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
+        raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
+                         f"recording (best match {best * dt:.2f} s apart, "
+                         f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
+                         f"only to {100 * share:.0f}% of its distance so far and a stride needs "
+                         f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
+                         f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
+                         "gait has none")
+    match = float(np.interp(period, np.arange(len(distance)), distance))
+    if min_strides * period > len(rec.positions) - 1:
+        raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
+                         f"{min_strides} times in {rec.seconds:.1f} s")
+    return Stride(rec, rows, period, match, match / unrelated_distance(rows))
 
 
 def height_period(rec: Recording, min_lag: int) -> float | None:
