@@ -11,7 +11,9 @@ import pytest
 
 from creeper_addon import cycle as cy
 from creeper_addon import stride as st
+from creeper_addon.controller import genome_length_for
 from creeper_addon.evolve import Evolution, evolve
+from creeper_addon.genome import make_genome
 from creeper_addon.model import parse_model, read_model
 from creeper_addon.replay import random_network
 from creeper_addon.settings import MUSCLE_MAX_DELTA, EvolveSettings
@@ -46,19 +48,20 @@ def _swing(u):
     return u - np.sin(2 * np.pi * u) / (2 * np.pi)
 
 
-def walker_recording(period, stride, seconds, drift=0.0, start=2.0):
+def walker_recording(period, stride, seconds, drift=0.0, start=2.0, strides_at=None):
     """The walker's gait at every physics step from `start`, with the chest rising `drift` metres
-    per period (a gait that does not quite repeat)."""
+    per period (a gait that does not quite repeat). `strides_at(t)`, if given, is how many
+    strides it has taken by time t (t / period by default): a gait whose stride changes."""
     t = start + np.arange(int(round(seconds / DT)) + 1) * DT
+    taken = t / period if strides_at is None else strides_at(t)
     positions = np.zeros((len(t), 4, 2))
     touch = np.zeros((len(t), 4), dtype=bool)
-    speed = stride / period
-    positions[:, 0, 0] = speed * t
-    positions[:, 0, 1] = 0.5 + 0.02 * np.sin(4 * np.pi * t / period)
+    positions[:, 0, 0] = stride * taken
+    positions[:, 0, 1] = 0.5 + 0.02 * np.sin(4 * np.pi * taken)
     positions[:, 1] = positions[:, 0] + [0.2, -0.05]
-    positions[:, 1, 1] += drift * t / period
+    positions[:, 1, 1] += drift * taken
     for foot, (offset, shift) in enumerate(((-0.1, 0.0), (0.1, 0.5))):
-        phase = t / period + shift
+        phase = taken + shift
         steps, within = np.floor(phase), phase % 1.0
         swinging = within >= 0.5
         u = np.where(swinging, (within - 0.5) / 0.5, 0.0)
@@ -351,6 +354,25 @@ def test_a_random_network_that_only_twitches_is_refused():
 
 
 # --- evolved champions: the bundled creatures and some nobody tuned for -------------------------
+
+def test_a_genome_is_recorded_for_the_rest_of_its_trial_after_a_short_warm_up():
+    """The recording fills the trial the gait was evolved in (29 s after the 1-s warm-up of the
+    default 30-s trials; it held 20 s after 3 s before): the longer it is, the more stretches a
+    steady stride is found in. Not beyond the trial: evolution never saw what the gait does
+    later."""
+    model = read_model(os.path.join(ROOT, "models", "quadruped.txt"))[0]
+    genes = np.zeros(genome_length_for(model, 4), dtype=np.uint16)
+
+    def genome(**settings):
+        return make_genome(model, genes, 4, settings=settings)
+    assert cy.DEFAULT_WARMUP_S == 1.0
+    assert cy.recording_seconds(genome(seconds=30.0)) == 29.0
+    assert cy.recording_seconds(genome(seconds=30.0), warmup_s=6.0) == 24.0
+    assert cy.recording_seconds(genome(seconds=12.0)) == 11.0
+    assert cy.recording_seconds(genome()) == cy.DEFAULT_SECONDS == 29.0
+    with pytest.raises(cy.CycleError, match="trials of 3 s, no longer than the warm-up of 3 s"):
+        cy.recording_seconds(genome(seconds=3.0), warmup_s=3.0)
+
 
 CREATURES = sorted(glob.glob(os.path.join(ROOT, "models", "*.txt"))
                    + glob.glob(os.path.join(ROOT, "tests", "cycle_creatures", "*.txt")))
