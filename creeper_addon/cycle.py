@@ -10,9 +10,9 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
    between steps any lag apart; `find_period` takes the first deep return of the pose above
    MIN_PERIOD_S and refines it to sub-step by a parabola. Two independent estimates check it, the
    same choice on the heights alone and on the touch sensors alone (stride.height_period,
-   touch_period): the Cycle reports both. A gait whose pose does not come back over the whole
-   recording, or only after a lag that fits in it fewer than three times, is looped on its
-   steadiest stretch (make_cycle, STEADY_S).
+   touch_period): the Cycle reports both. The loop is cut from the stretch of the recording
+   whose pose repeats best for how far it moves (least repeat_share: make_cycle, STEADY_S), the
+   whole recording unless a stretch repeats nearly as well.
 3. `best_start` picks the start s whose window matches the window one cycle later best
    (positions and velocities of the in-place pose, touch), among loops that travel and in which
    every point moves or leaves the ground at least once.
@@ -36,18 +36,23 @@ from .settings import DEFAULT_FALL_ANGLE
 from .model import Model
 from .physics import PhysicsParams
 from .simulate import ControlParams, rollout
-from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, RETURN_SHARE, Recording, at_steps,
-                     best_return, best_start, body_frame_pose, centre_of_mass, find_period,
-                     first_fall, height_period, held_steps, multiple_miss, planted_slide,
-                     pose_distance, touch_period)
+from .stride import (DEEP_TOLERANCE, MIN_PERIOD_S, CycleError, Recording, Stride, at_steps,
+                     best_start, body_frame_pose, centre_of_mass, first_fall, height_period,
+                     held_steps, multiple_miss, planted_slide, pose_rows, steady_stride,
+                     touch_period)
 from .terrain import flat_terrain
 
 FORMAT = "creeper-cycle"
 VERSION = 1
-DEFAULT_WARMUP_S = 3.0
-"""seconds dropped before the recording: a creature starts from its drawn pose at rest."""
-DEFAULT_SECONDS = 20.0
-"""seconds recorded after the warm-up: the longer, the more strides to pick the best from."""
+DEFAULT_WARMUP_S = 1.0
+"""seconds dropped before the recording: a creature starts from its drawn pose at rest, 1 mm
+above the ground. Not longer: the gaits do not settle (10-s windows of 50-s runs of 45
+champions were confirmed alike from t = 0 to 40 s), every second of warm-up is one less of the
+trial to record (see recording_seconds), and evolution's trials start on level ground too. On
+48 champions, warm-ups of 0, 1, 2, 3 s gave 42/49, 47/48, 42/48, 35/47 loops confirmed."""
+DEFAULT_SECONDS = 29.0
+"""seconds recorded after the warm-up of a genome whose trial length is unknown: the rest of a
+default 30-s trial (see recording_seconds)."""
 DEFAULT_FPS = 30.0
 WINDOW_S = 0.1
 """seconds on either side of s (and of s + cycle) that the start's match cost compares."""
@@ -66,10 +71,10 @@ rule sees it down."""
 MIN_MOTION_SHARE = 0.002
 """body lengths (RMS) the pose must vary by over the recording: less is standing still."""
 STEADY_S = 5.0
-"""seconds: the shortest stretch of the recording a stride is sought in when it does not repeat
-over the whole. Evolved gaits change their stride as they go (a crawler's period is 2.04 s for
-seven seconds, then 1.41 s for nine, then 2.07 s), so that the mean over the whole recording
-comes back only to 79% while each stretch comes back to 55-65% and loops at 3-6%."""
+"""seconds: the shortest stretch of the recording a stride is sought in. Evolved gaits change
+their stride as they go (a crawler's period is 2.04 s for seven seconds, then 1.41 s for nine,
+then 2.07 s), so that the mean over the whole recording comes back only to 79% while each
+stretch comes back to 55-65% and loops at 3-6%."""
 STRETCH_SHRINK = 0.75
 """each shorter stretch tried is this share of the one before, down to STEADY_S."""
 STRETCH_STRIDES = 3
@@ -77,12 +82,9 @@ STRETCH_STRIDES = 3
 than the two times the whole recording needs."""
 CONFIRM_FRAMES = 1.0
 """frames: an independent estimate confirms the period when it lies this near a whole multiple
-of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but
-barely (68-75% of its distance in the champions measured, docs/benchmarks.md)."""
-
-
-class CycleError(ValueError):
-    """A gait that makes no walk cycle; str() is one line that says why and the best match."""
+of it (issue 16). A loop neither confirms is kept, with a warning: its pose comes back, but its
+heights and touch sensors do not at its period (1 of the 52 loops of 54 champions measured,
+docs/benchmarks.md; refusing it would leave the animator nothing and make the check a filter)."""
 
 
 @dataclass(eq=False)
@@ -107,7 +109,7 @@ class Cycle:
     """largest seam jump of any point before the loop was closed, in % of the body length."""
     match_pct: float
     """mean pose distance (RMS over points, body frame) between frames one period apart over the
-    whole recording, in % of the body length: how periodic the gait is on average."""
+    stretch the stride repeats over, in % of the body length: how periodic the gait is there."""
     slide_mm: float
     """largest distance a point held on the ground moves within one contact, root motion added,
     after closing (millimetres): 0 but for rounding, unless a point never leaves the ground."""
@@ -127,6 +129,10 @@ class Cycle:
     steady_to: float = math.nan
     """simulated seconds of the stretch of the recording the stride was found to repeat over
     (the whole recording, or the steadiest stretch of at least STEADY_S: see make_cycle)."""
+    repeat_share: float = math.nan
+    """match_pct as a share of the distance between unrelated frames of that stretch
+    (stride.unrelated_distance): 0 for a pose that comes back exactly, near 1 for one that never
+    does, whatever the size of the gait's excursion."""
     heights_period_s: float | None = None
     touch_period_s: float | None = None
     """independent estimates of the period over that stretch (stride.height_period,
@@ -185,6 +191,7 @@ class Cycle:
                 "period_s": self.period_s, "period_frames": self.period_frames,
                 "stride_m": self.stride_m, "speed_m_s": self.speed_m_s,
                 "closure_error_pct": self.closure_error_pct, "match_pct": self.match_pct,
+                "repeat_share": self.repeat_share,
                 "slide_mm": self.slide_mm, "start_time": self.start_time,
                 "steady_from": self.steady_from, "steady_to": self.steady_to,
                 "heights_period_s": self.heights_period_s,
@@ -301,7 +308,8 @@ def make_cycle(model: Model, rec: Recording, strides: int = 1, fps: float = DEFA
 
 def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
     """make_cycle of a recording in which the creature does not fall (see _steadiest_loop), with
-    the independent estimates of its period over the stretch it repeats in."""
+    the independent estimates of its period over the stretch it repeats in (chosen without
+    them, so that they stay a check)."""
     cycle = _steadiest_loop(model, rec, strides, fps)
     first = int(round((cycle.steady_from - rec.start_time) / rec.dt))
     last = int(round((cycle.steady_to - rec.start_time) / rec.dt))
@@ -315,27 +323,30 @@ def _stretch_cycle(model: Model, rec: Recording, strides: int, fps: float) -> Cy
 
 
 def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> Cycle:
-    """The loop of a recording in which the creature does not fall: the loop of the whole
-    recording if its stride fits STRETCH_STRIDES times in it; else the loop of its steadiest
-    stretch (least match_pct), unless the whole recording's loop repeats better than it by more
-    than DEEP_TOLERANCE (the whole recording's refusal if neither loops)."""
+    """The loop of a recording in which the creature does not fall: of the whole recording or of
+    the stretch whose pose repeats best (least repeat_share), whichever repeats better by more
+    than DEEP_TOLERANCE, and on a near tie the one whose stride fits STRETCH_STRIDES times in
+    it (the whole recording's refusal if neither loops).
+
+    repeat_share, not match_pct: a stretch in which the creature moves less has a smaller
+    match_pct whether or not it repeats. And the whole recording competes with its stretches
+    even when its stride fits in it many times: an evolved gait drifts, so that over 20 s its
+    loop is often a compromise between strides (on the 41 looping champions of
+    docs/benchmarks.md, 28 periods were within a frame of an independent estimate that way,
+    31 this way at the same 20 s)."""
     pose = body_frame_pose(model, rec.positions)
     motion = float(np.sqrt(pose.var(axis=0).sum(axis=-1).mean())) / model.body_length
     if motion < MIN_MOTION_SHARE:
         raise CycleError(f"{model.name} stands still on flat ground (its pose varies by "
                          f"{100 * motion:.2g}% of its body length): no stride to loop")
+    rows = pose_rows(model, rec)
     try:
-        whole, refusal = _steady_cycle(model, rec, strides, fps), None
+        whole, refusal = steady_stride(model, rec, rows), None
     except CycleError as e:
         whole, refusal = None, e
     steps = len(rec.positions) - 1
     length = int(STRETCH_SHRINK * steps)
-    if length * rec.dt < STEADY_S or (
-            whole is not None and STRETCH_STRIDES * whole.period_s <= rec.seconds):
-        if whole is None:
-            raise refusal
-        return whole
-    loops = []
+    stretches = []
     while length * rec.dt >= STEADY_S:
         starts = np.linspace(0, steps - length, int(math.ceil(4 * (steps - length) / length)) + 1)
         for first in np.rint(starts).astype(int):
@@ -343,51 +354,36 @@ def _steadiest_loop(model: Model, rec: Recording, strides: int, fps: float) -> C
                                    touch=rec.touch[first:first + length + 1],
                                    start_time=rec.start_time + first * rec.dt)
             try:
-                loops.append(_steady_cycle(model, stretch, strides, fps, STRETCH_STRIDES))
+                stretches.append(steady_stride(model, stretch, rows[first:first + length + 1],
+                                         STRETCH_STRIDES))
             except CycleError:
                 continue
         length = int(STRETCH_SHRINK * length)
-    if not loops and whole is None:
-        raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
-    # The steadiest stretch: a stretch that takes in some of a gait's other strides finds a
-    # period between theirs.
-    steadiest = min(loops, key=lambda c: c.match_pct, default=whole)
-    # The whole recording's return fits in it fewer than STRETCH_STRIDES times: often a run of
-    # strides (6.5-9.8 s holding 10-25 steps) that repeats barely better than a stretch's one.
-    # As find_period prefers the first deep return, it is kept only if it repeats clearly
-    # better than the stretch's stride.
-    if whole is None or steadiest.match_pct <= (1 + DEEP_TOLERANCE) * whole.match_pct:
-        return steadiest
-    return whole
+    # The stride's preference, whatever the strides per cycle, so that 1 and N strides loop the
+    # same stretch wherever both can. A near tie goes to the loop whose stride its recording
+    # holds STRETCH_STRIDES times: a whole-recording return that fits fewer times is often a run
+    # of strides (6.5-13 s holding 10-25 steps) that repeats barely better than a stretch's one.
+    ranked = [(s.repeat_share, k, s) for k, s in enumerate(stretches)]
+    if whole is not None:
+        holds = STRETCH_STRIDES * whole.period <= steps
+        ranked.append((whole.repeat_share / (1 + DEEP_TOLERANCE) if holds
+                       else whole.repeat_share * (1 + DEEP_TOLERANCE), -1, whole))
+    for _, _, stride in sorted(ranked, key=lambda r: r[:2]):
+        try:
+            return _steady_cycle(model, stride, strides, fps)
+        except CycleError as e:
+            if stride is whole:
+                refusal = e
+    if steps * STRETCH_SHRINK * rec.dt < STEADY_S:
+        raise refusal
+    raise CycleError(f"{refusal}; nor in any stretch of {STEADY_S:g} s or more") from None
 
 
-def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
-                  min_strides: int = 2) -> Cycle:
-    """The loop of a steady recording in which the stride repeats, found among lags up to half
-    the recording and refused unless `min_strides` periods and the loop of `strides` of them
-    fit in it."""
+def _steady_cycle(model: Model, stride: Stride, strides: int, fps: float) -> Cycle:
+    """The loop of `strides` of a stride in its stretch, refused unless it fits in it and keeps
+    every rule of the module."""
+    rec, period, match = stride.rec, stride.period, stride.match
     name, scale, dt = model.name, model.body_length, rec.dt
-    min_lag = int(math.ceil(MIN_PERIOD_S / dt))
-    max_lag = (len(rec.positions) - 1) // 2
-    if max_lag < min_lag + 2:
-        raise CycleError(f"the recording of {rec.seconds:g} s is shorter than two strides of "
-                         f"at least {MIN_PERIOD_S:g} s: record longer")
-    distance = pose_distance(model, rec, max_lag)
-    period = find_period(distance, min_lag)
-    if period is None:
-        best, share = best_return(distance, min_lag)
-        com_x = centre_of_mass(model, rec.positions[[0, -1]])[:, 0]
-        raise CycleError(f"{name}: no stride repeats within {max_lag * dt:.2f} s, half the "
-                         f"recording (best match {best * dt:.2f} s apart, "
-                         f"{100 * distance[best]:.1f}% of body length, where the pose comes back "
-                         f"only to {100 * share:.0f}% of its distance so far and a stride needs "
-                         f"{100 * RETURN_SHARE:.0f}%; it travels {com_x[1] - com_x[0]:+.3f} m in "
-                         f"{rec.seconds:.1f} s): the trajectory is shorter than two periods, or the "
-                         "gait has none")
-    match = float(np.interp(period, np.arange(len(distance)), distance))
-    if min_strides * period > len(rec.positions) - 1:
-        raise CycleError(f"{name}: a stride of {period * dt:.2f} s fits fewer than "
-                         f"{min_strides} times in {rec.seconds:.1f} s")
     # The stride's repeats are the period's to show; a loop of several strides need only fit
     # once (with its windows), so that 1 and N strides per cycle loop the same stride.
     lag = strides * period
@@ -408,6 +404,7 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
                          "ground through all of it, so the loop would drag it: a foot that steps "
                          "once in several strides needs as many strides per cycle")
     cycle = cut_cycle(model, rec, start.step, lag, fps, strides, 100 * match)
+    cycle.repeat_share = stride.repeat_share
     if cycle.closure_error_pct > MAX_CLOSURE_PCT:
         raise CycleError(f"{name}: no repeating stride (best match: a period of "
                          f"{cycle.period_s:.2f} s from t = {cycle.start_time:.2f} s, whose loop "
@@ -424,21 +421,30 @@ def _steady_cycle(model: Model, rec: Recording, strides: int, fps: float,
     return cycle
 
 
+def recording_seconds(genome, warmup_s: float = DEFAULT_WARMUP_S) -> float:
+    """The seconds walk_cycle records after `warmup_s` by default: the rest of the genome's
+    trial (DEFAULT_SECONDS if it has none). Not beyond: evolution never saw what its gait does
+    after that (a biped evolved in 10-s trials falls at 11 s). The longer the recording, the
+    more stretches to find a steady stride in: on the 43 champions of docs/benchmarks.md, 31 of
+    41 loops from 20 s (after 3 s) had a period within a frame of an independent estimate, 32-43
+    of 43 from the rest of a 30-s trial after 3, 2, 1 or 0 s (which stretches there are decides
+    a few)."""
+    trial = genome.settings.get("seconds")
+    if not (isinstance(trial, (int, float)) and math.isfinite(trial)):
+        return DEFAULT_SECONDS
+    if trial <= warmup_s:
+        raise CycleError(f"the genome was evolved in trials of {trial:g} s, no longer than the "
+                         f"warm-up of {warmup_s:g} s: give the seconds to record")
+    return float(trial) - warmup_s
+
+
 def walk_cycle(model: Model, genome, strides: int = 1, warmup_s: float = DEFAULT_WARMUP_S,
                seconds: float | None = None, fps: float = DEFAULT_FPS) -> Cycle:
     """The walk cycle of a genome (genome.Genome) on flat ground, in its own physics and control
     settings; CycleError if its gait has none. `seconds` recorded after the warm-up default to
-    DEFAULT_SECONDS, or less if the genome was evolved in shorter trials: evolution never saw
-    what its gait does after that."""
+    recording_seconds(genome, warmup_s)."""
     if seconds is None:
-        seconds = DEFAULT_SECONDS
-        trial = genome.settings.get("seconds")
-        if isinstance(trial, (int, float)) and math.isfinite(trial):
-            if trial <= warmup_s:
-                raise CycleError(f"the genome was evolved in trials of {trial:g} s, no longer "
-                                 f"than the warm-up of {warmup_s:g} s: give the seconds to "
-                                 "record")
-            seconds = min(seconds, trial - warmup_s)
+        seconds = recording_seconds(genome, warmup_s)
     rec = record(model, genome.controller(1), genome.physics, genome.control, warmup_s, seconds,
                  genome.fall_angle)
     return make_cycle(model, rec, strides, fps)
