@@ -318,8 +318,9 @@ BODY_HEIGHT_SHARE = 0.2
 point: in a creature drawn lying flat (the test seal, inchworm and snake, 4-11% of their length
 high) the upper half of its height is a few centimetres, and a back that sags onto the ground
 has not fallen, so such a creature is judged by its turn alone. Every legged creature's body
-points are drawn 40% of its length up or more (the biped's knees 40%, the crawler's hips 42%),
-so its rule is unchanged; 0.2 lies about halfway (geometrically) between 11% and 40%."""
+points are drawn 40% of its length up or more (the crawler's hips 42%, the biped's knees 56%;
+on its flat feet of before, 40%), so its rule is unchanged; 0.2 lies about halfway
+(geometrically) between 11% and 40%."""
 
 
 FALL_REST_S = 1.0
