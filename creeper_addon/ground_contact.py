@@ -93,7 +93,7 @@ def collide_terrain(old, new, free, plan, ground: TerrainBatch):
         far = np.flatnonzero(missed & (np.abs(d[0]) >= ground.reach))
         if far.size:
             who = plan.individual_of_point[cand[far]]
-            end = ground.segment_of(q[0, far], ground.cell_of(q[0, far]) + who * ground.n_cells)
+            end = ground.segment_under(q[0, far], who)
             ground_y = ground.height_on(end, q[0, far])
             below = q[1, far] < ground_y
             end = end[below]
@@ -132,6 +132,6 @@ def slide(velocity, at, normal, hit_t, friction, dt, ground: TerrainBatch, indiv
     if on.size:
         x = at[0, on] + new[2, on] * rest[on]
         y = at[1, on] + new[3, on] * rest[on]
-        under = ground.segment_of(x, ground.cell_of(x) + individual[on] * ground.n_cells)
+        under = ground.segment_under(x, individual[on])
         new[0, on], new[1, on] = x, np.maximum(y, ground.height_on(under, x))
     return new, ~slides

@@ -366,6 +366,11 @@ class TerrainBatch:
             seg += self.xs[seg + 1] < x
         return seg
 
+    def segment_under(self, x, individual):
+        """Flat index of the segment under each x (flat) on the ground of the individual of the
+        same index in `individual`."""
+        return self.segment_of(x, self.cell_of(x) + individual * self.n_cells)
+
     def height_at(self, x):
         """Ground height (N, P) under positions x (N, P)."""
         return self.height_on(self.segment_of(x, self.flat_cell(x)), x)
