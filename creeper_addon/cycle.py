@@ -5,14 +5,14 @@ The steps (stride.py finds the stride, this module cuts and closes the loop):
 
 1. `record` re-runs the network on flat ground, drops a warm-up and keeps every physics step
    (frames are exact states, so a point held by its sticky contact does not move at all).
-2. `pose_distance` describes each step by the pose relative to the body (points minus the centre
-   of mass, turned into the body's frame) and the touch sensors, and gives the mean distance
-   between steps any lag apart; `find_period` takes the first deep return of the pose above
-   MIN_PERIOD_S and refines it to sub-step by a parabola. Two independent estimates check it, the
-   same choice on the heights alone and on the touch sensors alone (stride.height_period,
-   touch_period): the Cycle reports both. The loop is cut from the stretch of the recording
-   whose pose repeats best for how far it moves (least repeat_share: make_cycle, STEADY_S), the
-   whole recording unless a stretch repeats nearly as well.
+2. `pose_rows` describes each step by the pose relative to the body (points minus the centre
+   of mass, turned into the body's frame) and the touch sensors, and `lag_distance` gives the
+   mean distance between steps any lag apart; `find_period` takes the first deep return of the
+   pose above MIN_PERIOD_S and refines it to sub-step by a parabola. Two independent estimates
+   check it, the same choice on the heights alone and on the touch sensors alone
+   (stride.height_period, touch_period): the Cycle reports both. The loop is cut from the
+   stretch of the recording whose pose repeats best for how far it moves (least repeat_share:
+   make_cycle, STEADY_S), the whole recording unless a stretch repeats nearly as well.
 3. `best_start` picks the start s whose window matches the window one cycle later best
    (positions and velocities of the in-place pose, touch), among loops that travel and in which
    every point moves or leaves the ground at least once.

@@ -103,17 +103,12 @@ def body_frame_pose(model: Model, positions) -> np.ndarray:
     return np.stack([c * rel[..., 0] + s * rel[..., 1], c * rel[..., 1] - s * rel[..., 0]], -1)
 
 
-def pose_distance(model: Model, rec: Recording, max_lag: int) -> np.ndarray:
-    """(max_lag + 1,): D(lag), the RMS over points and over every pair of frames `lag` steps apart
-    of the body-frame pose difference (and TOUCH_WEIGHT per differing touch sensor), in body
-    lengths."""
-    return lag_distance(pose_rows(model, rec), max_lag)
-
-
 def pose_rows(model: Model, rec: Recording) -> np.ndarray:
-    """(F, 3P): the rows pose_distance compares, each frame's body-frame pose in body lengths
-    and its touch sensors times TOUCH_WEIGHT, over sqrt(P) (a row's norm is an RMS over points).
-    A frame's row depends on that frame alone, so a stretch's rows are a slice of these."""
+    """(F, 3P): each frame's body-frame pose in body lengths and its touch sensors times
+    TOUCH_WEIGHT, over sqrt(P) (a row's norm is an RMS over points), so that their lag_distance
+    is D(lag): the RMS over points and over every pair of frames `lag` steps apart of the pose's
+    difference (and TOUCH_WEIGHT per differing touch sensor), in body lengths. A frame's row
+    depends on that frame alone, so a stretch's rows are a slice of these."""
     pose = body_frame_pose(model, rec.positions).reshape(len(rec.positions), -1)
     d = np.concatenate([pose / model.body_length, TOUCH_WEIGHT * rec.touch], axis=1)
     return d / math.sqrt(model.n_points)

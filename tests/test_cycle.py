@@ -402,7 +402,7 @@ def test_a_short_champion_loops_or_is_refused_in_one_line_and_its_best_loop_is_s
         if rec.fell_at is not None:
             assert "falls over" in str(e)
             return
-        distance = st.pose_distance(model, rec, (len(rec.positions) - 1) // 2)
+        distance = st.lag_distance(st.pose_rows(model, rec), (len(rec.positions) - 1) // 2)
         lag = st.find_period(distance, int(math.ceil(st.MIN_PERIOD_S / DT)))
         if lag is None or 2 * lag + 40 > len(rec.positions):
             return
